@@ -1,0 +1,1 @@
+"""Shipped domains: one folder each with domain.pddl, rules/*.json artifacts and example problems."""

@@ -1,0 +1,7 @@
+(define (domain oneway)
+  (:requirements :strips :typing)
+  (:types node)
+  (:predicates (at ?n - node) (edge ?a ?b - node))
+  (:action go :parameters (?a ?b - node)
+    :precondition (and (at ?a) (edge ?a ?b))
+    :effect (and (at ?b) (not (at ?a)))))

@@ -1,0 +1,127 @@
+"""The ``llmflax`` unified-planning OneshotPlanner engine.
+
+``import up_llmflax`` registers it, so ``OneshotPlanner(name="llmflax", params={...})`` works.
+Every outcome is mapped to a UP status in :func:`result_status`; a pruned task that Fast
+Downward finds unsolvable proves nothing, so ``UNSOLVABLE_PROVEN`` is only reported when the
+*full* task was proven unsolvable.  Problems outside the supported kind get
+``UNSUPPORTED_PROBLEM`` with the reason in the log messages instead of an exception.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import IO, Callable, Optional
+
+import unified_planning as up
+from unified_planning.engines import Credits, Engine
+from unified_planning.engines.mixins.oneshot_planner import OneshotPlannerMixin
+from unified_planning.engines.results import LogLevel, LogMessage, PlanGenerationResult
+from unified_planning.engines.results import PlanGenerationResultStatus as Status
+from unified_planning.model import ProblemKind
+
+from . import loop
+from .errors import LLMFlaxError, UnsupportedProblemError
+from .from_up import task_from_up
+from .planner import LLMFlaxPlanner
+
+log = logging.getLogger(__name__)
+
+credits = Credits(
+    "LLM-Flax",
+    "the LLM-Flax developers",
+    "see the project README",
+    "see the project README",
+    "MIT",
+    "Object-pruning planner: GNN/LLM object scores, relaxation and complementary rules, Fast Downward.",
+    "Neuro-symbolic object pruning for object-rich classical planning (Flax / LLM-Flax): threshold "
+    "decay over object scores, a rough plan on a rule-relaxed task, complementary expansion, and "
+    "a final Fast Downward plan validated on the full task.",
+)
+
+_STATUS = {
+    loop.SOLVED: Status.SOLVED_SATISFICING,
+    loop.UNSOLVABLE_PROVEN: Status.UNSOLVABLE_PROVEN,
+    loop.UNSOLVABLE_INCOMPLETE: Status.UNSOLVABLE_INCOMPLETELY,
+    loop.TIMEOUT: Status.TIMEOUT,
+    loop.ERROR: Status.INTERNAL_ERROR,
+}
+
+
+def result_status(result: loop.PlanningResult) -> Status:
+    """The one place where loop outcomes become UP statuses."""
+    return _STATUS[result.status]
+
+
+def _supported_kind() -> ProblemKind:
+    kind = ProblemKind(version=2)
+    kind.set_problem_class("ACTION_BASED")
+    kind.set_typing("FLAT_TYPING")
+    kind.set_typing("HIERARCHICAL_TYPING")
+    kind.set_conditions_kind("NEGATIVE_CONDITIONS")
+    kind.set_conditions_kind("EQUALITIES")
+    return kind
+
+
+class LLMFlaxEngine(Engine, OneshotPlannerMixin):
+    """Flax planning loop on Fast Downward.  ``params`` are those of :class:`LLMFlaxPlanner`."""
+
+    def __init__(self, **params):
+        Engine.__init__(self)
+        OneshotPlannerMixin.__init__(self)
+        self._planner = LLMFlaxPlanner(**params)
+        # we answer UNSUPPORTED_PROBLEM with a reason rather than letting UP raise
+        self.skip_checks = True
+
+    @property
+    def name(self) -> str:
+        return "llmflax"
+
+    @staticmethod
+    def supported_kind() -> ProblemKind:
+        return _supported_kind()
+
+    @staticmethod
+    def supports(problem_kind: ProblemKind) -> bool:
+        return problem_kind <= _supported_kind()
+
+    @staticmethod
+    def satisfies(optimality_guarantee) -> bool:
+        return False  # satisficing only
+
+    @staticmethod
+    def get_credits(**kwargs) -> Optional[Credits]:
+        return credits
+
+    def _solve(self, problem: "up.model.AbstractProblem",
+               heuristic: Optional[Callable] = None,
+               timeout: Optional[float] = None,
+               output_stream: Optional[IO[str]] = None) -> PlanGenerationResult:
+        start = time.monotonic()
+        if heuristic is not None:
+            log.warning("llmflax ignores the heuristic argument")
+        kind = problem.kind
+        if not self.supports(kind):
+            extra = [f"{feature}" for feature in kind.features if feature not in _supported_kind().features]
+            return self._fail(Status.UNSUPPORTED_PROBLEM,
+                              f"unsupported problem features: {', '.join(sorted(extra))}")
+        try:
+            task, mapping = task_from_up(problem)
+            result = self._planner.solve_task(task, timeout, start)
+        except UnsupportedProblemError as exc:
+            return self._fail(Status.UNSUPPORTED_PROBLEM, str(exc))
+        except LLMFlaxError as exc:
+            return self._fail(Status.INTERNAL_ERROR, str(exc))
+        messages = [LogMessage(LogLevel.INFO, line) for line in result.trace()]
+        level = LogLevel.ERROR if result.status == loop.ERROR else LogLevel.INFO
+        messages.append(LogMessage(level, result.message))
+        if output_stream is not None:
+            output_stream.write("\n".join(m.message for m in messages) + "\n")
+        plan = mapping.to_up_plan(problem, result.plan) if result.plan is not None else None
+        return PlanGenerationResult(result_status(result), plan, self.name,
+                                    metrics=result.metrics(), log_messages=messages)
+
+    def _fail(self, status: Status, message: str) -> PlanGenerationResult:
+        log.warning("llmflax: %s", message)
+        return PlanGenerationResult(status, None, self.name, metrics={"status": status.name},
+                                    log_messages=[LogMessage(LogLevel.ERROR, message)])

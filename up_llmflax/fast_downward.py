@@ -1,0 +1,173 @@
+"""Run the Fast Downward bundled with ``up-fast-downward`` on PDDL text.
+
+Each call gets its own temporary directory (removed afterwards), runs the driver in a new
+process group with a wall-clock limit, kills the whole group on timeout or interruption, and
+maps FD's exit code to one of :data:`FOUND`, :data:`UNSOLVABLE`, :data:`TIMEOUT`,
+:data:`MEMOUT`, :data:`ERROR`.  FD's log is kept on the outcome for diagnostics.
+"""
+
+from __future__ import annotations
+
+import atexit
+import logging
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import PlannerError
+
+log = logging.getLogger(__name__)
+
+FOUND, UNSOLVABLE, TIMEOUT, MEMOUT, ERROR = "found", "unsolvable", "timeout", "memout", "error"
+
+#: Below this many seconds a call is not started at all (FD's start-up alone costs ~0.1 s).
+MIN_CALL_SECONDS = 0.05
+
+_LIVE_GROUPS: set[int] = set()
+_LIVE_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class FDOutcome:
+    status: str
+    plan: tuple[tuple[str, ...], ...] | None
+    seconds: float
+    exit_code: int | None
+    log: str
+    proven: bool = False  # for UNSOLVABLE: FD exhausted the search space (exit 10/11)
+
+    def log_tail(self, lines: int = 20) -> str:
+        return "\n".join(self.log.splitlines()[-lines:])
+
+
+def _driver_path() -> Path:
+    try:
+        import importlib.resources as res
+
+        path = Path(str(res.files("up_fast_downward").joinpath("downward/fast-downward.py")))
+    except ModuleNotFoundError as exc:  # pragma: no cover - dependency is mandatory
+        raise PlannerError("up-fast-downward is not installed (pip install up-fast-downward)") from exc
+    if not path.is_file():
+        raise PlannerError(f"Fast Downward driver not found at {path}")
+    return path
+
+
+def _kill_group(pgid: int) -> None:
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+@atexit.register
+def _kill_leftovers() -> None:  # pragma: no cover - only at interpreter exit
+    with _LIVE_LOCK:
+        for pgid in list(_LIVE_GROUPS):
+            _kill_group(pgid)
+
+
+class FastDownward:
+    """A configured Fast Downward: an alias (default ``lama-first``) or a search string."""
+
+    def __init__(self, alias: str | None = "lama-first", search: str | None = None,
+                 translate_options: tuple[str, ...] = (), python: str | None = None):
+        if alias and search:
+            raise PlannerError("give either a Fast Downward alias or a search configuration, not both")
+        self.alias = alias
+        self.search = search
+        self.translate_options = tuple(translate_options)
+        self.python = python or sys.executable
+        self.driver = _driver_path()
+
+    def command(self, domain: str, problem: str, plan: str) -> list[str]:
+        cmd = [self.python, str(self.driver), "--plan-file", plan]
+        if self.alias:
+            cmd += ["--alias", self.alias]
+        cmd += [domain, problem]
+        if self.translate_options:
+            cmd += ["--translate-options", *self.translate_options]
+        if self.search:
+            cmd += ["--search-options", "--search", self.search]
+        return cmd
+
+    def plan(self, domain_text: str, problem_text: str, time_limit: float) -> FDOutcome:
+        """Plan on the given PDDL text within ``time_limit`` wall-clock seconds."""
+        start = time.monotonic()
+        if time_limit < MIN_CALL_SECONDS:
+            return FDOutcome(TIMEOUT, None, 0.0, None, "not started: no time left")
+        with tempfile.TemporaryDirectory(prefix="llmflax-fd-") as tmp:
+            d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
+            Path(d).write_text(domain_text)
+            Path(p).write_text(problem_text)
+            log_path = os.path.join(tmp, "fd.log")
+            with open(log_path, "wb") as log_file:
+                try:
+                    proc = subprocess.Popen(self.command(d, p, plan), cwd=tmp, stdout=log_file,
+                                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                            start_new_session=True)
+                except OSError as exc:
+                    raise PlannerError(f"cannot start Fast Downward ({self.driver}): {exc}") from exc
+                with _LIVE_LOCK:
+                    _LIVE_GROUPS.add(proc.pid)
+                timed_out = False
+                try:
+                    proc.wait(timeout=max(0.0, time_limit - (time.monotonic() - start)))
+                except subprocess.TimeoutExpired:
+                    timed_out = True
+                finally:
+                    # the driver starts translate and search as children: kill the whole group
+                    _kill_group(proc.pid)
+                    proc.wait()
+                    with _LIVE_LOCK:
+                        _LIVE_GROUPS.discard(proc.pid)
+            text = Path(log_path).read_text(errors="replace")
+            seconds = time.monotonic() - start
+            code = None if timed_out else proc.returncode
+            steps = _read_plan(tmp, plan)
+            return _outcome(code, timed_out, steps, seconds, text)
+
+
+def _read_plan(tmp: str, plan: str) -> tuple[tuple[str, ...], ...] | None:
+    """The plan file, or the last numbered one an anytime configuration wrote."""
+    candidates = [plan] if os.path.exists(plan) else []
+    numbered = sorted((f for f in os.listdir(tmp) if f.startswith("sas_plan.")),
+                      key=lambda f: int(f.rsplit(".", 1)[1]) if f.rsplit(".", 1)[1].isdigit() else -1)
+    if numbered:
+        candidates = [os.path.join(tmp, numbered[-1])]
+    if not candidates:
+        return None
+    return parse_plan(Path(candidates[0]).read_text())
+
+
+def parse_plan(text: str) -> tuple[tuple[str, ...], ...]:
+    """Parse FD's plan format ``(action arg ...)`` per line, ``;`` comments ignored."""
+    steps = []
+    for line in text.splitlines():
+        line = line.split(";", 1)[0].strip()
+        if line.startswith("(") and line.endswith(")"):
+            steps.append(tuple(line[1:-1].lower().split()))
+    return tuple(steps)
+
+
+def _outcome(code, timed_out, steps, seconds, text) -> FDOutcome:
+    if timed_out:
+        return FDOutcome(TIMEOUT, None, seconds, None, text)
+    # exit codes: https://www.fast-downward.org/ExitCodes
+    if code in (0, 1, 2, 3) and steps is not None:
+        return FDOutcome(FOUND, steps, seconds, code, text)
+    if code in (10, 11):
+        return FDOutcome(UNSOLVABLE, None, seconds, code, text, proven=True)
+    if code == 12:
+        return FDOutcome(UNSOLVABLE, None, seconds, code, text, proven=False)
+    if code in (21, 23):
+        return FDOutcome(TIMEOUT, None, seconds, code, text)
+    if code in (20, 22, 24):
+        return FDOutcome(MEMOUT, None, seconds, code, text)
+    log.debug("Fast Downward failed with exit code %s:\n%s", code, text[-2000:])
+    return FDOutcome(ERROR, None, seconds, code, text)

@@ -1,0 +1,348 @@
+"""The Flax planning loop: one loop, pluggable steps, one result type.
+
+A configuration is a list of steps run in order on a shared :class:`Context` until one of them
+returns a plan that validates on the full task, or time runs out:
+
+* :class:`ThresholdDecay` (Step 1): plan on ``goal objects ∪ {o | s(o) ≥ q}``, q from 0.81
+  decayed by γ = 0.9 whenever the pruned task is unsolvable, within a sub-budget (T/6).
+* :class:`Relaxation` (Step 2): relaxation rules on the full task give a rough plan (deadline
+  T/2) whose objects are merged into the current set.
+* :class:`Complementary` (Step 3): complementary rules expand the set; plan with the time left.
+* :class:`Fallback`: if that fails with time on the clock, keep lowering the threshold on top of
+  the expanded set, ending with the full task — never return early with time left.
+* :class:`FullTask`: plain Fast Downward on the whole task (the ``pure`` configuration).
+
+``pure`` = [FullTask], ``ploi`` = [ThresholdDecay until the full task], ``flax`` = all four.
+Step 1 hands on the largest set it *finished* (proven or reported unsolvable), not the one it
+timed out on, so Steps 2–3 start from a set Fast Downward can still handle.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterator, Mapping, Sequence
+
+from . import fast_downward as fd
+from .pddl_writer import domain_pddl, problem_pddl
+from .rule_apply import apply_relaxation, complementary_expand
+from .rules import EMPTY_RULES, RuleSet
+from .task import Task
+from .validate import check_plan
+
+log = logging.getLogger(__name__)
+
+SOLVED = "solved"
+UNSOLVABLE_PROVEN = "unsolvable_proven"
+UNSOLVABLE_INCOMPLETE = "unsolvable_incomplete"
+TIMEOUT = "timeout"
+ERROR = "error"
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Budget fractions of the total timeout T and the threshold schedule (all parameters)."""
+
+    step1_fraction: float = 1 / 6
+    step2_deadline_fraction: float = 1 / 2
+    initial_threshold: float = 0.81
+    gamma: float = 0.9
+
+    def __post_init__(self):
+        from .errors import ConfigError
+
+        if not 0 < self.step1_fraction <= 1:
+            raise ConfigError(f"step1_fraction must be in (0, 1], got {self.step1_fraction}")
+        if not 0 < self.step2_deadline_fraction <= 1:
+            raise ConfigError(f"step2_deadline_fraction must be in (0, 1], got {self.step2_deadline_fraction}")
+        if not 0 < self.gamma < 1:
+            raise ConfigError(f"gamma must be in (0, 1), got {self.gamma}")
+        if not 0 < self.initial_threshold <= 1:
+            raise ConfigError(f"initial_threshold must be in (0, 1], got {self.initial_threshold}")
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One Fast Downward call (or a skipped step) and what came of it."""
+
+    stage: str
+    objects: int
+    status: str
+    seconds: float
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class PlanningResult:
+    """The one result type of every configuration."""
+
+    status: str
+    plan: tuple[tuple[str, ...], ...] | None
+    stage: str | None
+    attempts: tuple[Attempt, ...]
+    seconds: float
+    total_objects: int
+    message: str = ""
+    fd_log_tail: str = ""
+
+    def stage_times(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for a in self.attempts:
+            out[a.stage] = out.get(a.stage, 0.0) + a.seconds
+        return out
+
+    def metrics(self) -> dict[str, str]:
+        m = {"status": self.status, "stage": str(self.stage), "seconds": f"{self.seconds:.3f}",
+             "total_objects": str(self.total_objects), "attempts": str(len(self.attempts)),
+             "plan_length": str(len(self.plan)) if self.plan is not None else "-"}
+        for stage, secs in self.stage_times().items():
+            m[f"{stage}_seconds"] = f"{secs:.3f}"
+        for stage in dict.fromkeys(a.stage for a in self.attempts):
+            m[f"{stage}_objects"] = ",".join(str(a.objects) for a in self.attempts if a.stage == stage)
+        return m
+
+    def trace(self) -> list[str]:
+        return [f"{a.stage}: {a.objects}/{self.total_objects} objects -> {a.status} in {a.seconds:.2f}s"
+                + (f" ({a.detail})" if a.detail else "") for a in self.attempts]
+
+
+@dataclass
+class Context:
+    """What the steps share during one ``solve``."""
+
+    task: Task
+    scores: Mapping[str, float]
+    rules: RuleSet
+    planner: fd.FastDownward
+    budget: Budget
+    start: float
+    timeout: float
+    attempts: list[Attempt] = field(default_factory=list)
+    objects: frozenset[str] = frozenset()
+    threshold: float = 1.0
+    tried: set[frozenset[str]] = field(default_factory=set)
+    proven_unsolvable: bool = False
+    errors: list[str] = field(default_factory=list)
+    last_log: str = ""
+    clock: Callable[[], float] = time.monotonic
+
+    @property
+    def deadline(self) -> float:
+        return self.start + self.timeout
+
+    def at_fraction(self, fraction: float) -> float:
+        return min(self.deadline, self.start + fraction * self.timeout)
+
+    def time_left(self, until: float | None = None) -> float:
+        return min(until or self.deadline, self.deadline) - self.clock()
+
+    def record(self, stage: str, objects: int, status: str, seconds: float, detail: str = "") -> None:
+        a = Attempt(stage, objects, status, seconds, detail)
+        self.attempts.append(a)
+        log.info("%s: %d/%d objects -> %s in %.2fs%s", stage, objects, len(self.task.objects), status,
+                 seconds, f" ({detail})" if detail else "")
+
+    def plan_on(self, stage: str, task: Task, until: float, detail: str = "") -> fd.FDOutcome:
+        """Run Fast Downward on ``task`` until the absolute time ``until``."""
+        t0 = self.clock()
+        text_d, text_p = domain_pddl(task), problem_pddl(task)
+        out = self.planner.plan(text_d, text_p, self.time_left(until))
+        self.record(stage, len(task.objects), out.status, self.clock() - t0, detail)
+        if out.status in (fd.ERROR, fd.MEMOUT):
+            tail = out.log_tail(15)
+            self.errors.append(f"{stage}: Fast Downward {out.status} (exit code {out.exit_code}):\n{tail}")
+            self.last_log = tail
+            log.warning("%s: Fast Downward %s (exit code %s); last lines of its log:\n%s",
+                        stage, out.status, out.exit_code, tail)
+        return out
+
+    def accept(self, stage: str, steps) -> bool:
+        """True if ``steps`` solves the full task; otherwise log and record why not."""
+        check = check_plan(self.task, steps)
+        if not check:
+            self.record(stage, len(self.task.objects), "invalid", 0.0, check.message)
+            log.error("%s: plan rejected on the full task: %s", stage, check.message)
+        return check.valid
+
+    def subtask_attempt(self, stage: str, keep: frozenset[str], until: float, detail: str = ""):
+        """Plan on the sub-task over ``keep``; returns (outcome or None if already tried, plan)."""
+        sub = self.task.restrict(keep, name_suffix="_pruned")
+        kept = frozenset(sub.objects)
+        if kept in self.tried:
+            return None, None
+        self.tried.add(kept)
+        out = self.plan_on(stage, sub, until, detail)
+        if out.status == fd.FOUND and self.accept(stage, out.plan):
+            return out, out.plan
+        if out.status == fd.UNSOLVABLE and out.proven and len(kept) == len(self.task.objects):
+            self.proven_unsolvable = True
+        return out, None
+
+
+class Step:
+    """A step of the loop: returns a validated plan, or None to hand over to the next step."""
+
+    name = "step"
+
+    def run(self, ctx: Context):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+def decay_sets(task: Task, scores: Mapping[str, float], base: frozenset[str], q: float,
+               gamma: float) -> Iterator[tuple[float, frozenset[str]]]:
+    """Distinct object sets ``base ∪ {o | s(o) ≥ q}`` for q, qγ, qγ², …, ending with all objects."""
+    everything = frozenset(task.objects)
+    previous = None
+    while True:
+        chosen = base | {o for o, s in scores.items() if s >= q and o in task.objects}
+        if q < 1e-6:
+            chosen = everything
+        if chosen != previous:
+            yield q, chosen
+            previous = chosen
+        if chosen == everything:
+            return
+        q *= gamma
+
+
+class FullTask(Step):
+    name = "pure"
+
+    def run(self, ctx: Context):
+        out, plan = ctx.subtask_attempt(self.name, frozenset(ctx.task.objects), ctx.deadline)
+        return plan
+
+
+class ThresholdDecay(Step):
+    """Step 1; with ``fraction=None`` it runs to the deadline and ends on the full task (PLOI)."""
+
+    def __init__(self, fraction: float | None = None, name: str = "step1"):
+        self.fraction = fraction
+        self.name = name
+
+    def run(self, ctx: Context):
+        until = ctx.deadline if self.fraction is None else ctx.at_fraction(self.fraction)
+        base = ctx.task.protected_objects
+        ctx.objects = frozenset(base)
+        ctx.threshold = ctx.budget.initial_threshold
+        for q, chosen in decay_sets(ctx.task, ctx.scores, base, ctx.budget.initial_threshold, ctx.budget.gamma):
+            if ctx.time_left(until) < fd.MIN_CALL_SECONDS:
+                break
+            out, plan = ctx.subtask_attempt(self.name, chosen, until, f"q={q:.3f}")
+            if plan is not None:
+                return plan
+            if out is not None and out.status == fd.TIMEOUT:
+                break
+            ctx.objects, ctx.threshold = chosen, q * ctx.budget.gamma
+            if ctx.proven_unsolvable:
+                break
+        return None
+
+
+class Relaxation(Step):
+    """Step 2: rough plans on relaxed full tasks, one rule level after another."""
+
+    name = "step2"
+
+    def run(self, ctx: Context):
+        levels = [lv for lv in ctx.rules.relaxation if lv]
+        if not levels:
+            ctx.record(self.name, len(ctx.objects), "skipped", 0.0, "no relaxation rules")
+            return None
+        until = ctx.at_fraction(ctx.budget.step2_deadline_fraction)
+        for n, level in enumerate(levels):
+            if ctx.time_left(until) < fd.MIN_CALL_SECONDS:
+                break
+            relaxed = apply_relaxation(ctx.task, level)
+            out = ctx.plan_on(self.name, relaxed.task, until,
+                              f"level {n}, {len(relaxed.removed)} objects relaxed away")
+            if out.status == fd.FOUND:
+                if not check_plan(ctx.task, out.plan).valid:
+                    rough = {a for step in out.plan for a in step[1:]}
+                    ctx.objects = ctx.objects | frozenset(rough & ctx.task.objects.keys())
+                    return None
+                return out.plan  # the rough plan happens to solve the real task
+            if out.status == fd.TIMEOUT:
+                break
+        return None
+
+
+class Complementary(Step):
+    """Step 3: expand with complementary rules and plan with the remaining time."""
+
+    name = "step3"
+
+    def run(self, ctx: Context):
+        expanded = complementary_expand(ctx.task, ctx.objects, ctx.rules.complementary)
+        ctx.objects = expanded
+        out, plan = ctx.subtask_attempt(self.name, expanded, ctx.deadline)
+        if out is None:
+            ctx.record(self.name, len(expanded), "skipped", 0.0, "same object set already tried")
+        return plan
+
+
+class Fallback(Step):
+    """Use the time left: lower the threshold on top of the current set, up to the full task."""
+
+    name = "fallback"
+
+    def run(self, ctx: Context):
+        if ctx.proven_unsolvable:
+            return None
+        for q, chosen in decay_sets(ctx.task, ctx.scores, ctx.objects, ctx.threshold, ctx.budget.gamma):
+            if ctx.time_left() < fd.MIN_CALL_SECONDS:
+                break
+            chosen = complementary_expand(ctx.task, chosen, ctx.rules.complementary)
+            out, plan = ctx.subtask_attempt(self.name, chosen, ctx.deadline, f"q={q:.3f}")
+            if plan is not None:
+                return plan
+            if out is not None and out.status == fd.TIMEOUT or ctx.proven_unsolvable:
+                break
+        return None
+
+
+def configuration(name: str, budget: Budget) -> list[Step]:
+    if name == "pure":
+        return [FullTask()]
+    if name == "ploi":
+        return [ThresholdDecay(None, name="ploi")]
+    if name == "flax":
+        return [ThresholdDecay(budget.step1_fraction), Relaxation(), Complementary(), Fallback()]
+    from .errors import ConfigError
+
+    raise ConfigError(f"unknown config '{name}'; choose one of: {', '.join(CONFIGS)}")
+
+
+CONFIGS = ("flax", "ploi", "pure")
+
+
+def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | None = None,
+             rules: RuleSet = EMPTY_RULES, planner: fd.FastDownward | None = None,
+             budget: Budget = Budget(), timeout: float = 60.0, start: float | None = None,
+             steps: Sequence[Step] | None = None) -> PlanningResult:
+    """Run one configuration on ``task`` within ``timeout`` seconds counted from ``start``."""
+    ctx = Context(task=task, scores=scores or dict.fromkeys(task.objects, 0.5), rules=rules,
+                  planner=planner or fd.FastDownward(), budget=budget,
+                  start=time.monotonic() if start is None else start, timeout=timeout)
+    plan, stage = None, None
+    for step in steps if steps is not None else configuration(config, budget):
+        if ctx.time_left() < fd.MIN_CALL_SECONDS or ctx.proven_unsolvable:
+            break
+        plan = step.run(ctx)
+        if plan is not None:
+            stage = step.name
+            break
+    seconds = ctx.clock() - ctx.start
+    if plan is not None:
+        status, message = SOLVED, f"solved by {stage}"
+    elif ctx.proven_unsolvable:
+        status, message = UNSOLVABLE_PROVEN, "Fast Downward proved the full task unsolvable"
+    elif ctx.time_left() < fd.MIN_CALL_SECONDS or any(a.status == fd.TIMEOUT for a in ctx.attempts[-1:]):
+        status, message = TIMEOUT, f"no plan within {timeout:.1f}s"
+    elif ctx.errors:
+        status, message = ERROR, ctx.errors[-1]
+    else:
+        status, message = UNSOLVABLE_INCOMPLETE, "every attempted (pruned) task was unsolvable"
+    return PlanningResult(status, plan, stage, tuple(ctx.attempts), seconds, len(task.objects),
+                          message, ctx.last_log)

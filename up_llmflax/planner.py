@@ -1,0 +1,122 @@
+"""The configured planner behind both the UP engine and the command line.
+
+``LLMFlaxPlanner(**params)`` checks every parameter once (unknown names and bad values are a
+:class:`ConfigError` naming them); ``solve_task`` resolves rules and scorer for the task's domain
+and runs the loop.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import fields
+from pathlib import Path
+from typing import Any, Mapping
+
+from . import fast_downward as fd
+from .errors import ConfigError, RuleError
+from .loop import CONFIGS, Budget, PlanningResult, run_loop
+from .rules import EMPTY_RULES, RuleSet, load_rules
+from .shipped import artifacts_for
+from .task import Task
+
+log = logging.getLogger(__name__)
+
+DEFAULTS: dict[str, Any] = {
+    "config": "flax",
+    "rules": "auto",        # auto | none | <tag of a shipped artifact, e.g. manual> | <path> | RuleSet
+    "scorer": "auto",       # auto | a name in scorers.SCORERS | a Scorer instance
+    "scorer_options": None,
+    "timeout": 300.0,       # used when solve() is given no timeout
+    "fd_alias": "lama-first",
+    "fd_search": None,
+    "fd_translate_options": (),
+    "seed": 0,
+    "margin": 0.3,          # seconds kept back from the timeout to build the result
+    **{f.name: f.default for f in fields(Budget)},
+}
+
+
+class LLMFlaxPlanner:
+    def __init__(self, **params: Any):
+        unknown = sorted(set(params) - set(DEFAULTS))
+        if unknown:
+            raise ConfigError(f"unknown parameter(s) {', '.join(map(repr, unknown))}; "
+                              f"known: {', '.join(sorted(DEFAULTS))}")
+        p = {**DEFAULTS, **params}
+        if p["config"] not in CONFIGS:
+            raise ConfigError(f"config: unknown value {p['config']!r}; choose one of: {', '.join(CONFIGS)}")
+        for key in ("timeout", "margin"):
+            if not isinstance(p[key], (int, float)) or p[key] < 0:
+                raise ConfigError(f"{key}: must be a non-negative number, got {p[key]!r}")
+        self.params = p
+        self.budget = Budget(**{f.name: float(p[f.name]) for f in fields(Budget)})
+        self.fd = fd.FastDownward(alias=None if p["fd_search"] else p["fd_alias"], search=p["fd_search"],
+                                  translate_options=tuple(p["fd_translate_options"] or ()))
+        if not isinstance(p["rules"], (str, Path, RuleSet)):
+            raise ConfigError(f"rules: expected 'auto', 'none', a tag, a path or a RuleSet, got {p['rules']!r}")
+        self._scorer = None
+
+    # ------------------------------------------------------------------ resolution
+    def rules_for(self, task: Task) -> RuleSet:
+        spec = self.params["rules"]
+        if self.params["config"] != "flax":
+            return EMPTY_RULES
+        if isinstance(spec, RuleSet):
+            return spec
+        arity = {n: len(a) for n, a in task.predicates.items()}
+        fingerprint = task.predicates_fingerprint()
+        spec_s = str(spec)
+        if spec_s == "none":
+            return EMPTY_RULES
+        if spec_s.endswith(".json") or Path(spec_s).exists():
+            return load_rules(spec_s, arity, fingerprint)
+        shipped = artifacts_for(fingerprint)
+        if spec_s == "auto":
+            if not shipped:
+                log.warning("no rule artifact ships for domain '%s' (predicates %s): planning with "
+                            "Step 1 and fallbacks only. Generate rules with: tools/gen_rules domain.pddl",
+                            task.domain_name, fingerprint)
+                return EMPTY_RULES
+            chosen = shipped[0]
+        else:
+            matches = [a for a in shipped if a.tag == spec_s]
+            if not matches:
+                have = ", ".join(a.tag for a in shipped) or "none"
+                raise RuleError(f"rules={spec_s!r}", [
+                    f"no shipped artifact tagged '{spec_s}' for domain '{task.domain_name}' "
+                    f"(predicates {fingerprint}); shipped tags for it: {have}"])
+            chosen = matches[0]
+        log.info("rules: %s", chosen.path)
+        return load_rules(chosen.path, arity, fingerprint)
+
+    def scorer(self):
+        if self._scorer is None:
+            import scorers
+
+            spec = self.params["scorer"]
+            if not isinstance(spec, str):
+                self._scorer = spec
+            else:
+                name = "uniform" if spec == "auto" else spec
+                opts = dict(self.params["scorer_options"] or {})
+                opts.setdefault("seed", self.params["seed"])
+                self._scorer = scorers.get_scorer(name, **opts)
+        return self._scorer
+
+    # ------------------------------------------------------------------ solving
+    def solve_task(self, task: Task, timeout: float | None = None, start: float | None = None) -> PlanningResult:
+        start = time.monotonic() if start is None else start
+        total = float(self.params["timeout"] if timeout is None else timeout)
+        rules = self.rules_for(task)
+        t0 = time.monotonic()
+        scores = self.scorer().score(task) if self.params["config"] != "pure" else {}
+        if scores:
+            log.info("scored %d objects with %s in %.3fs", len(scores),
+                     getattr(self.scorer(), "name", "?"), time.monotonic() - t0)
+        budget_time = max(0.0, total - float(self.params["margin"]))
+        return run_loop(task, config=self.params["config"], scores=scores, rules=rules, planner=self.fd,
+                        budget=self.budget, timeout=budget_time, start=start)
+
+    def describe(self) -> Mapping[str, Any]:
+        return dict(self.params)

@@ -1,0 +1,390 @@
+"""Relaxation and complementary rules: the model, validation, and versioned artifacts.
+
+Two on-disk forms are read:
+
+* the **artifact** (``schema/rules.schema.json``): a header with schema version, domain name,
+  predicate fingerprint and provenance, a list of relaxation rule sets (least aggressive
+  first) and one complementary rule set;
+* the **plain Flax JSON** files (one relaxation *or* complementary set per file), which load
+  unchanged and can be bundled into an artifact with :func:`artifact_from_flax`.
+
+Semantics (``DESIGN.md``): rule indices are variables x0, x1, ...; ``precond`` is a conjunctive
+query binding them; ``pre_compute`` ``{p: [i, j]}`` binds x_j to the objects with ``p(x_i, x_j)``
+(after the precondition; a binding with no such object does not fire). Validation reports every
+problem with the file, the rule and the field, in words precise enough to hand back to an LLM.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import RuleError
+from .task import predicates_fingerprint
+
+SCHEMA_VERSION = 1
+FORMAT = "llmflax-rules"
+
+
+@dataclass(frozen=True)
+class RelaxationRule:
+    name: str
+    precond: tuple[tuple[str, tuple[int, ...]], ...]
+    pre_compute: tuple[tuple[str, tuple[int, int]], ...]
+    delete_objects: tuple[int, ...]
+    delete_effects: tuple[tuple[str, tuple[int, ...]], ...]
+    add_effects: tuple[tuple[str, tuple[int, ...]], ...]
+
+    def to_json(self) -> dict:
+        return {
+            "pre_compute": {p: list(i) for p, i in self.pre_compute},
+            "precond": {p: list(i) for p, i in self.precond},
+            "delete_objects": list(self.delete_objects),
+            "delete_effects": {p: list(i) for p, i in self.delete_effects},
+            "add_effects": {p: list(i) for p, i in self.add_effects},
+        }
+
+    def content_key(self) -> str:
+        """Identity modulo the rule's name (used to find duplicates)."""
+        return json.dumps(self.to_json(), sort_keys=True)
+
+    def describe(self) -> str:
+        """One line of English, e.g. ``for any x0 with islight(x0), oat(x0,x1): remove x0; ...``."""
+        def lits(items):
+            return ", ".join(f"{p}({','.join(f'x{i}' for i in idx)})" for p, idx in items)
+        parts = [f"for any binding with {lits(self.precond + self.pre_compute)}"]
+        if self.delete_objects:
+            parts.append("remove " + ", ".join(f"x{i}" for i in self.delete_objects))
+        if self.delete_effects:
+            parts.append("retract " + lits(self.delete_effects))
+        if self.add_effects:
+            parts.append("assert " + lits(self.add_effects))
+        return ": ".join(parts[:1]) + ": " + "; ".join(parts[1:]) if len(parts) > 1 else parts[0]
+
+
+@dataclass(frozen=True)
+class ComplementaryRule:
+    predicate: str
+    pairs: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]  # (cond, cmpl)
+
+    def to_json(self) -> dict:
+        return {"cond": [list(c) for c, _ in self.pairs], "cmpl": [list(m) for _, m in self.pairs]}
+
+    def describe(self) -> str:
+        if len(self.pairs) == 1:
+            c, m = self.pairs[0]
+            if c == m:
+                return f"always include the objects at {list(c)} of every {self.predicate} fact"
+            return f"{self.predicate}: if the objects at {list(c)} are left out, include those at {list(m)}"
+        return "; ".join(f"{self.predicate}: objects at {list(c)} bring those at {list(m)}" for c, m in self.pairs)
+
+
+@dataclass(frozen=True)
+class RuleSet:
+    """What the planner uses: relaxation levels and complementary rules, plus where they came from."""
+
+    relaxation: tuple[tuple[RelaxationRule, ...], ...] = ()
+    complementary: tuple[ComplementaryRule, ...] = ()
+    domain_name: str | None = None
+    fingerprint: str | None = None
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+    source: str = "<memory>"
+    predicates: Mapping[str, int] | None = None  # the domain's name -> arity, when known
+
+    @property
+    def empty(self) -> bool:
+        return not any(self.relaxation) and not self.complementary
+
+    def predicates_used(self) -> set[str]:
+        used = {r.predicate for r in self.complementary}
+        for level in self.relaxation:
+            for r in level:
+                used.update(p for p, _ in r.precond + r.pre_compute + r.delete_effects + r.add_effects)
+        return used
+
+    def to_artifact(self) -> dict:
+        return {
+            "format": FORMAT,
+            "schema_version": SCHEMA_VERSION,
+            "domain": {"name": self.domain_name or "unknown", "predicates_fingerprint": self.fingerprint or "",
+                       **({"predicates": dict(sorted(self.predicates.items()))} if self.predicates else {})},
+            "provenance": dict(self.provenance),
+            "relaxation": [{r.name: r.to_json() for r in level} for level in self.relaxation],
+            "complementary": {r.predicate: r.to_json() for r in self.complementary},
+        }
+
+    def to_flax(self) -> tuple[list[dict], dict]:
+        """Plain Flax JSON: one relaxation dict per level, and the complementary dict."""
+        art = self.to_artifact()
+        return art["relaxation"], art["complementary"]
+
+
+EMPTY_RULES = RuleSet(source="<no rules>")
+
+
+# ----------------------------------------------------------------------------- schema
+@lru_cache(maxsize=1)
+def schema() -> dict:
+    return json.loads((Path(__file__).parent / "schema" / "rules.schema.json").read_text())
+
+
+def _schema_errors(data: Any, sub: str | None) -> list[str]:
+    import jsonschema
+
+    full = schema()
+    target = full if sub is None else {"$defs": full["$defs"], "$ref": f"#/$defs/{sub}"}
+    validator = jsonschema.Draft202012Validator(target)
+    out = []
+    for err in sorted(validator.iter_errors(data), key=lambda e: list(map(str, e.absolute_path))):
+        where = _path(err.absolute_path)
+        msg = err.message
+        if err.validator == "type" and err.validator_value == "integer" and isinstance(err.instance, str):
+            msg = f"index {err.instance!r} is a string; write the integer {err.instance} without quotes"
+        elif err.validator == "type" and err.validator_value == "integer":
+            msg = f"index {err.instance!r} is not an integer"
+        elif err.validator == "additionalProperties":
+            msg = f"unknown field(s): {msg.split('(')[-1].rstrip(')')}" if "(" in msg else msg
+        out.append(f"{where}: {msg}" if where else msg)
+    return out
+
+
+def _path(parts) -> str:
+    out = ""
+    for p in parts:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+# ----------------------------------------------------------------------------- parsing
+def _lits(d: Mapping[str, list]) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    return tuple((p.lower(), tuple(v)) for p, v in d.items())
+
+
+def parse_relaxation_set(data: Mapping[str, Any]) -> tuple[RelaxationRule, ...]:
+    return tuple(
+        RelaxationRule(
+            name=name,
+            precond=_lits(r.get("precond", {})),
+            pre_compute=tuple((p.lower(), (v[0], v[1])) for p, v in r.get("pre_compute", {}).items()),
+            delete_objects=tuple(r.get("delete_objects", [])),
+            delete_effects=_lits(r.get("delete_effects", {})),
+            add_effects=_lits(r.get("add_effects", {})),
+        )
+        for name, r in data.items()
+    )
+
+
+def parse_complementary_set(data: Mapping[str, Any]) -> tuple[ComplementaryRule, ...]:
+    return tuple(
+        ComplementaryRule(p.lower(), tuple((tuple(c), tuple(m)) for c, m in zip(r["cond"], r["cmpl"])))
+        for p, r in data.items()
+    )
+
+
+def classify_plain(data: Any) -> str | None:
+    """``"relaxation"`` or ``"complementary"`` for a plain Flax dict, else None."""
+    if not isinstance(data, dict) or not data:
+        return None
+    first = next(iter(data.values()))
+    if isinstance(first, dict) and ("cond" in first or "cmpl" in first):
+        return "complementary"
+    if isinstance(first, dict) and ("precond" in first or "delete_objects" in first):
+        return "relaxation"
+    return None
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise RuleError(str(path), [f"cannot read file: {exc.strerror}"]) from exc
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise RuleError(str(path), [f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"]) from exc
+
+
+def load_rules(path: str | Path, predicates: Mapping[str, int] | None = None,
+               fingerprint: str | None = None) -> RuleSet:
+    """Load an artifact or a plain Flax file; check it against ``predicates`` (name → arity).
+
+    Raises :class:`RuleError` naming the file, rule and field of every problem found.  When
+    ``fingerprint`` is given, an artifact written for another domain is refused.
+    """
+    path = Path(path)
+    data = _read_json(path)
+    return rules_from_json(data, str(path), predicates, fingerprint)
+
+
+def rules_from_json(data: Any, source: str, predicates: Mapping[str, int] | None = None,
+                    fingerprint: str | None = None) -> RuleSet:
+    if isinstance(data, dict) and "format" in data or isinstance(data, dict) and "schema_version" in data:
+        errors = _schema_errors(data, None) or _pairing_errors(data["complementary"])
+        if errors:
+            raise RuleError(source, errors)
+        rules = RuleSet(
+            relaxation=tuple(parse_relaxation_set(level) for level in data["relaxation"]),
+            complementary=parse_complementary_set(data["complementary"]),
+            domain_name=data["domain"]["name"],
+            fingerprint=data["domain"]["predicates_fingerprint"],
+            provenance=data["provenance"], source=source,
+            predicates=data["domain"].get("predicates"),
+        )
+        if rules.predicates is not None:
+            own = predicates_fingerprint(rules.predicates.items())
+            if own != rules.fingerprint:
+                raise RuleError(source, [f"domain.predicates: these predicates give fingerprint {own}, "
+                                         f"but the header says {rules.fingerprint}"])
+            if predicates is None:
+                predicates = rules.predicates
+        if fingerprint is not None and rules.fingerprint != fingerprint:
+            raise RuleError(source, [
+                f"domain.predicates_fingerprint: the file was written for domain '{rules.domain_name}' "
+                f"with predicates {rules.fingerprint}, but this domain's predicates give {fingerprint}"])
+    else:
+        kind = classify_plain(data)
+        if kind is None:
+            raise RuleError(source, ["neither a rule artifact (no 'format' field) nor a plain Flax "
+                                     "relaxation/complementary rule file (no 'precond' or 'cond' entries)"])
+        sub = "relaxation_set" if kind == "relaxation" else "complementary_set"
+        errors = _schema_errors(data, sub)
+        if not errors and kind == "complementary":
+            errors = _pairing_errors(data)
+        if errors:
+            raise RuleError(source, errors)
+        if kind == "relaxation":
+            rules = RuleSet(relaxation=(parse_relaxation_set(data),), source=source,
+                            provenance={"method": "plain-flax", "source": source})
+        else:
+            rules = RuleSet(complementary=parse_complementary_set(data), source=source,
+                            provenance={"method": "plain-flax", "source": source})
+    errors = check_rules(rules, predicates)
+    if errors:
+        raise RuleError(source, errors)
+    return rules
+
+
+def check_rules(rules: RuleSet, predicates: Mapping[str, int] | None = None) -> list[str]:
+    """Semantic checks: pairing, variable binding, duplicates; names/arity when ``predicates``."""
+    errors: list[str] = []
+    preds = {k.lower(): v for k, v in predicates.items()} if predicates is not None else None
+
+    def check_lit(where: str, pred: str, idx: tuple[int, ...]):
+        if preds is None:
+            return
+        if pred not in preds:
+            errors.append(f"{where}: unknown predicate '{pred}' (the domain has: {', '.join(sorted(preds))})")
+        elif len(idx) != preds[pred]:
+            errors.append(f"{where}: predicate '{pred}' takes {preds[pred]} argument(s), got {len(idx)} index(es) {list(idx)}")
+
+    for li, level in enumerate(rules.relaxation):
+        seen: dict[str, str] = {}
+        for r in level:
+            base = f"relaxation[{li}].{r.name}"
+            if not r.precond:
+                errors.append(f"{base}.precond: empty; a rule needs at least one precondition literal to bind x0")
+            bound: set[int] = set()
+            for p, idx in r.precond:
+                check_lit(f"{base}.precond.{p}", p, idx)
+                bound.update(idx)
+            for p, (i, j) in r.pre_compute:
+                check_lit(f"{base}.pre_compute.{p}", p, (i, j))
+                if i not in bound:
+                    errors.append(f"{base}.pre_compute.{p}: looks up from x{i}, which no precond (or earlier pre_compute) binds")
+                bound.add(j)
+            for i in r.delete_objects:
+                if i not in bound:
+                    errors.append(f"{base}.delete_objects: x{i} is not bound by precond or pre_compute")
+            for fieldname, items in (("delete_effects", r.delete_effects), ("add_effects", r.add_effects)):
+                for p, idx in items:
+                    check_lit(f"{base}.{fieldname}.{p}", p, idx)
+                    unbound = [i for i in idx if i not in bound]
+                    if unbound:
+                        errors.append(f"{base}.{fieldname}.{p}: variable(s) {', '.join(f'x{i}' for i in unbound)} not bound by precond or pre_compute")
+            key = r.content_key()
+            if key in seen:
+                errors.append(f"{base}: duplicate of {seen[key]} (same content under another name)")
+            else:
+                seen[key] = r.name
+    for r in rules.complementary:
+        base = f"complementary.{r.predicate}"
+        arity = preds.get(r.predicate) if preds is not None else None
+        if preds is not None and r.predicate not in preds:
+            errors.append(f"{base}: unknown predicate '{r.predicate}' (the domain has: {', '.join(sorted(preds))})")
+        for n, (c, m) in enumerate(r.pairs):
+            for fieldname, idx in (("cond", c), ("cmpl", m)):
+                if not idx:
+                    errors.append(f"{base}.{fieldname}[{n}]: empty index list")
+                if arity is not None and any(i >= arity for i in idx):
+                    errors.append(f"{base}.{fieldname}[{n}]: index out of range for '{r.predicate}' of arity {arity}: {list(idx)}")
+    return errors
+
+
+def _pairing_errors(data: Mapping[str, Any]) -> list[str]:
+    return [f"complementary.{p}: cond has {len(r['cond'])} entries but cmpl has {len(r['cmpl'])}; they pair up one to one"
+            for p, r in data.items() if len(r["cond"]) != len(r["cmpl"])]
+
+
+def artifact_from_flax(relaxation_files: list[str | Path], complementary_file: str | Path | None, *,
+                       domain_name: str, predicates: Mapping[str, int], author: str, method: str,
+                       source: str = "", notes: str = "", drop_unknown: bool = False) -> RuleSet:
+    """Bundle plain Flax files (relaxation levels in order, one complementary file) into an artifact.
+
+    With ``drop_unknown``, rules naming predicates the domain lacks are dropped (and listed in
+    the provenance notes) instead of failing validation.
+    """
+    known = {k.lower() for k in predicates}
+    dropped: list[str] = []
+
+    def read(f) -> RuleSet:
+        rs = rules_from_json(_read_json(Path(f)), str(f))
+        if not drop_unknown:
+            return rs
+        levels = []
+        for level in rs.relaxation:
+            kept = []
+            for r in level:
+                bad = sorted({p for p, _ in r.precond + r.pre_compute + r.delete_effects + r.add_effects} - known)
+                (dropped.append(f"{Path(f).name}:{r.name} (unknown {', '.join(bad)})") if bad else kept.append(r))
+            levels.append(tuple(kept))
+        comp = []
+        for r in rs.complementary:
+            (comp.append(r) if r.predicate in known else dropped.append(f"{Path(f).name}:{r.predicate} (unknown predicate)"))
+        return RuleSet(relaxation=tuple(levels), complementary=tuple(comp), source=str(f))
+
+    levels = []
+    for f in relaxation_files:
+        rs = read(f)
+        if not rs.relaxation:
+            raise RuleError(str(f), ["expected a relaxation rule file, found complementary rules"])
+        levels.append(rs.relaxation[0])
+    comp: tuple[ComplementaryRule, ...] = ()
+    if complementary_file is not None:
+        rs = read(complementary_file)
+        if rs.relaxation:
+            raise RuleError(str(complementary_file), ["expected a complementary rule file, found relaxation rules"])
+        comp = rs.complementary
+    if dropped:
+        notes = (notes + " " if notes else "") + "Dropped for naming predicates the domain lacks: " + "; ".join(dropped) + "."
+    rules = RuleSet(
+        relaxation=tuple(levels), complementary=comp, domain_name=domain_name,
+        fingerprint=predicates_fingerprint(predicates.items()),
+        provenance={"author": author, "method": method, "created": now_iso(), "source": source, "notes": notes},
+        predicates={k.lower(): v for k, v in predicates.items()},
+    )
+    errors = check_rules(rules, predicates)
+    if errors:
+        raise RuleError(", ".join(map(str, [*relaxation_files, complementary_file])), errors)
+    return rules
+
+
+def save_artifact(rules: RuleSet, path: str | Path) -> None:
+    Path(path).write_text(json.dumps(rules.to_artifact(), indent=2) + "\n")
+
+
+def now_iso() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()

@@ -1,0 +1,64 @@
+"""Find the rule artifacts shipped under ``domains/`` (and extra dirs) for a task's domain.
+
+An artifact matches a task when its header's predicate fingerprint equals the task's; the
+domain name is only a hint (UP problems carry no domain name).  Extra search directories can
+be given in the ``LLMFLAX_DOMAINS_PATH`` environment variable (``os.pathsep``-separated), each
+laid out like ``domains/``: ``<domain>/rules/<tag>.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+#: Preferred tags when the user asks for no tag in particular, best first.
+PREFERENCE = ("manual", "analytic", "llm")
+
+
+@dataclass(frozen=True)
+class ShippedArtifact:
+    path: Path
+    tag: str
+    domain_name: str
+    fingerprint: str
+
+
+def domain_dirs() -> list[Path]:
+    import domains
+
+    dirs = [Path(domains.__file__).parent]
+    extra = os.environ.get("LLMFLAX_DOMAINS_PATH", "")
+    dirs += [Path(p) for p in extra.split(os.pathsep) if p]
+    return dirs
+
+
+@lru_cache(maxsize=8)
+def _scan(dirs: tuple[Path, ...]) -> tuple[ShippedArtifact, ...]:
+    found = []
+    for root in dirs:
+        for path in sorted(root.glob("*/rules/*.json")):
+            try:
+                head = json.loads(path.read_text())
+                found.append(ShippedArtifact(path, path.stem, head["domain"]["name"],
+                                             head["domain"]["predicates_fingerprint"]))
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                log.warning("ignoring %s: not a readable rule artifact (%s)", path, exc)
+    return tuple(found)
+
+
+def artifacts_for(fingerprint: str) -> list[ShippedArtifact]:
+    """Shipped artifacts for a domain, preferred tags first."""
+    matches = [a for a in _scan(tuple(domain_dirs())) if a.fingerprint == fingerprint]
+    rank = {t: i for i, t in enumerate(PREFERENCE)}
+    return sorted(matches, key=lambda a: (rank.get(a.tag, len(rank)), a.tag))
+
+
+def shipped_domain_dir(fingerprint: str) -> Path | None:
+    arts = artifacts_for(fingerprint)
+    return arts[0].path.parent.parent if arts else None
