@@ -21,7 +21,7 @@ from unified_planning.engines.results import PlanGenerationResultStatus as Statu
 from unified_planning.model import ProblemKind
 
 from . import loop
-from .errors import LLMFlaxError, UnsupportedProblemError
+from .errors import ConfigError, LLMFlaxError, RuleError, UnsupportedProblemError
 from .from_up import task_from_up
 from .planner import LLMFlaxPlanner
 
@@ -110,6 +110,8 @@ class LLMFlaxEngine(Engine, OneshotPlannerMixin):
             result = self._planner.solve_task(task, timeout, start)
         except UnsupportedProblemError as exc:
             return self._fail(Status.UNSUPPORTED_PROBLEM, str(exc))
+        except (RuleError, ConfigError):
+            raise  # the user's input is wrong: say so loudly, naming file and field
         except LLMFlaxError as exc:
             return self._fail(Status.INTERNAL_ERROR, str(exc))
         messages = [LogMessage(LogLevel.INFO, line) for line in result.trace()]

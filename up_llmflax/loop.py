@@ -121,7 +121,9 @@ class Context:
     attempts: list[Attempt] = field(default_factory=list)
     objects: frozenset[str] = frozenset()
     threshold: float = 1.0
-    tried: set[frozenset[str]] = field(default_factory=set)
+    #: object set -> time limit it had (inf when FD finished): a set that timed out is tried
+    #: again only with more time than before
+    tried: dict[frozenset[str], float] = field(default_factory=dict)
     proven_unsolvable: bool = False
     errors: list[str] = field(default_factory=list)
     last_log: str = ""
@@ -169,10 +171,12 @@ class Context:
         """Plan on the sub-task over ``keep``; returns (outcome or None if already tried, plan)."""
         sub = self.task.restrict(keep, name_suffix="_pruned")
         kept = frozenset(sub.objects)
-        if kept in self.tried:
+        if self.tried.get(kept, -1.0) >= self.time_left(until) - 0.5:
             return None, None
-        self.tried.add(kept)
+        self.tried[kept] = self.time_left(until)
         out = self.plan_on(stage, sub, until, detail)
+        if out.status != fd.TIMEOUT:
+            self.tried[kept] = float("inf")
         if out.status == fd.FOUND and self.accept(stage, out.plan):
             return out, out.plan
         if out.status == fd.UNSOLVABLE and out.proven and len(kept) == len(self.task.objects):
@@ -320,11 +324,12 @@ CONFIGS = ("flax", "ploi", "pure")
 def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | None = None,
              rules: RuleSet = EMPTY_RULES, planner: fd.FastDownward | None = None,
              budget: Budget = Budget(), timeout: float = 60.0, start: float | None = None,
-             steps: Sequence[Step] | None = None) -> PlanningResult:
+             steps: Sequence[Step] | None = None,
+             clock: Callable[[], float] = time.monotonic) -> PlanningResult:
     """Run one configuration on ``task`` within ``timeout`` seconds counted from ``start``."""
     ctx = Context(task=task, scores=scores or dict.fromkeys(task.objects, 0.5), rules=rules,
                   planner=planner or fd.FastDownward(), budget=budget,
-                  start=time.monotonic() if start is None else start, timeout=timeout)
+                  start=clock() if start is None else start, timeout=timeout, clock=clock)
     plan, stage = None, None
     for step in steps if steps is not None else configuration(config, budget):
         if ctx.time_left() < fd.MIN_CALL_SECONDS or ctx.proven_unsolvable:

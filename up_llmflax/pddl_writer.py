@@ -34,6 +34,17 @@ def _is_typed(task: Task) -> bool:
     return bool(task.types) or any(t != ROOT_TYPE for t in task.objects.values())
 
 
+def _types_parents_first(task: Task) -> list[tuple[str, str]]:
+    """(type, parent) pairs ordered by depth, so every parent is declared before its children."""
+    def depth(t: str) -> int:
+        d = 0
+        while t in task.types and d <= len(task.types):
+            t, d = task.types[t], d + 1
+        return d
+
+    return sorted(task.types.items(), key=lambda tp: (depth(tp[0]), tp[0]))
+
+
 def domain_pddl(task: Task) -> str:
     """The domain of ``task`` as PDDL text (cached per task family)."""
     key = "domain_pddl"
@@ -49,7 +60,7 @@ def domain_pddl(task: Task) -> str:
         reqs.append(":equality")
     out = [f"(define (domain {task.domain_name})", f"  (:requirements {' '.join(reqs)})"]
     if typed:
-        out.append("  (:types " + _typed_list(sorted(task.types.items()), True) + ")")
+        out.append("  (:types " + _typed_list(_types_parents_first(task), True) + ")")
     if task.constants:
         consts = sorted((c, task.objects[c]) for c in task.constants)
         out.append("  (:constants " + _typed_list(consts, typed) + ")")

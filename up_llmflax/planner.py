@@ -56,6 +56,9 @@ class LLMFlaxPlanner:
         if not isinstance(p["rules"], (str, Path, RuleSet)):
             raise ConfigError(f"rules: expected 'auto', 'none', a tag, a path or a RuleSet, got {p['rules']!r}")
         self._scorer = None
+        spec = p["rules"]
+        if isinstance(spec, (str, Path)) and (str(spec).endswith(".json") or Path(spec).is_file()):
+            load_rules(spec)  # fail fast on a malformed file; the domain check happens per task
 
     # ------------------------------------------------------------------ resolution
     def rules_for(self, task: Task) -> RuleSet:

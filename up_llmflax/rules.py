@@ -137,7 +137,10 @@ def _schema_errors(data: Any, sub: str | None) -> list[str]:
 
     full = schema()
     target = full if sub is None else {"$defs": full["$defs"], "$ref": f"#/$defs/{sub}"}
-    validator = jsonschema.Draft202012Validator(target)
+    # JSON Schema counts 1.0 as an integer; rule indices must be written as integers
+    strict = jsonschema.Draft202012Validator.TYPE_CHECKER.redefine(
+        "integer", lambda _checker, x: isinstance(x, int) and not isinstance(x, bool))
+    validator = jsonschema.validators.extend(jsonschema.Draft202012Validator, type_checker=strict)(target)
     out = []
     for err in sorted(validator.iter_errors(data), key=lambda e: list(map(str, e.absolute_path))):
         where = _path(err.absolute_path)

@@ -1,0 +1,63 @@
+"""Shared fixtures: paths to the repo's fixtures and to the public benchmarks in ../shared."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+DATA = Path(__file__).resolve().parent / "data"
+SHARED = Path(os.environ.get("LLMFLAX_SHARED", REPO.parent / "shared"))
+BENCH = SHARED / "benchmarks"
+MAZE_DOMAIN = REPO / "domains" / "mazenamo" / "domain.pddl"
+
+
+def pytest_configure(config):
+    from unified_planning.environment import get_environment
+
+    get_environment().credits_stream = None  # UP prints engine credits on every use otherwise
+
+
+def shared_path(*parts: str) -> Path:
+    """A path under ../shared; the suite needs it (CI lays it beside the checkout)."""
+    path = SHARED.joinpath(*parts)
+    if not path.exists():
+        pytest.fail(f"missing {path}: the tests read the public benchmarks from ../shared "
+                    f"(or set LLMFLAX_SHARED)")
+    return path
+
+
+@pytest.fixture
+def data() -> Path:
+    return DATA
+
+
+@pytest.fixture(scope="session")
+def maze8_problems() -> list[Path]:
+    d = shared_path("benchmarks", "mazenamo", "train_8x8")
+    return [d / f"problem_{i}.pddl" for i in range(5)]
+
+
+def up_problem(domain: Path, problem: Path):
+    from unified_planning.io import PDDLReader
+
+    return PDDLReader().parse_problem(str(domain), str(problem))
+
+
+def up_validate(problem, plan) -> bool:
+    """Check a plan with UP's own sequential validator, independently of ours."""
+    from unified_planning.engines import ValidationResultStatus
+    from unified_planning.shortcuts import PlanValidator
+
+    with PlanValidator(name="sequential_plan_validator") as validator:
+        return validator.validate(problem, plan).status == ValidationResultStatus.VALID
+
+
+def fd_processes() -> list:
+    """Fast Downward processes started from this test process that are still alive."""
+    import psutil
+
+    me = psutil.Process()
+    return [p for p in me.children(recursive=True) if p.is_running()]

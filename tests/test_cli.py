@@ -1,0 +1,42 @@
+"""``llmflax solve`` from the shell: plan on stdout or in a file, stages in the log, exit codes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from conftest import DATA, MAZE_DOMAIN, REPO, up_problem, up_validate
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "up_llmflax.cli", *map(str, args)], capture_output=True,
+                          text=True, cwd=REPO)
+
+
+def test_solve_prints_the_plan_and_logs_stages_with_timings():
+    out = run("solve", MAZE_DOMAIN, DATA / "maze3" / "problem.pddl", "--timeout", "20", "-v")
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert lines and all(line.startswith("(") and line.endswith(")") for line in lines)
+    assert "step1:" in out.stderr and "objects ->" in out.stderr and "solved by" in out.stderr
+
+
+def test_plan_file_is_written_and_valid(tmp_path):
+    plan_file = tmp_path / "plan.txt"
+    out = run("solve", DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl", "--plan-file", plan_file)
+    assert out.returncode == 0 and out.stdout == ""
+    from unified_planning.io import PDDLReader
+
+    problem = up_problem(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
+    assert up_validate(problem, PDDLReader().parse_plan(problem, str(plan_file)))
+
+
+def test_unsolvable_and_bad_input_exit_codes(tmp_path):
+    out = run("solve", DATA / "unsolvable" / "domain.pddl", DATA / "unsolvable" / "problem.pddl")
+    assert out.returncode == 3 and "unsolvable_proven" in out.stderr
+    broken = tmp_path / "broken.pddl"
+    broken.write_text("(define (problem x) (:domain mazenamo) (:objects r - robot")
+    out = run("solve", MAZE_DOMAIN, broken)
+    assert out.returncode == 1 and str(broken) in out.stderr and "cannot parse problem" in out.stderr
+    out = run("solve", MAZE_DOMAIN, DATA / "maze3" / "problem.pddl", "--rules", tmp_path / "none.json")
+    assert out.returncode == 1 and "none.json" in out.stderr and "cannot read file" in out.stderr

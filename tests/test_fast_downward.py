@@ -1,0 +1,83 @@
+"""The Fast Downward runner: outcomes, the wall-clock limit, process groups and temp dirs."""
+
+from __future__ import annotations
+
+import glob
+import os
+import tempfile
+import time
+
+import pytest
+
+from conftest import DATA, MAZE_DOMAIN, fd_processes, shared_path
+from up_llmflax import fast_downward as fd
+from up_llmflax.errors import PlannerError
+from up_llmflax.from_pddl import task_from_pddl
+from up_llmflax.pddl_writer import domain_pddl, problem_pddl
+
+
+def texts(domain, problem):
+    t = task_from_pddl(domain, problem)
+    return domain_pddl(t), problem_pddl(t)
+
+
+def leftover_dirs() -> set[str]:
+    return set(glob.glob(os.path.join(tempfile.gettempdir(), "llmflax-fd-*")))
+
+
+def test_found_plan_is_parsed():
+    before = leftover_dirs()
+    out = fd.FastDownward().plan(*texts(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl"), 20)
+    assert out.status == fd.FOUND and out.exit_code == 0
+    assert out.plan == (("move", "h", "a"), ("pick", "red", "a"), ("unlock", "red", "a", "b"), ("move", "a", "b"))
+    assert "Solution found" in out.log
+    assert leftover_dirs() <= before
+
+
+def test_unsolvable_is_proven():
+    out = fd.FastDownward().plan(*texts(DATA / "unsolvable" / "domain.pddl", DATA / "unsolvable" / "problem.pddl"), 20)
+    assert out.status == fd.UNSOLVABLE and out.proven
+
+
+def test_timeout_kills_the_whole_process_group_and_cleans_up():
+    before = leftover_dirs()
+    d, p = texts(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_15x15_hard", "problem_0.pddl"))
+    t0 = time.monotonic()
+    out = fd.FastDownward().plan(d, p, 1.0)
+    elapsed = time.monotonic() - t0
+    assert out.status == fd.TIMEOUT and out.plan is None
+    assert elapsed < 5.0  # generous: the limit is 1 s, killing is immediate
+    assert fd_processes() == []
+    assert leftover_dirs() <= before
+
+
+def test_broken_pddl_is_an_error_with_the_log_kept():
+    out = fd.FastDownward().plan("(define (domain x) (:predicates (p)) (:action a :parameters () :precondition (q) :effect (p)))",
+                                 "(define (problem y) (:domain x) (:init) (:goal (p)))", 20)
+    assert out.status == fd.ERROR and out.exit_code not in (0, None)
+    assert out.log_tail()
+
+
+def test_no_time_left_means_no_process():
+    out = fd.FastDownward().plan("", "", 0.0)
+    assert out.status == fd.TIMEOUT and out.exit_code is None
+
+
+def test_alias_and_search_are_exclusive():
+    with pytest.raises(PlannerError):
+        fd.FastDownward(alias="lama-first", search="astar(blind())")
+
+
+def test_search_configuration_and_anytime_plans(tmp_path):
+    d, p = texts(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
+    out = fd.FastDownward(alias=None, search="astar(blind())").plan(d, p, 20)
+    assert out.status == fd.FOUND and len(out.plan) == 4
+    out = fd.FastDownward(alias="lama").plan(d, p, 5)  # anytime: numbered plan files, or timeout
+    assert out.status in (fd.FOUND, fd.TIMEOUT)
+    if out.status == fd.FOUND:
+        assert len(out.plan) == 4
+
+
+def test_parse_plan_ignores_comments_and_case():
+    assert fd.parse_plan("(Move H A)\n; cost = 1 (unit cost)\n\n(pick red a) ; note\n") == (
+        ("move", "h", "a"), ("pick", "red", "a"))

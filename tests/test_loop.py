@@ -1,0 +1,147 @@
+"""The Flax loop's control flow and budgets, with a scripted planner on a fake clock,
+and end to end with real Fast Downward on the fixtures."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from conftest import DATA, MAZE_DOMAIN, REPO
+from up_llmflax import fast_downward as fd
+from up_llmflax.from_pddl import task_from_pddl
+from up_llmflax.loop import (SOLVED, TIMEOUT, UNSOLVABLE_INCOMPLETE, UNSOLVABLE_PROVEN, Budget, decay_sets,
+                             run_loop)
+from up_llmflax.rules import load_rules
+from up_llmflax.validate import check_plan
+
+MAZE_RULES = REPO / "domains" / "mazenamo" / "rules" / "manual.json"
+
+
+class Clock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+class ScriptedPlanner:
+    """Answers from a script keyed by the number of objects; advances the fake clock."""
+
+    def __init__(self, clock, script, plan=None, cost=0.5):
+        self.clock, self.script, self.plan_steps, self.cost = clock, script, plan, cost
+        self.calls: list[tuple[int, float, float]] = []  # (objects, start, time_limit)
+
+    def plan(self, domain_text, problem_text, time_limit):
+        objs = re.search(r"\(:objects (.*)\)", problem_text).group(1).split()
+        n = len([o for i, o in enumerate(objs) if o != "-" and (i == 0 or objs[i - 1] != "-")])
+        self.calls.append((n, self.clock.now, time_limit))
+        status = self.script(n)
+        if status == fd.TIMEOUT:
+            self.clock.now += time_limit
+            return fd.FDOutcome(fd.TIMEOUT, None, time_limit, None, "")
+        self.clock.now += self.cost
+        if status == fd.FOUND:
+            return fd.FDOutcome(fd.FOUND, self.plan_steps, self.cost, 0, "")
+        return fd.FDOutcome(status, None, self.cost, 12 if status == fd.UNSOLVABLE else 1, "")
+
+
+@pytest.fixture
+def maze3():
+    return task_from_pddl(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
+
+
+def known_plan():
+    return fd.parse_plan((DATA / "maze3" / "plan.txt").read_text())
+
+
+def test_decay_sets_grow_and_end_with_everything(maze3):
+    scores = {o: 0.1 * i for i, o in enumerate(sorted(maze3.objects))}
+    sets = list(decay_sets(maze3, scores, maze3.protected_objects, 0.81, 0.9))
+    sizes = [len(s) for _, s in sets]
+    assert sizes == sorted(set(sizes)) and sets[-1][1] == set(maze3.objects)
+    assert all(maze3.protected_objects <= s for _, s in sets)
+    assert sets[0][0] == 0.81
+
+
+def test_step1_is_capped_at_a_sixth_then_step2_and_step3_follow(maze3):
+    clock = Clock()
+    n_all = len(maze3.objects)
+    planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE if n < 4 else fd.TIMEOUT if n == n_all else fd.FOUND,
+                              plan=known_plan())
+    scores = dict.fromkeys(maze3.objects, 0.5)
+    res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
+                   timeout=12.0, clock=clock)
+    assert res.status == SOLVED and res.stage in ("step2", "step3")
+    first = planner.calls[0]
+    assert first[2] <= 12.0 / 6 + 1e-9
+    stages = [a.stage for a in res.attempts]
+    assert stages[0] == "step1" and "step2" in stages
+    step2 = [c for c, a in zip(planner.calls, res.attempts) if a.stage == "step2"][0]
+    assert step2[1] + step2[2] <= 12.0 / 2 + 1e-9  # the rough plan's deadline is T/2
+
+
+def test_fallback_uses_the_time_left_down_to_the_full_task(maze3):
+    clock = Clock()
+    n_all = len(maze3.objects)
+    # the full task times out while Step 1 runs, every smaller task is unsolvable, and the
+    # full task is solvable once Step 1's budget (T/6 = 5 s) is over
+    planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE if n < n_all else fd.FOUND if clock.now > 6
+                              else fd.TIMEOUT, plan=known_plan())
+    scores = {o: (0.9 if o in ("p3", "p6") else 0.05) for o in maze3.objects}
+    res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
+                   timeout=30.0, clock=clock)
+    assert res.status == SOLVED
+    assert planner.calls[-1][0] == n_all and res.stage == "fallback"
+    assert [a.stage for a in res.attempts] == ["step1", "step1", "step2", "step2", "step3", "fallback"]
+
+
+def test_an_invalid_plan_is_never_returned(maze3):
+    clock = Clock()
+    planner = ScriptedPlanner(clock, lambda n: fd.FOUND, plan=(("moveforwardwhenup", "r", "p6", "p3"),))
+    res = run_loop(maze3, config="flax", scores=dict.fromkeys(maze3.objects, 0.5),
+                   rules=load_rules(MAZE_RULES), planner=planner, timeout=10.0, clock=clock)
+    assert res.plan is None and res.status != SOLVED
+    assert any(a.status == "invalid" for a in res.attempts)
+
+
+def test_pruned_unsolvable_is_not_a_proof(maze3):
+    clock = Clock()
+    n_all = len(maze3.objects)
+    planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE if n < n_all else fd.TIMEOUT)
+    res = run_loop(maze3, config="ploi", scores=dict.fromkeys(maze3.objects, 0.5), planner=planner,
+                   timeout=10.0, clock=clock)
+    assert res.status == TIMEOUT
+
+
+def test_full_task_proof_is_reported_and_pruned_failures_are_incomplete():
+    task = task_from_pddl(DATA / "unsolvable" / "domain.pddl", DATA / "unsolvable" / "problem.pddl")
+    for config in ("pure", "ploi", "flax"):
+        res = run_loop(task, config=config, timeout=30.0)
+        assert res.status == UNSOLVABLE_PROVEN, (config, res.trace())
+    clock = Clock()
+    planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE)  # exit code 12: not proven
+    res = run_loop(task, config="flax", planner=planner, timeout=30.0, clock=clock)
+    assert res.status == UNSOLVABLE_INCOMPLETE
+
+
+@pytest.mark.parametrize("config", ["pure", "ploi", "flax"])
+def test_real_fast_downward_on_fixtures(config):
+    for domain, problem in [(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl"),
+                            (DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")]:
+        task = task_from_pddl(domain, problem)
+        rules = load_rules(MAZE_RULES) if domain == MAZE_DOMAIN else None
+        res = run_loop(task, config=config, timeout=30.0, **({"rules": rules} if rules else {}))
+        assert res.status == SOLVED, res.trace()
+        assert check_plan(task, res.plan).valid
+        assert res.metrics()["status"] == SOLVED and res.attempts
+
+
+def test_budget_parameters_are_checked():
+    from up_llmflax.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="gamma"):
+        Budget(gamma=1.5)
+    with pytest.raises(ConfigError, match="step1_fraction"):
+        Budget(step1_fraction=0)
