@@ -82,19 +82,37 @@ def test_step1_is_capped_at_a_sixth_then_step2_and_step3_follow(maze3):
     assert step2[1] + step2[2] <= 12.0 / 2 + 1e-9  # the rough plan's deadline is T/2
 
 
-def test_fallback_uses_the_time_left_down_to_the_full_task(maze3):
+def test_fallback_grows_the_set_down_to_the_full_task(maze3):
     clock = Clock()
     n_all = len(maze3.objects)
-    # the full task times out while Step 1 runs, every smaller task is unsolvable, and the
-    # full task is solvable once Step 1's budget (T/6 = 5 s) is over
-    planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE if n < n_all else fd.FOUND if clock.now > 6
-                              else fd.TIMEOUT, plan=known_plan())
+    # only the full task is solvable
+    planner = ScriptedPlanner(clock, lambda n: fd.FOUND if n == n_all else fd.UNSOLVABLE, plan=known_plan())
     scores = {o: (0.9 if o in ("p3", "p6") else 0.05) for o in maze3.objects}
     res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
                    timeout=30.0, clock=clock)
-    assert res.status == SOLVED
-    assert planner.calls[-1][0] == n_all and res.stage == "fallback"
-    assert [a.stage for a in res.attempts] == ["step1", "step1", "step2", "step2", "step3", "fallback"]
+    assert res.status == SOLVED and res.stage == "fallback"
+    stages = [a.stage for a in res.attempts]
+    assert stages[:4] == ["step1", "step2", "step2", "step3"] and set(stages[4:]) == {"fallback"}
+    sizes = [n for n, _, _ in planner.calls]
+    assert sizes[-1] == n_all and n_all not in sizes[:-1]  # Step 1 left the full task to the fallback
+    fallback_sizes = [a.objects for a in res.attempts if a.stage == "fallback"]
+    assert fallback_sizes == sorted(set(fallback_sizes)) and len(fallback_sizes) >= 2  # rings grow
+
+
+def test_flax_step1_may_try_the_full_task_when_asked(maze3):
+    clock = Clock()
+    n_all = len(maze3.objects)
+    planner = ScriptedPlanner(clock, lambda n: fd.FOUND if n == n_all else fd.UNSOLVABLE, plan=known_plan())
+    res = run_loop(maze3, config="flax", scores=dict.fromkeys(maze3.objects, 0.5), rules=load_rules(MAZE_RULES),
+                   planner=planner, timeout=30.0, clock=clock, budget=Budget(step1_full_task=True))
+    assert res.status == SOLVED and res.stage == "step1"
+
+
+def test_neighbours_are_objects_sharing_a_fact(maze3):
+    from up_llmflax.loop import neighbours
+
+    assert neighbours(maze3, frozenset({"p6"})) == {"p3", "r"}
+    assert neighbours(maze3, frozenset({"p3"})) == {"p0", "p4", "p6", "o1"}
 
 
 def test_an_invalid_plan_is_never_returned(maze3):

@@ -48,8 +48,12 @@ def test_goal_objects_are_never_deleted_nor_their_literals_retracted():
     t = make_task(BASE, goal=(("oat", "o1", "p2"),))
     r = relax(t, LIGHT_RULE)
     assert r.removed == set() and ("oat", "o1", "p1") in r.task.init and ("islight", "o1") in r.task.init
-    # and the binding does not half-fire: p1 is not marked empty under a box that stays
-    assert ("posempty", "p1") not in r.task.init
+    # the rest of the binding still fires (DESIGN.md): its add effects are applied
+    assert ("posempty", "p1") in r.task.init
+    ground = {"rule0": {"precond": {"islight": [0]}, "delete_objects": [0], "delete_effects": {},
+                        "add_effects": {"isheavy": [0]}}}
+    r3 = relax(t, ground)  # o1 is a goal object: kept, and the add effect applies to it
+    assert r3.removed == set() and ("isheavy", "o1") in r3.task.init
     unlock = {"rule0": {"precond": {"locked": [0]}, "delete_objects": [], "delete_effects": {"locked": [0]},
                         "add_effects": {}}}
     t2 = make_task(BASE + [("locked", "p2"), ("locked", "p3")])  # p2 is a goal object

@@ -112,7 +112,8 @@ def cmd_import(args) -> int:
     name, preds = _domain_predicates(args.domain)
     rules = artifact_from_flax(args.relaxation, args.complementary, domain_name=name, predicates=preds,
                                author=args.author, method=args.method, source=args.source or "",
-                               notes=args.notes or "", drop_unknown=args.drop_unknown)
+                               notes=args.notes or "", drop_unknown=args.drop_unknown,
+                               renames=dict(r.split("=", 1) for r in args.rename))
     save_artifact(rules, args.output)
     print(f"wrote {args.output}: {sum(map(len, rules.relaxation))} relaxation rule(s), "
           f"{len(rules.complementary)} complementary rule(s) for domain '{name}'")
@@ -155,6 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--source")
     i.add_argument("--notes")
     i.add_argument("--drop-unknown", action="store_true", help="drop rules naming predicates the domain lacks")
+    i.add_argument("--rename", action="append", default=[], metavar="OLD=NEW",
+                   help="read predicate OLD of the files as the domain's NEW (recorded in the notes)")
     i.add_argument("-v", "--verbose", action="count", default=0)
     i.set_defaults(func=cmd_import)
     return parser

@@ -8,8 +8,9 @@ returns a plan that validates on the full task, or time runs out:
 * :class:`Relaxation` (Step 2): relaxation rules on the full task give a rough plan (deadline
   T/2) whose objects are merged into the current set.
 * :class:`Complementary` (Step 3): complementary rules expand the set; plan with the time left.
-* :class:`Fallback`: if that fails with time on the clock, keep lowering the threshold on top of
-  the expanded set, ending with the full task — never return early with time left.
+* :class:`Fallback`: if that fails with time on the clock, grow the set — neighbours of the
+  current set, the next threshold, complementary rules — ending with the full task; never
+  return early with time left.
 * :class:`FullTask`: plain Fast Downward on the whole task (the ``pure`` configuration).
 
 ``pure`` = [FullTask], ``ploi`` = [ThresholdDecay until the full task], ``flax`` = all four.
@@ -48,6 +49,9 @@ class Budget:
     step2_deadline_fraction: float = 1 / 2
     initial_threshold: float = 0.81
     gamma: float = 0.9
+    #: Flax lets Step 1's decay reach the full task; by default we leave the full task to the
+    #: fallback, so a problem too big for plain FD does not burn T/6 on it before the rules run
+    step1_full_task: bool = False
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -221,9 +225,10 @@ class FullTask(Step):
 class ThresholdDecay(Step):
     """Step 1; with ``fraction=None`` it runs to the deadline and ends on the full task (PLOI)."""
 
-    def __init__(self, fraction: float | None = None, name: str = "step1"):
+    def __init__(self, fraction: float | None = None, name: str = "step1", full_task: bool = True):
         self.fraction = fraction
         self.name = name
+        self.full_task = full_task
 
     def run(self, ctx: Context):
         until = ctx.deadline if self.fraction is None else ctx.at_fraction(self.fraction)
@@ -233,6 +238,8 @@ class ThresholdDecay(Step):
         for q, chosen in decay_sets(ctx.task, ctx.scores, base, ctx.budget.initial_threshold, ctx.budget.gamma):
             if ctx.time_left(until) < fd.MIN_CALL_SECONDS:
                 break
+            if not self.full_task and len(chosen) == len(ctx.task.objects):
+                break  # leave the full task to the fallback, after the rules had their turn
             out, plan = ctx.subtask_attempt(self.name, chosen, until, f"q={q:.3f}")
             if plan is not None:
                 return plan
@@ -287,23 +294,55 @@ class Complementary(Step):
 
 
 class Fallback(Step):
-    """Use the time left: lower the threshold on top of the current set, up to the full task."""
+    """Use the time left, growing the set until it is the full task.
+
+    Each round adds the current set's neighbours (objects sharing an initial fact with a member:
+    in MazeNamo the cells around the path and what stands on them) and the objects whose score
+    reaches the next threshold, then applies the complementary rules.  When Step 3's set was
+    too tight (a cleared cell needs room to put the box), one ring is usually enough, and a
+    few rounds reach the full task.
+    """
 
     name = "fallback"
 
     def run(self, ctx: Context):
         if ctx.proven_unsolvable:
             return None
-        for q, chosen in decay_sets(ctx.task, ctx.scores, ctx.objects, ctx.threshold, ctx.budget.gamma):
-            if ctx.time_left() < fd.MIN_CALL_SECONDS:
-                break
-            chosen = complementary_expand(ctx.task, chosen, ctx.rules.complementary)
-            out, plan = ctx.subtask_attempt(self.name, chosen, ctx.deadline, f"q={q:.3f}")
+        everything = frozenset(ctx.task.objects)
+        current, q = frozenset(ctx.objects) | ctx.task.protected_objects, ctx.threshold
+        while ctx.time_left() >= fd.MIN_CALL_SECONDS:
+            grown = current | neighbours(ctx.task, current)
+            grown |= {o for o, s in ctx.scores.items() if s >= q and o in everything}
+            grown = complementary_expand(ctx.task, grown, ctx.rules.complementary)
+            if grown == current:
+                grown = everything
+            # a pruned task may be unsolvable and slow to prove so: it gets at most half of
+            # the time left, so the full task always keeps a share
+            until = ctx.deadline if grown == everything else ctx.clock() + ctx.time_left() / 2
+            out, plan = ctx.subtask_attempt(self.name, grown, until, f"q={q:.3f}")
             if plan is not None:
                 return plan
-            if out is not None and out.status == fd.TIMEOUT or ctx.proven_unsolvable:
+            if ctx.proven_unsolvable or grown == everything:
                 break
+            if out is not None and out.status == fd.TIMEOUT:
+                grown = everything  # larger pruned tasks would only be slower: go to the full task
+            current, q = grown, q * ctx.budget.gamma
         return None
+
+
+def neighbours(task: Task, objects: frozenset[str]) -> set[str]:
+    """Objects that share an initial fact with a member of ``objects``."""
+    adj = task._cache.get("adjacency")
+    if adj is None:
+        adj = {}
+        for f in task.init:
+            for a in f[1:]:
+                adj.setdefault(a, set()).update(f[1:])
+        task._cache["adjacency"] = adj
+    out: set[str] = set()
+    for o in objects:
+        out |= adj.get(o, set())
+    return out - objects
 
 
 def configuration(name: str, budget: Budget) -> list[Step]:
@@ -312,7 +351,8 @@ def configuration(name: str, budget: Budget) -> list[Step]:
     if name == "ploi":
         return [ThresholdDecay(None, name="ploi")]
     if name == "flax":
-        return [ThresholdDecay(budget.step1_fraction), Relaxation(), Complementary(), Fallback()]
+        return [ThresholdDecay(budget.step1_fraction, full_task=budget.step1_full_task),
+                Relaxation(), Complementary(), Fallback()]
     from .errors import ConfigError
 
     raise ConfigError(f"unknown config '{name}'; choose one of: {', '.join(CONFIGS)}")

@@ -50,7 +50,8 @@ class LLMFlaxPlanner:
             if not isinstance(p[key], (int, float)) or p[key] < 0:
                 raise ConfigError(f"{key}: must be a non-negative number, got {p[key]!r}")
         self.params = p
-        self.budget = Budget(**{f.name: float(p[f.name]) for f in fields(Budget)})
+        self.budget = Budget(**{f.name: (bool if f.type in (bool, "bool") else float)(p[f.name])
+                                for f in fields(Budget)})
         self.fd = fd.FastDownward(alias=None if p["fd_search"] else p["fd_alias"], search=p["fd_search"],
                                   translate_options=tuple(p["fd_translate_options"] or ()))
         if not isinstance(p["rules"], (str, Path, RuleSet)):

@@ -6,10 +6,12 @@ left.  For a rule, every binding of its variables is found first — the conjunc
 with no matching object is dropped, so the rule does not fire for it) — and then all bindings'
 effects are applied: deletes, then adds.
 
-Goal objects and domain constants are protected: a binding that would delete one of them does
-not fire at all (half-applying it would, for example, mark a goal box's cell empty while the box
-is still there), and a delete literal that mentions one is skipped.  After all rules, facts that
-mention a removed object are dropped.
+Goal objects and domain constants are protected: they are never deleted and a delete literal
+that mentions one is skipped, but the rest of the binding still fires — its add effects too.
+The hand-written DifficultLogistics rules rely on this: ``obj(x0) -> remove x0, assert
+on-ground(x0), clear(x0)`` only has an effect on the goal packages it cannot remove, which it
+puts on the ground, clear, ready to load.  After all rules, facts that mention a removed
+object are dropped.
 
 Complementary expansion: for every init fact of a rule's predicate and every (cond, cmpl) pair,
 rules with two or more pairs add the ``cmpl`` objects when all ``cond`` objects are in the set;
@@ -80,11 +82,8 @@ def apply_relaxation(task: Task, rules: Sequence[RelaxationRule]) -> Relaxed:
         by_pred = _index(state)
         deletes, adds, count = set(), set(), 0
         for b in _bindings(rule, by_pred):
-            objs = {b[i] for i in rule.delete_objects}
-            if objs & protected:
-                continue
             count += 1
-            removed |= objs
+            removed |= {b[i] for i in rule.delete_objects} - protected
             for pred, idx in rule.delete_effects:
                 fact = (pred,) + tuple(b[i] for i in idx)
                 if not protected.intersection(fact[1:]):

@@ -334,17 +334,30 @@ def _pairing_errors(data: Mapping[str, Any]) -> list[str]:
 
 def artifact_from_flax(relaxation_files: list[str | Path], complementary_file: str | Path | None, *,
                        domain_name: str, predicates: Mapping[str, int], author: str, method: str,
-                       source: str = "", notes: str = "", drop_unknown: bool = False) -> RuleSet:
+                       source: str = "", notes: str = "", drop_unknown: bool = False,
+                       renames: Mapping[str, str] | None = None) -> RuleSet:
     """Bundle plain Flax files (relaxation levels in order, one complementary file) into an artifact.
 
-    With ``drop_unknown``, rules naming predicates the domain lacks are dropped (and listed in
-    the provenance notes) instead of failing validation.
+    ``renames`` maps predicate names of the files to the domain's (recorded in the notes); with
+    ``drop_unknown``, rules still naming predicates the domain lacks are dropped (and listed in
+    the notes) instead of failing validation.
     """
     known = {k.lower() for k in predicates}
     dropped: list[str] = []
+    renames = {k.lower(): v.lower() for k, v in (renames or {}).items()}
+
+    def rename(lits):
+        return tuple((renames.get(p, p), idx) for p, idx in lits)
 
     def read(f) -> RuleSet:
         rs = rules_from_json(_read_json(Path(f)), str(f))
+        if renames:
+            rs = RuleSet(relaxation=tuple(tuple(
+                RelaxationRule(r.name, rename(r.precond), rename(r.pre_compute), r.delete_objects,
+                               rename(r.delete_effects), rename(r.add_effects)) for r in level)
+                for level in rs.relaxation),
+                complementary=tuple(ComplementaryRule(renames.get(r.predicate, r.predicate), r.pairs)
+                                    for r in rs.complementary), source=rs.source)
         if not drop_unknown:
             return rs
         levels = []
@@ -371,6 +384,9 @@ def artifact_from_flax(relaxation_files: list[str | Path], complementary_file: s
         if rs.relaxation:
             raise RuleError(str(complementary_file), ["expected a complementary rule file, found relaxation rules"])
         comp = rs.complementary
+    if renames:
+        notes = (notes + " " if notes else "") + "Predicates renamed: " + ", ".join(
+            f"{a} -> {b}" for a, b in renames.items()) + "."
     if dropped:
         notes = (notes + " " if notes else "") + "Dropped for naming predicates the domain lacks: " + "; ".join(dropped) + "."
     rules = RuleSet(
