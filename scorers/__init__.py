@@ -21,8 +21,16 @@ class Scorer(Protocol):
         """A score in [0, 1] for every object of ``task``."""
 
 
+def _gnn(**options) -> Scorer:
+    from .gnn import GNNScorer
+
+    if "model" not in options:
+        raise ScorerError("the gnn scorer needs a model file: scorer_model=PATH (or a model shipped for the domain)")
+    return GNNScorer.load(options["model"], options.get("fingerprint"))
+
+
 #: name -> factory(**options) -> Scorer
-SCORERS: dict[str, Callable[..., Scorer]] = {"uniform": UniformScorer}
+SCORERS: dict[str, Callable[..., Scorer]] = {"uniform": UniformScorer, "gnn": _gnn}
 
 
 def get_scorer(name: str, **options) -> Scorer:

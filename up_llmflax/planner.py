@@ -8,6 +8,7 @@ and runs the loop.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from dataclasses import fields
 from pathlib import Path
@@ -17,7 +18,7 @@ from . import fast_downward as fd
 from .errors import ConfigError, RuleError
 from .loop import CONFIGS, Budget, PlanningResult, run_loop
 from .rules import EMPTY_RULES, RuleSet, load_rules
-from .shipped import artifacts_for
+from .shipped import artifacts_for, models_for
 from .task import Task
 
 log = logging.getLogger(__name__)
@@ -25,7 +26,8 @@ log = logging.getLogger(__name__)
 DEFAULTS: dict[str, Any] = {
     "config": "flax",
     "rules": "auto",        # auto | none | <tag of a shipped artifact, e.g. manual> | <path> | RuleSet
-    "scorer": "auto",       # auto | a name in scorers.SCORERS | a Scorer instance
+    "scorer": "auto",       # auto (gnn if a model ships for the domain, else uniform) | a name | a Scorer
+    "scorer_model": None,   # path of a GNN model file (implies scorer gnn)
     "scorer_options": None,
     "timeout": 300.0,       # used when solve() is given no timeout
     "fd_alias": "lama-first",
@@ -56,7 +58,8 @@ class LLMFlaxPlanner:
                                   translate_options=tuple(p["fd_translate_options"] or ()))
         if not isinstance(p["rules"], (str, Path, RuleSet)):
             raise ConfigError(f"rules: expected 'auto', 'none', a tag, a path or a RuleSet, got {p['rules']!r}")
-        self._scorer = None
+        self._scorers: dict = {}
+        self._lock = threading.Lock()
         spec = p["rules"]
         if isinstance(spec, (str, Path)) and (str(spec).endswith(".json") or Path(spec).is_file()):
             load_rules(spec)  # fail fast on a malformed file; the domain check happens per task
@@ -94,19 +97,33 @@ class LLMFlaxPlanner:
         log.info("rules: %s", chosen.path)
         return load_rules(chosen.path, arity, fingerprint)
 
-    def scorer(self):
-        if self._scorer is None:
-            import scorers
+    def scorer_for(self, task: Task):
+        """The scorer for ``task``'s domain (GNN models are found by predicate fingerprint)."""
+        import scorers
 
-            spec = self.params["scorer"]
-            if not isinstance(spec, str):
-                self._scorer = spec
+        spec, model = self.params["scorer"], self.params["scorer_model"]
+        if not isinstance(spec, str):
+            return spec
+        opts = dict(self.params["scorer_options"] or {})
+        opts.setdefault("seed", self.params["seed"])
+        fingerprint = task.predicates_fingerprint()
+        if model is None and spec in ("auto", "gnn"):
+            shipped = models_for(fingerprint)
+            if shipped:
+                model = shipped[0].path
+            elif spec == "gnn":
+                raise ConfigError(f"scorer 'gnn': no model ships for domain '{task.domain_name}' (predicates "
+                                  f"{fingerprint}); train one with tools/train_gnn or pass scorer_model=PATH")
+        name = "gnn" if model is not None and spec in ("auto", "gnn") else ("uniform" if spec == "auto" else spec)
+        key = (name, str(model))
+        if key not in self._scorers:
+            if name == "gnn":
+                from scorers.gnn import GNNScorer
+
+                self._scorers[key] = GNNScorer.load(model, fingerprint)
             else:
-                name = "uniform" if spec == "auto" else spec
-                opts = dict(self.params["scorer_options"] or {})
-                opts.setdefault("seed", self.params["seed"])
-                self._scorer = scorers.get_scorer(name, **opts)
-        return self._scorer
+                self._scorers[key] = scorers.get_scorer(name, **opts)
+        return self._scorers[key]
 
     # ------------------------------------------------------------------ solving
     def solve_task(self, task: Task, timeout: float | None = None, start: float | None = None) -> PlanningResult:
@@ -114,10 +131,13 @@ class LLMFlaxPlanner:
         total = float(self.params["timeout"] if timeout is None else timeout)
         rules = self.rules_for(task)
         t0 = time.monotonic()
-        scores = self.scorer().score(task) if self.params["config"] != "pure" else {}
-        if scores:
-            log.info("scored %d objects with %s in %.3fs", len(scores),
-                     getattr(self.scorer(), "name", "?"), time.monotonic() - t0)
+        scores = {}
+        if self.params["config"] != "pure":
+            with self._lock:  # one scorer instance may be shared by threads
+                scorer = self.scorer_for(task)
+                scores = scorer.score(task)
+            log.info("scored %d objects with %s in %.3fs", len(scores), getattr(scorer, "name", "?"),
+                     time.monotonic() - t0)
         budget_time = max(0.0, total - float(self.params["margin"]))
         return run_loop(task, config=self.params["config"], scores=scores, rules=rules, planner=self.fd,
                         budget=self.budget, timeout=budget_time, start=start)

@@ -62,3 +62,29 @@ def artifacts_for(fingerprint: str) -> list[ShippedArtifact]:
 def shipped_domain_dir(fingerprint: str) -> Path | None:
     arts = artifacts_for(fingerprint)
     return arts[0].path.parent.parent if arts else None
+
+
+@dataclass(frozen=True)
+class ShippedModel:
+    path: Path
+    domain_name: str
+    fingerprint: str
+
+
+@lru_cache(maxsize=8)
+def _scan_models(dirs: tuple[Path, ...]) -> tuple[ShippedModel, ...]:
+    found = []
+    for root in dirs:
+        for meta in sorted(root.glob("*/models/*.meta.json")):
+            try:
+                head = json.loads(meta.read_text())
+                found.append(ShippedModel(meta.with_name(head["model"]), head["domain_name"],
+                                          head["domain_fingerprint"]))
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                log.warning("ignoring %s: not a readable model description (%s)", meta, exc)
+    return tuple(found)
+
+
+def models_for(fingerprint: str) -> list[ShippedModel]:
+    """Shipped GNN models trained for a domain (by predicate fingerprint)."""
+    return [m for m in _scan_models(tuple(domain_dirs())) if m.fingerprint == fingerprint and m.path.is_file()]
