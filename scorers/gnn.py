@@ -165,7 +165,7 @@ class GNNScorer:
         with open(path, "wb") as f:  # a file object keeps numpy from appending ".npz"
             np.savez(f, __header__=np.frombuffer(header.encode(), dtype=np.uint8), **self.weights)
         meta_path = path.with_name(path.stem + ".meta.json")
-        meta_path.write_text(json.dumps({"model": path.name, **self.meta}, indent=1) + "\n")
+        meta_path.write_text(json.dumps({**self.meta, "model_file": path.name}, indent=1) + "\n")
 
     # -------------------------------------------------------------- scoring
     def score(self, task) -> dict[str, float]:

@@ -29,6 +29,26 @@ def shared_path(*parts: str) -> Path:
     return path
 
 
+@pytest.fixture(autouse=True)
+def private_tempdir(tmp_path, monkeypatch):
+    """Each test's temporary files go to its own folder, so leftovers can be counted exactly
+    (other processes on the machine may be using the system temp dir at the same time)."""
+    import tempfile
+
+    d = tmp_path / "tmp"
+    d.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(d))
+    return d
+
+
+def fd_temp_dirs() -> list[str]:
+    """Fast Downward working folders left in this test's temp dir."""
+    import glob
+    import tempfile
+
+    return glob.glob(os.path.join(tempfile.gettempdir(), "llmflax-fd-*"))
+
+
 @pytest.fixture
 def data() -> Path:
     return DATA

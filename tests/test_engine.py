@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import glob
-import os
-import tempfile
 import threading
 import time
 
@@ -15,7 +12,7 @@ from unified_planning.shortcuts import (BoolType, Fluent, InstantaneousAction, I
                                         Problem, UserType)
 
 import up_llmflax  # noqa: F401  (registers the engine)
-from conftest import DATA, MAZE_DOMAIN, REPO, fd_processes, shared_path, up_problem, up_validate
+from conftest import DATA, MAZE_DOMAIN, REPO, fd_processes, fd_temp_dirs, shared_path, up_problem, up_validate
 from up_llmflax.errors import ConfigError, RuleError
 
 
@@ -157,7 +154,6 @@ def test_bad_params_and_bad_rule_files_fail_loudly(tmp_path):
 
 def test_timeout_is_honoured_on_a_15x15_problem_without_leftovers():
     p = up_problem(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_15x15_hard", "problem_0.pddl"))
-    before = set(glob.glob(os.path.join(tempfile.gettempdir(), "llmflax-fd-*")))
     for config in ("pure", "flax"):
         t0 = time.monotonic()
         res = solve(p, timeout=2, config=config, scorer="uniform")
@@ -167,7 +163,7 @@ def test_timeout_is_honoured_on_a_15x15_problem_without_leftovers():
         if res.status == Status.SOLVED_SATISFICING:
             assert up_validate(p, res.plan)
     assert fd_processes() == []
-    assert set(glob.glob(os.path.join(tempfile.gettempdir(), "llmflax-fd-*"))) <= before
+    assert fd_temp_dirs() == []
 
 
 def test_two_engines_at_once_in_threads():

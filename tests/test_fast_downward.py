@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import glob
-import os
-import tempfile
 import time
 
 import pytest
 
-from conftest import DATA, MAZE_DOMAIN, fd_processes, shared_path
+from conftest import DATA, MAZE_DOMAIN, fd_processes, fd_temp_dirs, shared_path
 from up_llmflax import fast_downward as fd
 from up_llmflax.errors import PlannerError
 from up_llmflax.from_pddl import task_from_pddl
@@ -21,17 +18,12 @@ def texts(domain, problem):
     return domain_pddl(t), problem_pddl(t)
 
 
-def leftover_dirs() -> set[str]:
-    return set(glob.glob(os.path.join(tempfile.gettempdir(), "llmflax-fd-*")))
-
-
 def test_found_plan_is_parsed():
-    before = leftover_dirs()
     out = fd.FastDownward().plan(*texts(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl"), 20)
     assert out.status == fd.FOUND and out.exit_code == 0
     assert out.plan == (("move", "h", "a"), ("pick", "red", "a"), ("unlock", "red", "a", "b"), ("move", "a", "b"))
     assert "Solution found" in out.log
-    assert leftover_dirs() <= before
+    assert fd_temp_dirs() == []
 
 
 def test_unsolvable_is_proven():
@@ -40,7 +32,6 @@ def test_unsolvable_is_proven():
 
 
 def test_timeout_kills_the_whole_process_group_and_cleans_up():
-    before = leftover_dirs()
     d, p = texts(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_15x15_hard", "problem_0.pddl"))
     t0 = time.monotonic()
     out = fd.FastDownward().plan(d, p, 1.0)
@@ -48,7 +39,7 @@ def test_timeout_kills_the_whole_process_group_and_cleans_up():
     assert out.status == fd.TIMEOUT and out.plan is None
     assert elapsed < 5.0  # generous: the limit is 1 s, killing is immediate
     assert fd_processes() == []
-    assert leftover_dirs() <= before
+    assert fd_temp_dirs() == []
 
 
 def test_broken_pddl_is_an_error_with_the_log_kept():

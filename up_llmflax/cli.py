@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+from scorers.base import ScorerError
+
 from .errors import LLMFlaxError
 
 log = logging.getLogger("llmflax")
@@ -46,7 +48,8 @@ def cmd_solve(args) -> int:
     from .planner import LLMFlaxPlanner
 
     start = time.monotonic()
-    params = {"config": args.config, "rules": args.rules, "scorer": args.scorer, "fd_alias": args.fd_alias}
+    params = {"config": args.config, "rules": args.rules, "scorer": args.scorer, "fd_alias": args.fd_alias,
+              "scorer_model": args.scorer_model}
     planner = LLMFlaxPlanner(**params)
     task = task_from_pddl(args.domain, args.problem)
     log.info("parsed %s: %d objects, %d facts in %.2fs", args.problem, len(task.objects), len(task.init),
@@ -133,7 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--config", choices=CONFIGS, default="flax")
     s.add_argument("--rules", default="auto",
                    help="auto (best shipped artifact), none, a shipped tag (manual) or a rule file")
-    s.add_argument("--scorer", default="auto", help="object scorer name (default: auto)")
+    s.add_argument("--scorer", default="auto",
+                   help="auto (the GNN shipped for the domain, else uniform), gnn or uniform")
+    s.add_argument("--scorer-model", help="a GNN model file (from tools/train_gnn)")
     s.add_argument("--fd-alias", default="lama-first")
     s.add_argument("--plan-file", help="write the plan here instead of standard output")
     s.add_argument("-v", "--verbose", action="count", default=0, help="-v: stages and timings; -vv: debug")
@@ -168,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     _setup_logging(args.verbose)
     try:
         return args.func(args)
-    except LLMFlaxError as exc:
+    except (LLMFlaxError, ScorerError) as exc:
         print(f"llmflax: error: {exc}", file=sys.stderr)
         return 1
 

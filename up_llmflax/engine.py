@@ -20,6 +20,8 @@ from unified_planning.engines.results import LogLevel, LogMessage, PlanGeneratio
 from unified_planning.engines.results import PlanGenerationResultStatus as Status
 from unified_planning.model import ProblemKind
 
+from scorers.base import ScorerError
+
 from . import loop
 from .errors import ConfigError, LLMFlaxError, RuleError, UnsupportedProblemError
 from .from_up import task_from_up
@@ -110,7 +112,7 @@ class LLMFlaxEngine(Engine, OneshotPlannerMixin):
             result = self._planner.solve_task(task, timeout, start)
         except UnsupportedProblemError as exc:
             return self._fail(Status.UNSUPPORTED_PROBLEM, str(exc))
-        except (RuleError, ConfigError):
+        except (RuleError, ConfigError, ScorerError):
             raise  # the user's input is wrong: say so loudly, naming file and field
         except LLMFlaxError as exc:
             return self._fail(Status.INTERNAL_ERROR, str(exc))

@@ -78,7 +78,7 @@ def _scan_models(dirs: tuple[Path, ...]) -> tuple[ShippedModel, ...]:
         for meta in sorted(root.glob("*/models/*.meta.json")):
             try:
                 head = json.loads(meta.read_text())
-                found.append(ShippedModel(meta.with_name(head["model"]), head["domain_name"],
+                found.append(ShippedModel(meta.with_name(head["model_file"]), head["domain_name"],
                                           head["domain_fingerprint"]))
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 log.warning("ignoring %s: not a readable model description (%s)", meta, exc)

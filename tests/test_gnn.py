@@ -1,0 +1,155 @@
+"""GNN scorer: exact graph encoding, training lowers the loss and ranks plan objects first,
+numpy inference equals the torch network, save/load round trip, domain mismatch, engine wiring."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import DATA, MAZE_DOMAIN, REPO, shared_path, up_problem, up_validate
+from scorers.base import ScorerError
+from scorers.gnn import GNNScorer, ModelConfig, numpy_forward
+from scorers.graph import GraphSchema, encode
+from scorers.training import make_examples, solve_dataset, train
+from up_llmflax.task import Literal, Task
+
+
+def tiny_task() -> Task:
+    return Task(
+        "tiny", "t1", {"pos": "object", "cell": "pos", "robot": "object"},
+        {"at": ("robot", "pos"), "adj": ("pos", "pos"), "free": ("pos",), "on": ()  , "put": ("robot", "pos", "pos")},
+        (), {"r": "robot", "c1": "cell", "c2": "cell"}, frozenset(),
+        frozenset({("at", "r", "c1"), ("adj", "c1", "c2"), ("free", "c2"), ("on",), ("put", "r", "c1", "c2")}),
+        (Literal(True, ("at", "r", "c2")), Literal(True, ("free", "c1"))),
+    )
+
+
+def test_schema_and_exact_features_of_a_tiny_task():
+    t = tiny_task()
+    s = GraphSchema.from_task(t)
+    assert s.types == ("cell", "pos", "robot") and s.unary == ("free",) and s.nullary == ("on",)
+    assert s.channels[:2] == (("adj", 0, 1), ("adj", 1, 0)) and ("put", 0, 2) in s.channels
+    assert s.node_dim == 3 + 2 * 1 + 2 + 2 * 1 and s.edge_dim == 2 * (2 + 2 + 6)
+    g = encode(t, s)
+    assert g.objects == ("c1", "c2", "r")
+    #            cell pos robot | free free@goal | goal-obj const | on on@goal
+    assert g.nodes.tolist() == [
+        [1, 1, 0, 0, 1, 1, 0, 1, 0],   # c1: a cell (hence a pos), free in the goal, goal object
+        [1, 1, 0, 1, 0, 1, 0, 1, 0],   # c2: free now, goal object
+        [0, 0, 1, 0, 0, 1, 0, 1, 0],   # r: the robot, goal object
+    ]
+    edges = {(g.objects[a], g.objects[b], s.channels[int(np.argmax(f)) % len(s.channels)], int(np.argmax(f)) >= len(s.channels))
+             for a, b, f in zip(g.senders, g.receivers, g.edges)}
+    assert ("c1", "c2", ("adj", 0, 1), False) in edges and ("c2", "c1", ("adj", 1, 0), False) in edges
+    assert ("r", "c2", ("at", 0, 1), True) in edges and ("c2", "r", ("at", 1, 0), True) in edges  # goal edge
+    assert ("r", "c2", ("put", 0, 2), False) in edges and ("c2", "c1", ("put", 2, 1), False) in edges
+    assert len(edges) == 2 + 2 + 6 + 2
+    assert all(f.sum() == 1 for f in g.edges)
+
+
+def test_encoding_works_on_all_three_domains():
+    for dom, prob in [("mazenamo", "train_8x8/problem_0.pddl"), ("difficultlogistics", "dev/problem_0.pddl"),
+                      ("sokomindplus", "dev_15x15/problem_0.pddl")]:
+        from up_llmflax.from_pddl import task_from_pddl
+
+        t = task_from_pddl(shared_path("benchmarks", dom, "domain.pddl"), shared_path("benchmarks", dom, prob))
+        g = encode(t, GraphSchema.from_task(t))
+        assert g.nodes.shape == (len(t.objects), GraphSchema.from_task(t).node_dim) and len(g.senders) > 0
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    files = [shared_path("benchmarks", "mazenamo", "train_8x8", f"problem_{i}.pddl") for i in range(8)]
+    cache = tmp_path_factory.mktemp("gnn") / "plans.json"
+    solved, _ = solve_dataset(MAZE_DOMAIN, files, time_limit=30, workers=2, cache=cache, progress=False)
+    scorer, report = train(MAZE_DOMAIN, solved, epochs=25, seed=0, config=ModelConfig(hidden=32, steps=3), batch_size=1,
+                           progress=False, val_fraction=0.25)
+    return scorer, report, solved, cache
+
+
+def test_training_lowers_the_loss_and_ranks_plan_objects_first(trained):
+    scorer, report, solved, _ = trained
+    assert report.epochs[-1]["train_loss"] < 0.8 * report.epochs[0]["train_loss"]
+    from up_llmflax.from_pddl import task_from_pddl
+
+    path, plan = solved[0]
+    task = task_from_pddl(MAZE_DOMAIN, path)
+    scores = scorer.score(task)
+    used = {a for step in plan for a in step[1:]}
+    pos = np.mean([scores[o] for o in used])
+    neg = np.mean([scores[o] for o in task.objects if o not in used])
+    assert pos > neg + 0.2, (pos, neg)
+    assert set(report.validation) and all(0 <= r["recall"] <= 1 for r in report.validation.values())
+
+
+def test_plan_cache_makes_retraining_skip_solving(trained):
+    _, _, solved, cache = trained
+    store = json.loads(cache.read_text())
+    assert len(store) == len(solved)
+    again, seconds = solve_dataset(MAZE_DOMAIN, [p for p, _ in solved], cache=cache, progress=False)
+    assert [p for _, p in again] == [p for _, p in solved] and seconds < 5
+
+
+def test_numpy_inference_matches_torch_and_save_load_round_trips(trained, tmp_path):
+    import torch
+
+    from scorers.gnn import build_network, graph_tensors
+    from up_llmflax.from_pddl import task_from_pddl
+
+    scorer, _, solved, _ = trained
+    net = build_network(scorer.schema, ModelConfig(**scorer.meta["model"]))
+    net.load_state_dict({k: torch.from_numpy(v) for k, v in scorer.weights.items()})
+    task = task_from_pddl(MAZE_DOMAIN, solved[1][0])
+    g = encode(task, scorer.schema)
+    with torch.no_grad():
+        ref = torch.sigmoid(net(*graph_tensors(g))).numpy()
+    assert np.allclose(numpy_forward(scorer.weights, scorer.steps, g), ref, atol=1e-5)
+    scorer.save(tmp_path / "m.npz")
+    back = GNNScorer.load(tmp_path / "m.npz", task.predicates_fingerprint())
+    assert back.score(task) == scorer.score(task)
+    meta = json.loads((tmp_path / "m.meta.json").read_text())
+    assert meta["model_file"] == "m.npz" and meta["training"]["seed"] == 0 and meta["domain_fingerprint"]
+
+
+def test_domain_mismatch_and_bad_files_are_errors(trained, tmp_path):
+    scorer, *_ = trained
+    scorer.save(tmp_path / "m.npz")
+    with pytest.raises(ScorerError, match="trained for domain 'mazenamo'"):
+        GNNScorer.load(tmp_path / "m.npz", "sha256:" + "1" * 32)
+    from up_llmflax.from_pddl import task_from_pddl
+
+    other = task_from_pddl(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
+    with pytest.raises(ScorerError, match="not for this problem's"):
+        scorer.score(other)
+    (tmp_path / "junk.npz").write_bytes(b"not a model")
+    with pytest.raises(ScorerError, match="junk.npz"):
+        GNNScorer.load(tmp_path / "junk.npz")
+    with pytest.raises(ScorerError, match="no such GNN model file"):
+        GNNScorer.load(tmp_path / "missing.npz")
+
+
+def test_flax_with_gnn_solves_an_8x8_problem_through_the_engine(trained, tmp_path):
+    from unified_planning.engines import PlanGenerationResultStatus as Status
+    from unified_planning.shortcuts import OneshotPlanner
+
+    scorer, *_ = trained
+    scorer.save(tmp_path / "m.npz")
+    p = up_problem(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "train_8x8", "problem_9.pddl"))
+    with OneshotPlanner(name="llmflax", params={"config": "flax", "rules": "manual",
+                                                "scorer_model": str(tmp_path / "m.npz")}) as planner:
+        res = planner.solve(p, timeout=30)
+    assert res.status == Status.SOLVED_SATISFICING and up_validate(p, res.plan)
+    assert int(res.metrics["step1_objects"].split(",")[0]) < int(res.metrics["total_objects"])
+
+
+def test_gnn_without_a_model_for_the_domain_is_a_clear_error():
+    from up_llmflax.errors import ConfigError
+    from up_llmflax.from_pddl import task_from_pddl
+    from up_llmflax.planner import LLMFlaxPlanner
+
+    t = task_from_pddl(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
+    with pytest.raises(ConfigError, match="no model ships for domain 'doors'"):
+        LLMFlaxPlanner(scorer="gnn").scorer_for(t)
+    assert LLMFlaxPlanner().scorer_for(t).name == "uniform"
