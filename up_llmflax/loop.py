@@ -129,6 +129,7 @@ class Context:
     #: again only with more time than before
     tried: dict[frozenset[str], float] = field(default_factory=dict)
     proven_unsolvable: bool = False
+    rough: frozenset[str] = frozenset()  # objects of Step 2's rough plan
     errors: list[str] = field(default_factory=list)
     last_log: str = ""
     clock: Callable[[], float] = time.monotonic
@@ -270,8 +271,9 @@ class Relaxation(Step):
                               f"level {n}, {len(relaxed.removed)} objects relaxed away")
             if out.status == fd.FOUND:
                 if not check_plan(ctx.task, out.plan).valid:
-                    rough = {a for step in out.plan for a in step[1:]}
-                    ctx.objects = ctx.objects | frozenset(rough & ctx.task.objects.keys())
+                    rough = frozenset({a for step in out.plan for a in step[1:]} & ctx.task.objects.keys())
+                    ctx.rough = rough
+                    ctx.objects = ctx.objects | rough
                     return None
                 return out.plan  # the rough plan happens to solve the real task
             if out.status == fd.TIMEOUT:
@@ -280,17 +282,33 @@ class Relaxation(Step):
 
 
 class Complementary(Step):
-    """Step 3: expand with complementary rules and plan with the remaining time."""
+    """Step 3: expand with complementary rules and plan.
+
+    Flax plans on ``Comp(O1 ∪ rough)``.  When there is a rough plan, ``Comp(goal ∪ rough)`` is
+    tried first: it is much smaller than O1 on large problems, so it fails or succeeds fast (a
+    pruned task that is unsolvable can take FD long to prove so).  Every attempt but the last
+    of the loop gets at most half of the time left.
+    """
 
     name = "step3"
 
     def run(self, ctx: Context):
-        expanded = complementary_expand(ctx.task, ctx.objects, ctx.rules.complementary)
-        ctx.objects = expanded
-        out, plan = ctx.subtask_attempt(self.name, expanded, ctx.deadline)
-        if out is None:
-            ctx.record(self.name, len(expanded), "skipped", 0.0, "same object set already tried")
-        return plan
+        full = complementary_expand(ctx.task, ctx.objects, ctx.rules.complementary)
+        candidates = []
+        if ctx.rough:
+            small = complementary_expand(ctx.task, ctx.task.protected_objects | ctx.rough, ctx.rules.complementary)
+            if small != full:
+                candidates.append(small)
+        candidates.append(full)
+        ctx.objects = full
+        for keep in candidates:
+            until = ctx.clock() + ctx.time_left() / 2 if len(keep) < len(ctx.task.objects) else ctx.deadline
+            out, plan = ctx.subtask_attempt(self.name, keep, until)
+            if plan is not None:
+                return plan
+            if out is None:
+                ctx.record(self.name, len(keep), "skipped", 0.0, "same object set already tried")
+        return None
 
 
 class Fallback(Step):
