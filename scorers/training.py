@@ -65,6 +65,8 @@ def solve_dataset(domain: Path, problems: Sequence[Path], *, time_limit: float =
     from up_llmflax.pddl_writer import domain_pddl, problem_pddl
 
     store: dict = {}
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
     if cache is not None and cache.exists():
         try:
             store = json.loads(cache.read_text())
@@ -94,7 +96,6 @@ def solve_dataset(domain: Path, problems: Sequence[Path], *, time_limit: float =
                 cache.write_text(json.dumps(store))
     bar.close()
     if cache is not None:
-        cache.parent.mkdir(parents=True, exist_ok=True)
         cache.write_text(json.dumps(store))
     return results, time.monotonic() - t0
 

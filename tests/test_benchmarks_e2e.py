@@ -39,10 +39,11 @@ def test_mazenamo_dev_10x10_with_the_default_engine(difficulty):
 @pytest.mark.parametrize("domain,problem", [("difficultlogistics", "dev/problem_1.pddl"),
                                             ("sokomindplus", "dev_20x20/problem_0.pddl")])
 def test_other_domains_with_their_manual_rules(domain, problem):
-    """Both take plain FD over a minute; the rules get them in seconds (measured: 5 s and 2 s)."""
+    """Both take plain FD over a minute; with no scorer (uniform) the rules alone get them in
+    seconds (measured: 5 s and 2 s)."""
     d = REPO / "domains" / domain / "domain.pddl"
     p = up_problem(d, shared_path("benchmarks", domain, problem))
-    with OneshotPlanner(name="llmflax", params={"rules": "manual"}) as planner:
+    with OneshotPlanner(name="llmflax", params={"rules": "manual", "scorer": "uniform"}) as planner:
         res = planner.solve(p, timeout=40)
     assert res.status == Status.SOLVED_SATISFICING, [m.message for m in res.log_messages]
     assert res.metrics["stage"] in ("step2", "step3", "fallback")

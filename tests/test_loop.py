@@ -163,3 +163,18 @@ def test_budget_parameters_are_checked():
         Budget(gamma=1.5)
     with pytest.raises(ConfigError, match="step1_fraction"):
         Budget(step1_fraction=0)
+
+
+def test_step3_tries_goal_plus_rough_objects_before_the_larger_set(maze3):
+    clock = Clock()
+    n_all = len(maze3.objects)
+    rough = (("moveforwardwhenup", "r", "p6", "p3"), ("moveforwardwhenup", "r", "p3", "p0"))  # invalid: o1 on p3
+    planner = ScriptedPlanner(clock, lambda n: fd.FOUND if n == n_all - 1 else fd.UNSOLVABLE, plan=rough)
+    scores = {o: (0.9 if o in ("p4", "p5", "p2") else 0.05) for o in maze3.objects}
+    res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
+                   timeout=30.0, clock=clock)
+    step3 = [a.objects for a in res.attempts if a.stage == "step3"]
+    # Comp({r, p0} ∪ {p6, p3}) = {r, p0, p6, p3, o1}, then Comp(O1 ∪ rough) with p2, p4, p5, o2
+    assert step3 == [5, 9]
+    n, started, limit = next(c for c in planner.calls if c[0] == 5)
+    assert limit <= (30.0 - started) / 2 + 1e-9  # not the last attempt: half of the time left
