@@ -56,14 +56,14 @@ class RelaxationRule:
         """One line of English, e.g. ``for any x0 with islight(x0), oat(x0,x1): remove x0; ...``."""
         def lits(items):
             return ", ".join(f"{p}({','.join(f'x{i}' for i in idx)})" for p, idx in items)
-        parts = [f"for any binding with {lits(self.precond + self.pre_compute)}"]
+        actions = []
         if self.delete_objects:
-            parts.append("remove " + ", ".join(f"x{i}" for i in self.delete_objects))
+            actions.append("remove " + ", ".join(f"x{i}" for i in self.delete_objects))
         if self.delete_effects:
-            parts.append("retract " + lits(self.delete_effects))
+            actions.append("retract " + lits(self.delete_effects))
         if self.add_effects:
-            parts.append("assert " + lits(self.add_effects))
-        return ": ".join(parts[:1]) + ": " + "; ".join(parts[1:]) if len(parts) > 1 else parts[0]
+            actions.append("assert " + lits(self.add_effects))
+        return f"for any binding with {lits(self.precond + self.pre_compute)}: {'; '.join(actions) or 'nothing'}"
 
 
 @dataclass(frozen=True)
