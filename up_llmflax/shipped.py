@@ -38,18 +38,22 @@ def domain_dirs() -> list[Path]:
     return dirs
 
 
-@lru_cache(maxsize=8)
-def _scan(dirs: tuple[Path, ...]) -> tuple[ShippedArtifact, ...]:
+def _heads(dirs: tuple[Path, ...], pattern: str, what: str, make):
+    """``make(path, json)`` for every JSON file matching ``pattern`` under ``dirs``; bad files are skipped."""
     found = []
     for root in dirs:
-        for path in sorted(root.glob("*/rules/*.json")):
+        for path in sorted(root.glob(pattern)):
             try:
-                head = json.loads(path.read_text())
-                found.append(ShippedArtifact(path, path.stem, head["domain"]["name"],
-                                             head["domain"]["predicates_fingerprint"]))
+                found.append(make(path, json.loads(path.read_text())))
             except (OSError, ValueError, KeyError, TypeError) as exc:
-                log.warning("ignoring %s: not a readable rule artifact (%s)", path, exc)
+                log.warning("ignoring %s: not a readable %s (%s)", path, what, exc)
     return tuple(found)
+
+
+@lru_cache(maxsize=8)
+def _scan(dirs: tuple[Path, ...]) -> tuple[ShippedArtifact, ...]:
+    return _heads(dirs, "*/rules/*.json", "rule artifact", lambda path, head: ShippedArtifact(
+        path, path.stem, head["domain"]["name"], head["domain"]["predicates_fingerprint"]))
 
 
 def artifacts_for(fingerprint: str) -> list[ShippedArtifact]:
@@ -73,16 +77,8 @@ class ShippedModel:
 
 @lru_cache(maxsize=8)
 def _scan_models(dirs: tuple[Path, ...]) -> tuple[ShippedModel, ...]:
-    found = []
-    for root in dirs:
-        for meta in sorted(root.glob("*/models/*.meta.json")):
-            try:
-                head = json.loads(meta.read_text())
-                found.append(ShippedModel(meta.with_name(head["model_file"]), head["domain_name"],
-                                          head["domain_fingerprint"]))
-            except (OSError, ValueError, KeyError, TypeError) as exc:
-                log.warning("ignoring %s: not a readable model description (%s)", meta, exc)
-    return tuple(found)
+    return _heads(dirs, "*/models/*.meta.json", "model description", lambda meta, head: ShippedModel(
+        meta.with_name(head["model_file"]), head["domain_name"], head["domain_fingerprint"]))
 
 
 def models_for(fingerprint: str) -> list[ShippedModel]:
