@@ -39,6 +39,11 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
+def _is_rule_file(spec: Any) -> bool:
+    """True when the ``rules`` parameter names a file rather than a tag or keyword."""
+    return isinstance(spec, (str, Path)) and (str(spec).endswith(".json") or Path(spec).is_file())
+
+
 class LLMFlaxPlanner:
     def __init__(self, **params: Any):
         unknown = sorted(set(params) - set(DEFAULTS))
@@ -60,9 +65,9 @@ class LLMFlaxPlanner:
             raise ConfigError(f"rules: expected 'auto', 'none', a tag, a path or a RuleSet, got {p['rules']!r}")
         self._scorers: dict = {}
         self._lock = threading.Lock()
-        spec = p["rules"]
-        if isinstance(spec, (str, Path)) and (str(spec).endswith(".json") or Path(spec).is_file()):
-            load_rules(spec)  # fail fast on a malformed file; the domain check happens per task
+        self._rules: dict = {}
+        if _is_rule_file(p["rules"]):
+            load_rules(p["rules"])  # fail fast on a malformed file; the domain check happens per task
 
     # ------------------------------------------------------------------ resolution
     def rules_for(self, task: Task) -> RuleSet:
@@ -76,8 +81,8 @@ class LLMFlaxPlanner:
         spec_s = str(spec)
         if spec_s == "none":
             return EMPTY_RULES
-        if spec_s.endswith(".json") or Path(spec_s).exists():
-            return load_rules(spec_s, arity, fingerprint)
+        if _is_rule_file(spec):
+            return self._load(spec_s, arity, fingerprint)
         shipped = artifacts_for(fingerprint)
         if spec_s == "auto":
             if not shipped:
@@ -95,7 +100,14 @@ class LLMFlaxPlanner:
                     f"(predicates {fingerprint}); shipped tags for it: {have}"])
             chosen = matches[0]
         log.info("rules: %s", chosen.path)
-        return load_rules(chosen.path, arity, fingerprint)
+        return self._load(str(chosen.path), arity, fingerprint)
+
+    def _load(self, path: str, arity: Mapping[str, int], fingerprint: str) -> RuleSet:
+        """Load and check a rule file once per domain, not on every solve."""
+        key = (path, fingerprint, Path(path).stat().st_mtime_ns if Path(path).exists() else None)
+        if key not in self._rules:
+            self._rules[key] = load_rules(path, arity, fingerprint)
+        return self._rules[key]
 
     def scorer_for(self, task: Task):
         """The scorer for ``task``'s domain (GNN models are found by predicate fingerprint)."""
@@ -118,11 +130,8 @@ class LLMFlaxPlanner:
         key = (name, str(model))
         if key not in self._scorers:
             if name == "gnn":
-                from scorers.gnn import GNNScorer
-
-                self._scorers[key] = GNNScorer.load(model, fingerprint)
-            else:
-                self._scorers[key] = scorers.get_scorer(name, **opts)
+                opts = {"model": model, "fingerprint": fingerprint}
+            self._scorers[key] = scorers.get_scorer(name, **opts)
         return self._scorers[key]
 
     # ------------------------------------------------------------------ solving

@@ -102,7 +102,9 @@ def complementary_expand(task: Task, objects: Iterable[str], rules: Sequence[Com
     """``Comp(objects)``: the set plus what the complementary rules bring along (one pass)."""
     current = frozenset(objects)
     added: set[str] = set()
-    by_pred = _index(task.init)
+    by_pred = task._cache.get("init_by_predicate")
+    if by_pred is None:  # the fallback expands the same task many times
+        by_pred = task._cache["init_by_predicate"] = _index(task.init)
     for rule in rules:
         single = len(rule.pairs) == 1
         for args in by_pred.get(rule.predicate, ()):
