@@ -27,19 +27,10 @@ def _setup_logging(verbosity: int) -> None:
 
 def _domain_predicates(domain: str) -> tuple[str, dict[str, int]]:
     """Name and predicate arities of a PDDL domain file (no problem file needed)."""
-    from tarski.io import PDDLReader
+    from .from_pddl import domain_signature
 
-    from .errors import PDDLParseError
-    from .task import canonical_name
-
-    reader = PDDLReader(raise_on_error=True, strict_with_requirements=False)
-    try:
-        reader.parse_domain(domain)
-    except Exception as exc:
-        raise PDDLParseError(f"{domain}: cannot parse domain: {exc}") from exc
-    lang = reader.problem.language
-    preds = {canonical_name(str(p.name)): p.arity for p in lang.predicates if not p.builtin}
-    return canonical_name(reader.problem.domain_name), preds
+    name, sig = domain_signature(domain)
+    return name, {p: len(types) for p, types in sig.items()}
 
 
 # ---------------------------------------------------------------------------- solve

@@ -12,6 +12,22 @@ from .errors import PDDLParseError, UnsupportedProblemError
 from .task import EQUALITY, ROOT_TYPE, ActionSchema, Literal, NameTable, Task, canonical_name
 
 
+def domain_signature(domain_file: str | Path) -> tuple[str, dict[str, tuple[str, ...]]]:
+    """The domain's name and its predicates' argument types (no problem file needed)."""
+    from tarski.io import PDDLReader
+
+    reader = PDDLReader(raise_on_error=True, strict_with_requirements=False)
+    try:
+        reader.parse_domain(str(domain_file))
+    except Exception as exc:  # tarski raises many types; keep the message, name the file
+        raise PDDLParseError(f"{domain_file}: cannot parse domain: {exc}") from exc
+    lang = reader.problem.language
+    preds = {canonical_name(str(p.name)): tuple(ROOT_TYPE if s.name == ROOT_TYPE else canonical_name(s.name)
+                                                 for s in p.sort)
+             for p in lang.predicates if not p.builtin}
+    return canonical_name(reader.problem.domain_name), preds
+
+
 def task_from_pddl(domain_file: str | Path, problem_file: str | Path) -> Task:
     """Parse ``domain_file`` and ``problem_file``; errors name the file."""
     from tarski.io import PDDLReader
@@ -92,4 +108,4 @@ def task_from_pddl(domain_file: str | Path, problem_file: str | Path) -> Task:
     )
 
 
-__all__ = ["task_from_pddl", "NameTable"]
+__all__ = ["task_from_pddl", "domain_signature", "NameTable"]

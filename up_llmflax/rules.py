@@ -132,7 +132,8 @@ def schema() -> dict:
     return json.loads((Path(__file__).parent / "schema" / "rules.schema.json").read_text())
 
 
-def _schema_errors(data: Any, sub: str | None) -> list[str]:
+def schema_errors(data: Any, sub: str | None) -> list[str]:
+    """JSON Schema errors of ``data`` (an artifact, or the ``$defs`` entry ``sub``), one line each."""
     import jsonschema
 
     full = schema()
@@ -226,7 +227,7 @@ def load_rules(path: str | Path, predicates: Mapping[str, int] | None = None,
 def rules_from_json(data: Any, source: str, predicates: Mapping[str, int] | None = None,
                     fingerprint: str | None = None) -> RuleSet:
     if isinstance(data, dict) and "format" in data or isinstance(data, dict) and "schema_version" in data:
-        errors = _schema_errors(data, None) or _pairing_errors(data["complementary"])
+        errors = schema_errors(data, None) or _pairing_errors(data["complementary"])
         if errors:
             raise RuleError(source, errors)
         rules = RuleSet(
@@ -254,7 +255,7 @@ def rules_from_json(data: Any, source: str, predicates: Mapping[str, int] | None
             raise RuleError(source, ["neither a rule artifact (no 'format' field) nor a plain Flax "
                                      "relaxation/complementary rule file (no 'precond' or 'cond' entries)"])
         sub = "relaxation_set" if kind == "relaxation" else "complementary_set"
-        errors = _schema_errors(data, sub)
+        errors = schema_errors(data, sub)
         if not errors and kind == "complementary":
             errors = _pairing_errors(data)
         if errors:
@@ -271,25 +272,53 @@ def rules_from_json(data: Any, source: str, predicates: Mapping[str, int] | None
     return rules
 
 
+@dataclass(frozen=True)
+class RuleIssue:
+    """One problem found in a rule set.
+
+    ``kind`` is ``"format"`` (shape, arity, unbound variables), ``"unknown-predicate"`` (a name the
+    domain lacks, often a typo) or ``"duplicate"`` (same content as an earlier rule); ``rule``
+    is the rule's key (relaxation rule name or complementary predicate).
+    """
+
+    kind: str
+    rule: str
+    message: str
+
+    def __str__(self) -> str:
+        return self.message
+
+
 def check_rules(rules: RuleSet, predicates: Mapping[str, int] | None = None) -> list[str]:
     """Semantic checks: pairing, variable binding, duplicates; names/arity when ``predicates``."""
-    errors: list[str] = []
+    return [i.message for i in rule_issues(rules, predicates)]
+
+
+def rule_issues(rules: RuleSet, predicates: Mapping[str, int] | None = None,
+                relaxation_label: str = "relaxation[{level}]") -> list[RuleIssue]:
+    """Every problem of ``rules`` as a :class:`RuleIssue` (see :func:`check_rules`)."""
+    issues: list[RuleIssue] = []
     preds = {k.lower(): v for k, v in predicates.items()} if predicates is not None else None
+    rule_key = ""
+
+    def add(kind: str, message: str):
+        issues.append(RuleIssue(kind, rule_key, message))
 
     def check_lit(where: str, pred: str, idx: tuple[int, ...]):
         if preds is None:
             return
         if pred not in preds:
-            errors.append(f"{where}: unknown predicate '{pred}' (the domain has: {', '.join(sorted(preds))})")
+            add("unknown-predicate", f"{where}: unknown predicate '{pred}' (the domain has: {', '.join(sorted(preds))})")
         elif len(idx) != preds[pred]:
-            errors.append(f"{where}: predicate '{pred}' takes {preds[pred]} argument(s), got {len(idx)} index(es) {list(idx)}")
+            add("format", f"{where}: predicate '{pred}' takes {preds[pred]} argument(s), got {len(idx)} index(es) {list(idx)}")
 
     for li, level in enumerate(rules.relaxation):
         seen: dict[str, str] = {}
         for r in level:
-            base = f"relaxation[{li}].{r.name}"
+            rule_key = r.name
+            base = f"{relaxation_label.format(level=li)}.{r.name}"
             if not r.precond:
-                errors.append(f"{base}.precond: empty; a rule needs at least one precondition literal to bind x0")
+                add("format", f"{base}.precond: empty; a rule needs at least one precondition literal to bind x0")
             bound: set[int] = set()
             for p, idx in r.precond:
                 check_lit(f"{base}.precond.{p}", p, idx)
@@ -297,34 +326,36 @@ def check_rules(rules: RuleSet, predicates: Mapping[str, int] | None = None) -> 
             for p, (i, j) in r.pre_compute:
                 check_lit(f"{base}.pre_compute.{p}", p, (i, j))
                 if i not in bound:
-                    errors.append(f"{base}.pre_compute.{p}: looks up from x{i}, which no precond (or earlier pre_compute) binds")
+                    add("format", f"{base}.pre_compute.{p}: looks up from x{i}, which no precond (or earlier pre_compute) binds")
                 bound.add(j)
             for i in r.delete_objects:
                 if i not in bound:
-                    errors.append(f"{base}.delete_objects: x{i} is not bound by precond or pre_compute")
+                    add("format", f"{base}.delete_objects: x{i} is not bound by precond or pre_compute")
             for fieldname, items in (("delete_effects", r.delete_effects), ("add_effects", r.add_effects)):
                 for p, idx in items:
                     check_lit(f"{base}.{fieldname}.{p}", p, idx)
                     unbound = [i for i in idx if i not in bound]
                     if unbound:
-                        errors.append(f"{base}.{fieldname}.{p}: variable(s) {', '.join(f'x{i}' for i in unbound)} not bound by precond or pre_compute")
+                        add("format", f"{base}.{fieldname}.{p}: variable(s) {', '.join(f'x{i}' for i in unbound)} "
+                                      "not bound by precond or pre_compute")
             key = r.content_key()
             if key in seen:
-                errors.append(f"{base}: duplicate of {seen[key]} (same content under another name)")
+                add("duplicate", f"{base}: duplicate of {seen[key]} (same content under another name)")
             else:
                 seen[key] = r.name
     for r in rules.complementary:
+        rule_key = r.predicate
         base = f"complementary.{r.predicate}"
         arity = preds.get(r.predicate) if preds is not None else None
         if preds is not None and r.predicate not in preds:
-            errors.append(f"{base}: unknown predicate '{r.predicate}' (the domain has: {', '.join(sorted(preds))})")
+            add("unknown-predicate", f"{base}: unknown predicate '{r.predicate}' (the domain has: {', '.join(sorted(preds))})")
         for n, (c, m) in enumerate(r.pairs):
             for fieldname, idx in (("cond", c), ("cmpl", m)):
                 if not idx:
-                    errors.append(f"{base}.{fieldname}[{n}]: empty index list")
+                    add("format", f"{base}.{fieldname}[{n}]: empty index list")
                 if arity is not None and any(i >= arity for i in idx):
-                    errors.append(f"{base}.{fieldname}[{n}]: index out of range for '{r.predicate}' of arity {arity}: {list(idx)}")
-    return errors
+                    add("format", f"{base}.{fieldname}[{n}]: index out of range for '{r.predicate}' of arity {arity}: {list(idx)}")
+    return issues
 
 
 def _pairing_errors(data: Mapping[str, Any]) -> list[str]:

@@ -1,0 +1,101 @@
+"""Pull one JSON object out of a model's answer.
+
+Models wrap JSON in code fences, put prose before or after it, or emit several candidates.  The
+first balanced ``{...}`` that parses wins (string literals are respected while balancing).  Keys
+repeated inside one object are kept, renamed ``key#2``, ``key#3`` ..., so that the validator can
+count them as duplicates instead of ``json.loads`` silently keeping the last one.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+_FENCE = re.compile(r"```(?:json|JSON)?\s*\n?(.*?)```", re.S)
+
+
+@dataclass
+class Extracted:
+    data: Any | None
+    error: str | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+def _keep_duplicates(pairs):
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        name, n = key, 1
+        while name in out:
+            n += 1
+            name = f"{key}#{n}"
+        out[name] = value
+    return out
+
+
+def _loads(text: str) -> Any:
+    return json.loads(text, object_pairs_hook=_keep_duplicates)
+
+
+def _balanced_objects(text: str):
+    """Every substring that is a brace-balanced ``{...}``, outermost first, in order."""
+    i = 0
+    while True:
+        start = text.find("{", i)
+        if start < 0:
+            return
+        depth, in_str, esc = 0, False, False
+        for j in range(start, len(text)):
+            ch = text[j]
+            if in_str:
+                if esc:
+                    esc = False
+                elif ch == "\\":
+                    esc = True
+                elif ch == '"':
+                    in_str = False
+            elif ch == '"':
+                in_str = True
+            elif ch == "{":
+                depth += 1
+            elif ch == "}":
+                depth -= 1
+                if depth == 0:
+                    yield text[start:j + 1]
+                    break
+        else:
+            yield text[start:]  # unbalanced tail: let the parser say what is wrong, then try later braces
+        i = start + 1
+
+
+def extract_json(text: str) -> Extracted:
+    """The first JSON object in ``text``, or why there is none."""
+    notes: list[str] = []
+    stripped = text.strip()
+    try:
+        data = _loads(stripped)
+        if isinstance(data, dict):
+            return Extracted(data)
+    except ValueError:
+        pass
+    candidates = [m.group(1) for m in _FENCE.finditer(text)]
+    if candidates:
+        notes.append("took the JSON from a code fence")
+    first_error = None
+    for source in (*candidates, text):
+        for chunk in _balanced_objects(source):
+            try:
+                data = _loads(chunk)
+            except ValueError as exc:
+                first_error = first_error or f"{exc.msg} (at character {exc.pos} of the JSON object)"
+                continue
+            if isinstance(data, dict):
+                if chunk.strip() != stripped and source is text:
+                    notes.append("ignored text around the JSON object")
+                return Extracted(data, notes=notes)
+    if first_error:
+        return Extracted(None, f"the answer's JSON object does not parse: {first_error}", notes)
+    if stripped.startswith("["):
+        return Extracted(None, "the answer is a JSON list; answer with one JSON object mapping names to rules", notes)
+    return Extracted(None, "the answer contains no JSON object", notes)
