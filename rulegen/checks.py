@@ -5,7 +5,8 @@ post-processing can drop exactly the rules it must:
 
 * ``format`` — the rule does not have the required shape: missing or unknown fields, an index that
   is a string or a float, an index list that does not match the predicate's arity, a variable
-  that nothing binds, a complementary predicate given twice with different contents;
+  that nothing binds, a variable used for objects of two unrelated types (an obstacle in one
+  literal, a position in another), a complementary predicate given twice with different contents;
 * ``unknown-predicate`` — the rule names a predicate the domain does not declare (a typo such as
   ``ismoveempty`` for ``ismoveable``, or an invented one);
 * ``duplicate`` — the same content as an earlier rule (modulo the rule's name);
@@ -105,7 +106,8 @@ def _unwrap(data: Any, kind: str, notes: list[str]) -> Any:
     return data
 
 
-def check_answer(text: str, kind: str, predicates: Mapping[str, int]) -> CheckedAnswer:
+def check_answer(text: str, kind: str, predicates: Mapping[str, int],
+                 typing: "Typing | None" = None) -> CheckedAnswer:
     """ValidateRules on a raw model answer for rule type ``kind``."""
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -116,17 +118,63 @@ def check_answer(text: str, kind: str, predicates: Mapping[str, int]) -> Checked
     data = _unwrap(ex.data, kind, notes)
     if not isinstance(data, dict):
         return CheckedAnswer(kind, [], f"expected a JSON object of {kind} rules, got {type(data).__name__}", notes)
-    return check_rules_json(data, kind, predicates, notes)
+    return check_rules_json(data, kind, predicates, notes, typing)
+
+
+@dataclass(frozen=True)
+class Typing:
+    """Predicate argument types and the type hierarchy, for the variable type check."""
+
+    signatures: Mapping[str, tuple[str, ...]]
+    parents: Mapping[str, str]
+
+    def ancestors(self, t: str) -> set[str]:
+        out = {t}
+        while t in self.parents and self.parents[t] not in out:
+            t = self.parents[t]
+            out.add(t)
+        return out
+
+    def compatible(self, a: str, b: str) -> bool:
+        return a in self.ancestors(b) or b in self.ancestors(a)
+
+
+def _a(word: str) -> str:
+    return ("an " if word[:1].lower() in "aeiou" else "a ") + word
+
+
+def _type_issues(key: str, rule: RelaxationRule, typing: Typing) -> list[RuleIssue]:
+    """A variable stands for one object, so every position it fills must admit one type."""
+    uses: dict[int, list[tuple[str, str]]] = {}
+    for pred, idx in rule.precond + rule.pre_compute + rule.delete_effects + rule.add_effects:
+        sig = typing.signatures.get(pred)
+        if sig is None or len(sig) != len(idx):
+            continue
+        for pos, var in enumerate(idx):
+            uses.setdefault(var, []).append((sig[pos], f"{pred}({', '.join(f'x{i}' for i in idx)})"))
+    out = []
+    for var, used in sorted(uses.items()):
+        first_type, first_lit = used[0]
+        for t, lit in used[1:]:
+            if not typing.compatible(first_type, t):
+                out.append(RuleIssue("format", key, (
+                    f"relaxation.{key}: x{var} is {_a(first_type)} in {first_lit} but {_a(t)} in {lit}; one variable "
+                    f"stands for one object, so use another index for the {t}")))
+                break
+    return out
 
 
 def check_rules_json(data: Mapping[str, Any], kind: str, predicates: Mapping[str, int],
-                     notes: list[str] | None = None) -> CheckedAnswer:
+                     notes: list[str] | None = None, typing: Typing | None = None) -> CheckedAnswer:
     """ValidateRules on an already-parsed ``{key: rule}`` mapping."""
     preds = {k.lower(): v for k, v in predicates.items()}
     checked: list[CheckedRule] = []
     for key, content in data.items():
-        checked.append(_check_relaxation(key, content, preds) if kind == "relaxation"
-                       else _check_complementary(key, content, preds))
+        c = (_check_relaxation(key, content, preds) if kind == "relaxation"
+             else _check_complementary(key, content, preds))
+        if typing is not None and kind == "relaxation" and c.rule is not None:
+            c.issues += _type_issues(key, c.rule, typing)
+        checked.append(c)
     _mark_duplicates(checked, kind)
     return CheckedAnswer(kind, checked, None, list(notes or []))
 

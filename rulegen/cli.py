@@ -42,7 +42,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--attempts", type=int, default=3, help="attempts per rule type, K (default 3)")
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per model call (default 300)")
     ap.add_argument("--num-ctx", type=int, default=16384, help="context window in tokens (default 16384)")
-    ap.add_argument("--max-tokens", type=int, default=1024, help="answer length cap in tokens (default 1024)")
+    ap.add_argument("--max-tokens", type=int, default=None,
+                    help="answer length cap in tokens (default 1024; 384 for llama-cpp, whose constrained decoding is slow)")
+    ap.add_argument("--max-rules", type=int, default=8,
+                    help="most relaxation rules the constrained answer may hold (default 8)")
     ap.add_argument("--temperature", type=float, default=0.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--unconstrained", action="store_true",
@@ -122,9 +125,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     try:
         _, signatures = domain_signature(args.domain)
-        backend = make_backend(args.backend, model=args.model, url=args.url, timeout=args.timeout,
-                               num_ctx=args.num_ctx, max_tokens=args.max_tokens, temperature=args.temperature,
-                               seed=args.seed)
+        opts = {"timeout": args.timeout, "num_ctx": args.num_ctx, "temperature": args.temperature, "seed": args.seed}
+        if args.max_tokens is not None:
+            opts["max_tokens"] = args.max_tokens
+        backend = make_backend(args.backend, model=args.model, url=args.url, **opts)
         progress(f"checking {args.backend} ...")
         progress(backend.check(timeout=min(10.0, args.timeout)))
     except LLMError as exc:
@@ -137,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         report = generate_rules(args.domain, backend, attempts=args.attempts, salvage=args.salvage,
                                 retry_on_typos=not args.no_retry_on_typos, constrained=not args.unconstrained,
+                                max_rules=args.max_rules,
                                 progress=progress)
     except GenerationFailed as exc:
         if exc.report is not None:

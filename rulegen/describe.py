@@ -37,14 +37,16 @@ def describe_relaxation(rule: RelaxationRule, signatures: Mapping[str, tuple[str
 
 
 def describe_complementary(rule: ComplementaryRule, signatures: Mapping[str, tuple[str, ...]]) -> str:
+    """E.g. ``oat(obstacle, pos): a kept obstacle brings its pos; a kept pos brings its obstacle``."""
     sig = signatures.get(rule.predicate, ())
 
     def args(positions) -> str:
-        return " and ".join(f"the {sig[p] if p < len(sig) else 'object'} (argument {p})" for p in positions)
+        return " and ".join(sig[p] if p < len(sig) else f"argument {p}" for p in positions)
 
+    head = f"{rule.predicate}({', '.join(sig)})"
     if len(rule.pairs) == 1:
         c, m = rule.pairs[0]
         if c == m:
-            return f"{rule.predicate}: always keep {args(c)}"
-        return f"{rule.predicate}: when {args(c)} is left out, keep {args(m)}"
-    return "; ".join(f"{rule.predicate}: a kept {args(c)} brings {args(m)}" for c, m in rule.pairs)
+            return f"{head}: always keep the {args(c)} of every {rule.predicate} fact"
+        return f"{head}: when the {args(c)} is left out, keep its {args(m)}"
+    return f"{head}: " + "; ".join(f"a kept {args(c)} brings its {args(m)}" for c, m in rule.pairs)

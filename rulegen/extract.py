@@ -69,6 +69,43 @@ def _balanced_objects(text: str):
         i = start + 1
 
 
+def _unbalanced(chunk: str) -> bool:
+    return chunk.count("{") > chunk.count("}")
+
+
+def repair_truncated(chunk: str) -> tuple[Any, int] | None:
+    """An answer cut off mid-object (token limit): keep its complete top-level members.
+
+    Returns the object made of the members before the last top-level comma that parses, and how
+    many characters were dropped; None when nothing complete is left.
+    """
+    depth, in_str, esc, commas = 0, False, False, []
+    for j, ch in enumerate(chunk):
+        if in_str:
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch in "{[":
+            depth += 1
+        elif ch in "}]":
+            depth -= 1
+        elif ch == "," and depth == 1:
+            commas.append(j)
+    for cut in reversed(commas):
+        try:
+            data = _loads(chunk[:cut] + "}")
+        except ValueError:
+            continue
+        if isinstance(data, dict) and data:
+            return data, len(chunk) - cut
+    return None
+
+
 def extract_json(text: str) -> Extracted:
     """The first JSON object in ``text``, or why there is none."""
     notes: list[str] = []
@@ -89,6 +126,12 @@ def extract_json(text: str) -> Extracted:
                 data = _loads(chunk)
             except ValueError as exc:
                 first_error = first_error or f"{exc.msg} (at character {exc.pos} of the JSON object)"
+                repaired = repair_truncated(chunk) if chunk is not None and _unbalanced(chunk) else None
+                if repaired is not None:
+                    data, dropped = repaired
+                    notes.append(f"the answer was cut off: kept its {len(data)} complete top-level entries, "
+                                 f"dropped the last {dropped} characters")
+                    return Extracted(data, notes=notes)
                 continue
             if isinstance(data, dict):
                 if chunk.strip() != stripped and source is text:

@@ -24,7 +24,7 @@ from typing import Callable, Mapping
 from up_llmflax.rules import RuleSet, check_rules, now_iso
 from up_llmflax.task import predicates_fingerprint
 
-from .checks import KINDS, CheckedAnswer, check_answer, post_process
+from .checks import KINDS, CheckedAnswer, Typing, check_answer, post_process
 from .errors import GenerationFailed, LLMError
 from .llm import LLMBackend, Message
 from .prompts import answer_schema, build_messages, correction_message, prompt_id
@@ -108,18 +108,22 @@ class GenerationReport:
 
 
 def _ask(report: KindReport, backend: LLMBackend, domain_text: str, signatures: Mapping[str, tuple[str, ...]],
-         arities: Mapping[str, int], attempts: int, retry_on_typos: bool, salvage: bool, constrained: bool,
-         call_timeout: float | None, progress: Callable[[str], None]) -> KindReport:
+         arities: Mapping[str, int], typing: Typing, attempts: int, retry_on_typos: bool, salvage: bool,
+         constrained: bool, max_rules: int, call_timeout: float | None, progress: Callable[[str], None]) -> KindReport:
     kind = report.kind
     opening: list[Message] = build_messages(kind, domain_text, signatures)
     messages = opening
-    schema = answer_schema(kind, arities if constrained else None)
+    schema = answer_schema(kind, arities if constrained else None, max_rules=max_rules)
     kept: CheckedAnswer | None = None
     best_salvage: tuple[int, CheckedAnswer] | None = None
     for n in range(1, attempts + 1):
         progress(f"{kind}: attempt {n} of {attempts} ...")
         reply = backend.chat(messages, schema=schema, timeout=call_timeout)
-        checked = check_answer(reply.text, kind, arities)
+        checked = check_answer(reply.text, kind, arities, typing)
+        if reply.finish_reason == "length":
+            checked.notes.append(f"the answer was cut off at the token limit ({reply.completion_tokens} tokens)")
+            if checked.error:
+                checked.error += "; the answer was cut off at the token limit: write fewer, shorter rules"
         counts = checked.counts()
         report.attempts.append(Attempt(n, reply.text, counts, [i.message for i in checked.issues], checked.notes,
                                        reply.accounting()))
@@ -156,17 +160,18 @@ def _usable(answer: CheckedAnswer) -> int:
 
 def generate_rules(domain_file: str | Path, backend: LLMBackend, *, attempts: int = 3,
                    kinds: tuple[str, ...] = KINDS, retry_on_typos: bool = True, salvage: bool = False,
-                   constrained: bool = True, call_timeout: float | None = None,
+                   constrained: bool = True, max_rules: int = 8, call_timeout: float | None = None,
                    progress: Callable[[str], None] | None = None) -> GenerationReport:
     """Generate, validate and post-process rules for ``domain_file`` with ``backend``.
 
-    ``constrained`` hands the model a domain-specific JSON schema (predicate names and arities)
-    for constrained decoding; turn it off to see what the model writes unaided.  ``salvage``
+    ``constrained`` hands the model a domain-specific JSON schema (predicate names and arities,
+    at most ``max_rules`` relaxation rules) for constrained decoding; turn it off to see what the
+    model writes unaided.  ``salvage``
     keeps the individually valid rules of an answer that never became fully well-formed.
     Returns the report with ``report.rules`` set; raises :class:`GenerationFailed` (with the
     report) when a rule type has no usable answer or the model cannot be reached.
     """
-    from up_llmflax.from_pddl import domain_signature
+    from up_llmflax.from_pddl import domain_declarations
 
     if attempts < 1:
         raise ValueError(f"attempts must be at least 1, got {attempts}")
@@ -177,15 +182,16 @@ def generate_rules(domain_file: str | Path, backend: LLMBackend, *, attempts: in
     start = time.monotonic()
     domain_file = Path(domain_file)
     domain_text = domain_file.read_text()
-    name, signatures = domain_signature(domain_file)
+    name, signatures, parents = domain_declarations(domain_file)
+    typing = Typing(signatures, parents)
     arities = {p: len(t) for p, t in signatures.items()}
     fingerprint = predicates_fingerprint(arities.items())
     report = GenerationReport(name, str(domain_file), fingerprint, backend.describe())
     for kind in kinds:
         rep = report.kinds[kind] = KindReport(kind, prompt_id(kind))
         try:
-            _ask(rep, backend, domain_text, signatures, arities, attempts, retry_on_typos, salvage,
-                 constrained, call_timeout, progress)
+            _ask(rep, backend, domain_text, signatures, arities, typing, attempts, retry_on_typos, salvage,
+                 constrained, max_rules, call_timeout, progress)
         except LLMError as exc:
             rep.failure = f"{kind}: the model could not be asked: {exc}"
             report.seconds = time.monotonic() - start

@@ -137,14 +137,15 @@ def correction_message(errors: list[str]) -> Message:
 MAX_RULES = 8
 
 
-def answer_schema(kind: str, arities: Mapping[str, int] | None = None) -> dict:
+def answer_schema(kind: str, arities: Mapping[str, int] | None = None, max_rules: int = MAX_RULES) -> dict:
     """The JSON schema handed to constrained decoding (Ollama ``format``, llama.cpp grammar).
 
     With ``arities`` (predicate -> number of arguments) the schema is specific to the domain:
     literal keys can only be the domain's predicates and every index list has exactly the
     predicate's arity, so a grammar-constrained model cannot misspell a predicate or get an arity
     wrong.  Relaxation answers hold ``rule0`` and at most :data:`MAX_RULES` rules, which also
-    bounds the answer's length.  Without ``arities`` it is the generic rule schema.
+    bounds the answer's length (``max_rules`` of them).  Without ``arities`` it is the generic
+    rule schema.
     """
     if kind not in TEMPLATES:
         raise ValueError(f"kind must be one of {sorted(TEMPLATES)}, got {kind!r}")
@@ -168,7 +169,7 @@ def answer_schema(kind: str, arities: Mapping[str, int] | None = None) -> dict:
                                "delete_effects": lits, "add_effects": lits},
                 "additionalProperties": False}
         return {"type": "object", "required": ["rule0"],
-                "properties": {f"rule{i}": rule for i in range(MAX_RULES)}, "additionalProperties": False}
+                "properties": {f"rule{i}": rule for i in range(max(1, max_rules))}, "additionalProperties": False}
     positions = {"type": "array", "minItems": 1, "items": idx}
     comp = {"type": "object", "required": ["cond", "cmpl"], "properties": {"cond": positions, "cmpl": positions},
             "additionalProperties": False}

@@ -245,3 +245,23 @@ def test_unconstrained_mode_sends_plain_json_format(httpserver):
     generate_rules(MAZE_DOMAIN, make_backend("ollama", model="gemma3:12b", url=fake.url), constrained=False)
     assert "properties" not in json.dumps(fake.requests[0]["format"]).split("rule0")[0] or \
         "ismoveable" not in json.dumps(fake.requests[0]["format"])
+
+
+def test_variable_used_for_two_types_is_a_format_error():
+    from rulegen.checks import Typing
+    from up_llmflax.from_pddl import domain_declarations
+
+    _, sig, parents = domain_declarations(MAZE_DOMAIN)
+    bad = {"precond": {"onground": [0], "posempty": [0]}, "delete_objects": [0], "delete_effects": {},
+           "add_effects": {}}
+    a = check_answer(json.dumps({"rule0": bad}), "relaxation", ARITY, Typing(sig, parents))
+    assert any("x0 is an obstacle in onground(x0) but a pos in posempty(x0)" in i.message for i in a.issues)
+    assert check_answer(GOOD_RELAX, "relaxation", ARITY, Typing(sig, parents)).format_ok
+
+
+def test_an_answer_cut_at_the_token_limit_keeps_its_complete_rules():
+    full = json.dumps({"rule0": MANUAL_RULE, "rule1": MANUAL_RULE | {"precond": {"isheavy": [0]}}})
+    cut = full[: full.index('"rule1"') + 40]
+    ex = extract_json(cut)
+    assert ex.data == {"rule0": MANUAL_RULE} and "cut off" in ex.notes[0]
+    assert extract_json('{"rule0": {"precond": {"isl').error  # nothing complete: still an error

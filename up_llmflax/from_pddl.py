@@ -14,7 +14,14 @@ from .task import EQUALITY, ROOT_TYPE, ActionSchema, Literal, NameTable, Task, c
 
 def domain_signature(domain_file: str | Path) -> tuple[str, dict[str, tuple[str, ...]]]:
     """The domain's name and its predicates' argument types (no problem file needed)."""
+    name, preds, _ = domain_declarations(domain_file)
+    return name, preds
+
+
+def domain_declarations(domain_file: str | Path) -> tuple[str, dict[str, tuple[str, ...]], dict[str, str]]:
+    """Name, predicate argument types, and each type's parent type, of a domain file."""
     from tarski.io import PDDLReader
+    from tarski.syntax.sorts import Interval
 
     reader = PDDLReader(raise_on_error=True, strict_with_requirements=False)
     try:
@@ -25,7 +32,14 @@ def domain_signature(domain_file: str | Path) -> tuple[str, dict[str, tuple[str,
     preds = {canonical_name(str(p.name)): tuple(ROOT_TYPE if s.name == ROOT_TYPE else canonical_name(s.name)
                                                  for s in p.sort)
              for p in lang.predicates if not p.builtin}
-    return canonical_name(reader.problem.domain_name), preds
+    parents = {}
+    for sort in lang.sorts:
+        if sort.name == ROOT_TYPE or isinstance(sort, Interval) or sort.builtin:
+            continue
+        parent = lang.immediate_parent.get(sort)
+        parents[canonical_name(sort.name)] = (canonical_name(parent.name) if parent is not None
+                                              and parent.name != ROOT_TYPE else ROOT_TYPE)
+    return canonical_name(reader.problem.domain_name), preds, parents
 
 
 def task_from_pddl(domain_file: str | Path, problem_file: str | Path) -> Task:

@@ -70,6 +70,7 @@ class LlamaCppBackend(LLMBackend):
 
     def __init__(self, model: str | None = None, url: str | None = None, *, threads: int | None = None,
                  **options):
+        options.setdefault("max_tokens", 384)  # grammar-constrained decoding runs at a few tokens per second
         super().__init__(model, None, **options)
         self.threads = threads or max(1, min(os.cpu_count() or 1, 4))
         self._path: Path | None = None
