@@ -43,7 +43,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per model call (default 300)")
     ap.add_argument("--num-ctx", type=int, default=16384, help="context window in tokens (default 16384)")
     ap.add_argument("--max-tokens", type=int, default=None,
-                    help="answer length cap in tokens (default 1024; 384 for llama-cpp, whose constrained decoding is slow)")
+                    help="answer length cap in tokens (default 1024; 256 for llama-cpp, whose constrained decoding is slow)")
     ap.add_argument("--max-rules", type=int, default=8,
                     help="most relaxation rules the constrained answer may hold (default 8)")
     ap.add_argument("--temperature", type=float, default=0.0)

@@ -130,6 +130,8 @@ class Context:
     tried: dict[frozenset[str], float] = field(default_factory=dict)
     proven_unsolvable: bool = False
     rough: frozenset[str] = frozenset()  # objects of Step 2's rough plan
+    step1_timed_out: frozenset[str] = frozenset()  # the set Step 1 timed out on (what Stage 2 recovery reacts to)
+    step2_min_seconds: float = 0.0        # Step 2 runs at least this long, past its deadline if need be
     errors: list[str] = field(default_factory=list)
     last_log: str = ""
     clock: Callable[[], float] = time.monotonic
@@ -245,6 +247,7 @@ class ThresholdDecay(Step):
             if plan is not None:
                 return plan
             if out is not None and out.status == fd.TIMEOUT:
+                ctx.step1_timed_out = frozenset(chosen)
                 break
             ctx.objects, ctx.threshold = chosen, q * ctx.budget.gamma
             if ctx.proven_unsolvable:
@@ -262,7 +265,8 @@ class Relaxation(Step):
         if not levels:
             ctx.record(self.name, len(ctx.objects), "skipped", 0.0, "no relaxation rules")
             return None
-        until = ctx.at_fraction(ctx.budget.step2_deadline_fraction)
+        until = max(ctx.at_fraction(ctx.budget.step2_deadline_fraction),
+                    min(ctx.deadline, ctx.clock() + ctx.step2_min_seconds))
         for n, level in enumerate(levels):
             if ctx.time_left(until) < fd.MIN_CALL_SECONDS:
                 break
@@ -363,20 +367,22 @@ def neighbours(task: Task, objects: frozenset[str]) -> set[str]:
     return out - objects
 
 
-def configuration(name: str, budget: Budget) -> list[Step]:
+def configuration(name: str, budget: Budget, recovery: Step | None = None) -> list[Step]:
+    """The steps of a configuration; ``recovery`` (Stage 2) goes between Step 1 and Step 2."""
     if name == "pure":
         return [FullTask()]
     if name == "ploi":
         return [ThresholdDecay(None, name="ploi")]
-    if name == "flax":
+    if name in ("flax", "full"):
         return [ThresholdDecay(budget.step1_fraction, full_task=budget.step1_full_task),
-                Relaxation(), Complementary(), Fallback()]
+                *([recovery] if recovery is not None else []), Relaxation(), Complementary(), Fallback()]
     from .errors import ConfigError
 
     raise ConfigError(f"unknown config '{name}'; choose one of: {', '.join(CONFIGS)}")
 
 
-CONFIGS = ("flax", "ploi", "pure")
+#: ``full`` is ``flax`` with the LLM stages: generated rules, the LLM scorer and recovery (see planner)
+CONFIGS = ("flax", "ploi", "pure", "full")
 
 
 def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | None = None,

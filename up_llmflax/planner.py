@@ -7,6 +7,7 @@ and runs the loop.
 
 from __future__ import annotations
 
+import inspect
 import logging
 import threading
 import time
@@ -16,7 +17,7 @@ from typing import Any, Mapping
 
 from . import fast_downward as fd
 from .errors import ConfigError, RuleError
-from .loop import CONFIGS, Budget, PlanningResult, run_loop
+from .loop import CONFIGS, Budget, PlanningResult, configuration, run_loop
 from .rules import EMPTY_RULES, RuleSet, load_rules
 from .shipped import artifacts_for, models_for
 from .task import Task
@@ -35,6 +36,14 @@ DEFAULTS: dict[str, Any] = {
     "fd_translate_options": (),
     "seed": 0,
     "margin": 0.3,          # seconds kept back from the timeout to build the result
+    # ---- the LLM stages (config "full" turns them all on)
+    "llm": None,            # {"backend": "ollama" | "openai" | "llama-cpp", "model": ..., "url": ..., "timeout": ...}
+    "recovery": None,       # Stage 2: False | True (= "gated") | "gated" | "capped" | "shared"; None: on for "full"
+    "recovery_t_llm": 5.0,
+    "recovery_t_replan_min": 1.0,
+    "recovery_t_step2_min": 5.0,
+    "recovery_replan_cap_fraction": 0.15,
+    "scorer_time_fraction": 0.25,  # an LLM scorer's call gets at most this share of the timeout
     **{f.name: f.default for f in fields(Budget)},
 }
 
@@ -66,13 +75,49 @@ class LLMFlaxPlanner:
         self._scorers: dict = {}
         self._lock = threading.Lock()
         self._rules: dict = {}
+        self._backend = None
+        self._backend_lock = threading.Lock()
+        self.recovery_policy = self._recovery_policy(p)
+        if p["llm"] is not None and not isinstance(p["llm"], Mapping):
+            raise ConfigError(f"llm: expected a dict such as {{'backend': 'ollama', 'model': 'gemma3:12b'}}, got {p['llm']!r}")
         if _is_rule_file(p["rules"]):
             load_rules(p["rules"])  # fail fast on a malformed file; the domain check happens per task
+
+    @staticmethod
+    def _recovery_policy(p: Mapping[str, Any]):
+        from .recovery import DESIGNS, RecoveryPolicy
+
+        spec = p["recovery"]
+        if spec is None:
+            spec = p["config"] == "full"
+        if spec is False:
+            return None
+        design = "gated" if spec is True else spec
+        if design not in DESIGNS:
+            raise ConfigError(f"recovery: expected True, False or one of {', '.join(DESIGNS)}; got {spec!r}")
+        if p["config"] not in ("flax", "full"):
+            raise ConfigError(f"recovery: needs config 'flax' or 'full' (it runs between Step 1 and Step 2), "
+                              f"not {p['config']!r}")
+        return RecoveryPolicy(design=design, t_llm=float(p["recovery_t_llm"]),
+                              t_replan_min=float(p["recovery_t_replan_min"]),
+                              t_step2_min=float(p["recovery_t_step2_min"]),
+                              replan_cap_fraction=float(p["recovery_replan_cap_fraction"]))
+
+    def backend(self):
+        """The LLM backend of the ``llm`` parameter, made once and shared by recovery and scorer."""
+        with self._backend_lock:
+            if self._backend is None:
+                from rulegen.llm import make_backend
+
+                spec = dict(self.params["llm"] or {"backend": "ollama"})
+                name = spec.pop("backend", "ollama")
+                self._backend = make_backend(name, **spec)
+            return self._backend
 
     # ------------------------------------------------------------------ resolution
     def rules_for(self, task: Task) -> RuleSet:
         spec = self.params["rules"]
-        if self.params["config"] != "flax":
+        if self.params["config"] not in ("flax", "full"):
             return EMPTY_RULES
         if isinstance(spec, RuleSet):
             return spec
@@ -84,6 +129,13 @@ class LLMFlaxPlanner:
         if _is_rule_file(spec):
             return self._load(spec_s, arity, fingerprint)
         shipped = artifacts_for(fingerprint)
+        if spec_s == "auto" and self.params["config"] == "full":
+            generated = [a for a in shipped if a.tag.startswith("llm")]
+            if generated:
+                shipped = generated
+            elif shipped:
+                log.warning("config 'full': no LLM-generated artifact ships for domain '%s'; using '%s'. Generate "
+                            "one with tools/gen_rules and pass rules=PATH", task.domain_name, shipped[0].tag)
         if spec_s == "auto":
             if not shipped:
                 log.warning("no rule artifact ships for domain '%s' (predicates %s): planning with "
@@ -119,6 +171,13 @@ class LLMFlaxPlanner:
         opts = dict(self.params["scorer_options"] or {})
         opts.setdefault("seed", self.params["seed"])
         fingerprint = task.predicates_fingerprint()
+        if spec == "auto" and self.params["config"] == "full":
+            spec = "llm"
+        if spec == "llm":
+            key = ("llm", None)
+            if key not in self._scorers:
+                self._scorers[key] = scorers.get_scorer("llm", backend=self.backend(), **opts)
+            return self._scorers[key]
         if model is None and spec in ("auto", "gnn"):
             shipped = models_for(fingerprint)
             if shipped:
@@ -144,12 +203,21 @@ class LLMFlaxPlanner:
         if self.params["config"] != "pure":
             with self._lock:  # one scorer instance may be shared by threads
                 scorer = self.scorer_for(task)
-                scores = scorer.score(task)
+                kwargs = {}
+                if "time_limit" in inspect.signature(scorer.score).parameters:
+                    kwargs["time_limit"] = max(0.5, float(self.params["scorer_time_fraction"]) * total)
+                scores = scorer.score(task, **kwargs)
             log.info("scored %d objects with %s in %.3fs", len(scores), getattr(scorer, "name", "?"),
                      time.monotonic() - t0)
         budget_time = max(0.0, total - float(self.params["margin"]))
+        recovery = None
+        if self.recovery_policy is not None:
+            from .recovery import Recovery
+
+            recovery = Recovery(self.backend, self.recovery_policy)
+        steps = configuration(self.params["config"], self.budget, recovery)
         return run_loop(task, config=self.params["config"], scores=scores, rules=rules, planner=self.fd,
-                        budget=self.budget, timeout=budget_time, start=start)
+                        budget=self.budget, timeout=budget_time, start=start, steps=steps)
 
     def describe(self) -> Mapping[str, Any]:
         return dict(self.params)

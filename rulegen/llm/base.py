@@ -93,6 +93,27 @@ class LLMBackend:
                  reply.prompt_tokens, reply.completion_tokens)
         return reply
 
+    def chat_json(self, messages: Sequence[Message], *, schema: Mapping[str, Any] | None = None,
+                  timeout: float | None = None, max_tokens: int | None = None):
+        """:meth:`chat`, then the JSON value of the answer: ``(data or None, why not or None, reply)``.
+
+        Transport failures raise (an :class:`LLMError`); an answer without usable JSON does not.
+        A bare JSON list is accepted too.
+        """
+        import json
+
+        from ..extract import extract_json
+
+        reply = self.chat(messages, schema=schema, timeout=timeout, max_tokens=max_tokens)
+        text = reply.text.strip()
+        if text.startswith("["):
+            try:
+                return json.loads(text), None, reply
+            except ValueError:
+                pass
+        ex = extract_json(text)
+        return ex.data, ex.error, reply
+
     def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int) -> LLMReply:
         raise NotImplementedError
 

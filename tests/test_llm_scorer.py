@@ -1,0 +1,125 @@
+"""Stage 3: the zero-shot LLM scorer against a fake Ollama server on loopback — both prompt
+designs, answer validation, the smooth rank-to-score map, caching, failure, and `config="full"`."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import DATA, MAZE_DOMAIN, shared_path
+from fake_llm import FakeLLM, Fault
+from rulegen.llm import make_backend
+from scorers import get_scorer
+from scorers.llm import rank_scores
+from up_llmflax.from_pddl import task_from_pddl
+from up_llmflax.planner import LLMFlaxPlanner
+from up_llmflax.validate import check_plan
+
+
+@pytest.fixture
+def maze3():
+    return task_from_pddl(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
+
+
+def scorer(url, **kw):
+    return get_scorer("llm", backend=make_backend("ollama", model="gemma3:12b", url=url, backoff=0.01), **kw)
+
+
+def test_paper_mode_validates_the_answer(httpserver, maze3):
+    answer = {"r": 1, "p0": 0.9, "o1": 1.7, "ghost": 0.5, "p3": "high", "p6": -2}
+    fake = FakeLLM(httpserver, "ollama", [json.dumps(answer)])
+    s = scorer(fake.url, mode="paper", fact_cap=10)
+    scores = s.score(maze3)
+    assert set(scores) == set(maze3.objects) and all(0.0 <= v <= 1.0 for v in scores.values())
+    assert scores["o1"] == 1.0 and scores["p6"] == 0.0 and scores["p0"] == 0.9 and scores["p1"] == 0.1
+    assert s.last["unknown"] == 2 and s.last["clipped"] == 2 and s.last["missing"] == len(maze3.objects) - 4
+    assert s.last["facts_shown"] == 10 and s.last["facts_total"] == len(maze3.init)
+    assert "first 10 facts" in fake.requests[0]["messages"][0]["content"]
+
+
+def test_ranked_mode_gives_a_smooth_distribution(httpserver, maze3):
+    fake = FakeLLM(httpserver, "ollama", [json.dumps({"ranking": ["o1", "p3", "zzz", "p6"]})])
+    s = scorer(fake.url)
+    scores = s.score(maze3)
+    assert scores["r"] == scores["p0"] == 0.95  # goal objects at the top
+    assert 0.95 == scores["o1"] > scores["p3"] > scores["p6"] >= 0.55
+    assert all(0.0 < v <= 1.0 for v in scores.values()) and s.last["unknown"] == 1 and s.last["scored"] == 3
+    assert len(set(scores.values())) >= 4  # not a binary top-K
+    assert s.last["facts_shown"] == s.last["facts_total"] == len(maze3.init)
+    enum = fake.requests[0]["format"]["properties"]["ranking"]["items"]["enum"]
+    assert set(enum) == set(maze3.objects)
+
+
+def test_one_call_per_problem_and_train_is_a_no_op(httpserver, maze3):
+    fake = FakeLLM(httpserver, "ollama", [json.dumps({"ranking": ["o1"]})])
+    s = scorer(fake.url)
+    first = s.score(maze3)
+    assert s.score(maze3) == first and len(fake.requests) == 1 and s.last["cached"] is True
+    assert s.train() is None
+
+
+@pytest.mark.parametrize("script", [[Fault(500, body='{"error": "boom"}')] * 3, ["I rank o1 first."],
+                                    [Fault(delay=2.0, body="{}")]])
+def test_any_failure_gives_everyone_half(httpserver, maze3, script):
+    fake = FakeLLM(httpserver, "ollama", script)
+    s = scorer(fake.url)
+    scores = s.score(maze3, time_limit=0.5)
+    fake.settle()
+    assert set(scores.values()) == {0.5} and set(scores) == set(maze3.objects) and s.last["error"]
+    assert s.last["seconds"] < 1.5
+
+
+MAZE3 = task_from_pddl(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.data())
+def test_rank_scores_property(data):
+    maze3 = MAZE3
+    ranked = data.draw(st.lists(st.sampled_from(sorted(maze3.objects)), unique=True, max_size=8))
+    scores = rank_scores(maze3, ranked)
+    assert set(scores) == set(maze3.objects) and all(0.0 < v <= 1.0 for v in scores.values())
+    ranked_only = [scores[o] for o in ranked if o not in maze3.goal_objects]
+    assert ranked_only == sorted(ranked_only, reverse=True)
+    unranked = [v for o, v in scores.items() if o not in ranked and o not in maze3.goal_objects]
+    assert all(v <= 0.5 for v in unranked)
+
+
+def test_ranked_prompt_fits_every_fact_of_a_15x15_problem_where_the_paper_shows_80(httpserver):
+    task = task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_15x15_hard", "problem_0.pddl"))
+    fake = FakeLLM(httpserver, "ollama", [json.dumps({"ranking": []}), json.dumps({})])
+    ranked, paper = scorer(fake.url), scorer(fake.url, mode="paper")
+    ranked.score(task)
+    paper.score(task)
+    assert len(task.objects) > 240
+    assert ranked.last["facts_shown"] == ranked.last["facts_total"] == len(task.init)
+    assert ranked.last["prompt_chars"] <= 24000
+    assert paper.last["facts_shown"] == 80
+
+
+def test_full_config_uses_llm_scorer_recovery_and_rules(httpserver, maze3):
+    def answer(body):
+        prompt = body["messages"][0]["content"]
+        if "Rank the" in prompt:
+            return json.dumps({"ranking": ["p6", "p3", "o1"]})
+        return json.dumps({"objects": ["o1"]})
+
+    fake = FakeLLM(httpserver, "ollama", [answer] * 4)
+    planner = LLMFlaxPlanner(config="full", rules="manual", llm={"backend": "ollama", "url": fake.url,
+                                                                  "model": "gemma3:12b"})
+    res = planner.solve_task(maze3, timeout=40)
+    assert res.plan is not None and check_plan(maze3, res.plan).valid
+    assert any("Rank the" in b["messages"][0]["content"] for b in fake.requests)
+    assert planner.scorer_for(maze3).name == "llm"
+
+
+def test_llm_scorer_needs_a_backend():
+    from scorers.base import ScorerError
+
+    with pytest.raises(ScorerError, match="needs an LLM"):
+        get_scorer("llm")
+    with pytest.raises(ScorerError, match="mode must be one of"):
+        get_scorer("llm", backend=object(), mode="vibes")

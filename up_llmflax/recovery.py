@@ -1,0 +1,189 @@
+"""Stage 2: LLM failure recovery between a Step 1 timeout and Step 2, under a budget policy.
+
+When Step 1 times out, the model is shown the goal, the objects of the set Step 1 timed out on
+(a pruned task Fast Downward cannot finish is often one that lacks an object it needs), the
+excluded candidates and the state, and asked which excluded objects probably block the plan.
+They are added, the task is re-planned once, and a plan that
+validates on the full task is returned; anything else falls through to Step 2 *unchanged* (the
+set Step 2 starts from does not grow).
+
+The point is the budget (the paper's appendix).  Three designs are configurations, so a
+benchmark can show why only the third is safe:
+
+* ``shared`` — no gate; the LLM call and the replan share the time before the Step 2 deadline,
+  so a slow model or a long replan starves Step 2;
+* ``capped`` — the replan is capped at ``replan_cap_fraction`` of T, but the model's latency is
+  not reserved: the call runs with the backend's own timeout and can still eat Step 2's time;
+* ``gated`` (the default) — a feasibility gate before any call: skip unless the time left before
+  the Step 2 deadline is at least ``t_llm + t_replan_min + t_step2_min``; the call's hard timeout
+  *is* the reserved ``t_llm``; the replan gets at most ``replan_cap_fraction`` of T and never
+  eats into the ``t_step2_min`` seconds Step 2 is guaranteed (Step 2 runs at least that long
+  even past its usual deadline, whatever recovery did).
+
+Every decision is logged and recorded as an attempt of stage ``recovery`` (skipped: why;
+called: latency, objects added, outcome).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+from . import fast_downward as fd
+from .errors import ConfigError
+from .loop import Context, Step
+from .task_text import facts_about, facts_text, goal_text, objects_text
+
+log = logging.getLogger(__name__)
+
+DESIGNS = ("gated", "capped", "shared")
+
+
+@dataclass(frozen=True)
+class RecoveryPolicy:
+    design: str = "gated"
+    t_llm: float = 5.0            # latency reserved for the model call (its hard timeout)
+    t_replan_min: float = 1.0     # the least replan worth making
+    t_step2_min: float = 5.0      # Step 2 always keeps this much
+    replan_cap_fraction: float = 0.15
+    max_objects: int = 20         # most objects the model may name
+    max_prompt_chars: int = 12000
+
+    def __post_init__(self):
+        if self.design not in DESIGNS:
+            raise ConfigError(f"recovery: unknown design {self.design!r}; choose one of: {', '.join(DESIGNS)}")
+        for name in ("t_llm", "t_replan_min", "t_step2_min"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"recovery_{name}: must be non-negative, got {getattr(self, name)}")
+        if not 0 < self.replan_cap_fraction <= 1:
+            raise ConfigError(f"recovery_replan_cap_fraction: must be in (0, 1], got {self.replan_cap_fraction}")
+
+    @property
+    def gate_seconds(self) -> float:
+        return self.t_llm + self.t_replan_min + self.t_step2_min
+
+
+PROMPT = """\
+A planner kept only some objects of a planning problem and found no plan with them in time.
+Which of the EXCLUDED objects are probably needed for a plan (they block the way, or the plan
+must use or move them)? Name at most {k}, most important first.
+
+GOAL: {goal}
+
+INCLUDED OBJECTS (by type):
+{included}
+
+EXCLUDED CANDIDATES (by type):
+{excluded}
+
+STATE (facts by predicate{cut}):
+{facts}
+
+Answer with one JSON object: {{"objects": ["<excluded object name>", ...]}}"""
+
+
+@dataclass
+class Advice:
+    names: list[str]
+    unknown: int = 0
+    seconds: float = 0.0
+    prompt_chars: int = 0
+    error: str | None = None
+
+
+def ask_for_blockers(backend, task, included: frozenset[str], excluded: list[str], policy: RecoveryPolicy,
+                     timeout: float | None) -> Advice:
+    """One model call; the validated names of excluded objects it proposes."""
+    from rulegen.errors import LLMError
+    from rulegen.llm import Message
+
+    facts = facts_about(task, set(included) | set(excluded))
+    text, _, left_out = facts_text(facts, policy.max_prompt_chars)
+    prompt = PROMPT.format(k=policy.max_objects, goal=goal_text(task), included=objects_text(task, included),
+                           excluded=objects_text(task, excluded), facts=text,
+                           cut=f"; {left_out} more left out for length" if left_out else "")
+    items: dict[str, Any] = {"type": "string"}
+    if len(excluded) <= 500:
+        items["enum"] = sorted(excluded)
+    schema = {"type": "object", "required": ["objects"],
+              "properties": {"objects": {"type": "array", "items": items, "maxItems": policy.max_objects}}}
+    try:
+        data, why, reply = backend.chat_json([Message("user", prompt)], schema=schema, timeout=timeout,
+                                             max_tokens=16 * policy.max_objects + 32)
+    except LLMError as exc:
+        return Advice([], error=str(exc), prompt_chars=len(prompt))
+    if isinstance(data, dict):
+        data = data.get("objects", next((v for v in data.values() if isinstance(v, list)), None))
+    if not isinstance(data, list):
+        return Advice([], seconds=reply.seconds, prompt_chars=len(prompt),
+                      error=why or f"expected a list of object names, got {type(data).__name__}")
+    wanted = set(excluded)
+    names, unknown = [], 0
+    for item in data:
+        name = str(item).strip().lower() if isinstance(item, (str, int)) else None
+        if name in wanted and name not in names:
+            names.append(name)
+        else:
+            unknown += 1
+    return Advice(names[: policy.max_objects], unknown, reply.seconds, len(prompt))
+
+
+class Recovery(Step):
+    """Between Step 1 and Step 2; see the module docstring."""
+
+    name = "recovery"
+
+    def __init__(self, backend_factory, policy: RecoveryPolicy = RecoveryPolicy()):
+        self.backend_factory = backend_factory
+        self.policy = policy
+
+    def skip(self, ctx: Context, why: str) -> None:
+        ctx.record(self.name, len(ctx.objects), "skipped", 0.0, why)
+
+    def run(self, ctx: Context):
+        p = self.policy
+        if p.design == "gated":
+            ctx.step2_min_seconds = max(ctx.step2_min_seconds, p.t_step2_min)
+        if not ctx.step1_timed_out:
+            return self.skip(ctx, "Step 1 did not time out")
+        step2_deadline = ctx.at_fraction(ctx.budget.step2_deadline_fraction)
+        before_step2 = step2_deadline - ctx.clock()
+        if p.design == "gated" and before_step2 < p.gate_seconds:
+            return self.skip(ctx, f"{before_step2:.1f}s left before the Step 2 deadline < t_llm + t_replan_min + "
+                                  f"t_step2_min = {p.gate_seconds:.1f}s")
+        if p.design != "gated" and before_step2 <= 0:
+            return self.skip(ctx, "the Step 2 deadline has passed")
+        included = ctx.step1_timed_out | ctx.task.protected_objects  # O_cur: the set Step 1 timed out on
+        excluded = sorted(set(ctx.task.objects) - included)
+        if not excluded:
+            return self.skip(ctx, "no excluded objects")
+        llm_timeout = {"gated": p.t_llm, "shared": before_step2, "capped": None}[p.design]
+        try:
+            backend = self.backend_factory()
+        except Exception as exc:  # noqa: BLE001 - a backend that cannot be built is a skipped recovery
+            return self.skip(ctx, f"no LLM backend: {exc}")
+        t0 = ctx.clock()
+        advice = ask_for_blockers(backend, ctx.task, included, excluded, p, llm_timeout)
+        latency = ctx.clock() - t0
+        detail = (f"LLM {latency:.2f}s, prompt {advice.prompt_chars} chars, {len(advice.names)} object(s) proposed"
+                  + (f", {advice.unknown} unknown or not excluded dropped" if advice.unknown else ""))
+        if advice.error or not advice.names:
+            ctx.record(self.name, len(included), "llm-failed" if advice.error else "no-advice", latency,
+                       detail + (f": {advice.error}" if advice.error else ""))
+            return None
+        keep = included | set(advice.names)  # as the paper does: the model's objects alone, no rule expansion
+        now = ctx.clock()
+        if p.design == "shared":
+            until = step2_deadline
+        elif p.design == "capped":
+            until = now + p.replan_cap_fraction * ctx.timeout
+        else:
+            until = min(now + p.replan_cap_fraction * ctx.timeout, step2_deadline - p.t_step2_min)
+        until = min(until, ctx.deadline)
+        if until - now < max(p.t_replan_min, fd.MIN_CALL_SECONDS):
+            ctx.record(self.name, len(keep), "skipped", latency, detail + f"; only {until - now:.1f}s left to replan")
+            return None
+        ctx.record(self.name, len(included), "advised", latency, detail + f": {', '.join(advice.names[:10])}")
+        out, plan = ctx.subtask_attempt(self.name, keep, until, f"replan with {len(advice.names)} added")
+        return plan
