@@ -237,3 +237,8 @@ def test_server_down_falls_through(maze3):
     rec = next(a for a in res.attempts if a.stage == "recovery")
     assert rec.status == "llm-failed" and "cannot connect" in rec.detail
     assert res.status == SOLVED
+
+
+def test_bad_llm_backend_is_a_config_error():
+    with pytest.raises(ConfigError, match="llm.backend: unknown backend 'gpt'"):
+        LLMFlaxPlanner(llm={"backend": "gpt"})

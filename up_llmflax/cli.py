@@ -41,6 +41,11 @@ def cmd_solve(args) -> int:
     start = time.monotonic()
     params = {"config": args.config, "rules": args.rules, "scorer": args.scorer, "fd_alias": args.fd_alias,
               "scorer_model": args.scorer_model}
+    if args.recovery is not None:
+        params["recovery"] = False if args.recovery == "off" else args.recovery
+    if args.llm_backend or args.llm_model or args.llm_url:
+        params["llm"] = {k: v for k, v in (("backend", args.llm_backend or "ollama"), ("model", args.llm_model),
+                                           ("url", args.llm_url)) if v}
     planner = LLMFlaxPlanner(**params)
     task = task_from_pddl(args.domain, args.problem)
     log.info("parsed %s: %d objects, %d facts in %.2fs", args.problem, len(task.objects), len(task.init),
@@ -131,6 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="auto (the GNN shipped for the domain, else uniform), gnn or uniform")
     s.add_argument("--scorer-model", help="a GNN model file (from tools/train_gnn)")
     s.add_argument("--fd-alias", default="lama-first")
+    s.add_argument("--recovery", choices=["off", "gated", "capped", "shared"], default=None,
+                   help="Stage 2 LLM recovery after a Step 1 timeout (default: on, gated, for --config full)")
+    s.add_argument("--llm-backend", choices=["ollama", "openai", "llama-cpp"], default=None,
+                   help="LLM for recovery and --scorer llm (default ollama)")
+    s.add_argument("--llm-model", help="model name, or .gguf path for llama-cpp")
+    s.add_argument("--llm-url", help="LLM server address")
     s.add_argument("--plan-file", help="write the plan here instead of standard output")
     s.add_argument("-v", "--verbose", action="count", default=0, help="-v: stages and timings; -vv: debug")
     s.set_defaults(func=cmd_solve)

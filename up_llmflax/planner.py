@@ -78,8 +78,15 @@ class LLMFlaxPlanner:
         self._backend = None
         self._backend_lock = threading.Lock()
         self.recovery_policy = self._recovery_policy(p)
-        if p["llm"] is not None and not isinstance(p["llm"], Mapping):
-            raise ConfigError(f"llm: expected a dict such as {{'backend': 'ollama', 'model': 'gemma3:12b'}}, got {p['llm']!r}")
+        if p["llm"] is not None:
+            if not isinstance(p["llm"], Mapping):
+                raise ConfigError(f"llm: expected a dict such as {{'backend': 'ollama', 'model': 'gemma3:12b'}}, "
+                                  f"got {p['llm']!r}")
+            from rulegen.llm import BACKENDS
+
+            if p["llm"].get("backend", "ollama") not in BACKENDS:
+                raise ConfigError(f"llm.backend: unknown backend {p['llm'].get('backend')!r}; choose one of: "
+                                  f"{', '.join(BACKENDS)}")
         if _is_rule_file(p["rules"]):
             load_rules(p["rules"])  # fail fast on a malformed file; the domain check happens per task
 

@@ -112,10 +112,13 @@ class LlamaCppBackend(LLMBackend):
         llm = self._llama()
         deadline = start + timeout
         prompt, stop = self._format(llm, messages)
-        prompt_tokens = len(llm.tokenize(prompt.encode(), add_bos=False, special=True))
+        tokens = llm.tokenize(prompt.encode("utf-8"), special=True)
+        prompt_tokens = len(tokens)
         if prompt_tokens + max_tokens > self.num_ctx:
             raise LLMContextOverflow(f"the prompt ({prompt_tokens} tokens) plus the answer ({max_tokens}) does "
                                      f"not fit the context window num_ctx={self.num_ctx}", backend=self.name)
+        reused = self._read_prompt(llm, tokens, deadline, timeout)
+        read_seconds = time.monotonic() - start
         with _quiet_stderr():
             grammar = (LlamaGrammar.from_json_schema(json.dumps(dict(schema)), verbose=False) if schema
                        else LlamaGrammar.from_string(JSON_GBNF, verbose=False))
@@ -144,9 +147,35 @@ class LlamaCppBackend(LLMBackend):
             text = choice["text"]
         except (KeyError, IndexError, TypeError):
             raise LLMResponseError(f"unexpected completion structure: {str(out)[:200]}", backend=self.name) from None
+        log.debug("llama-cpp: read %d prompt tokens (%d cached) in %.1fs", prompt_tokens, reused, read_seconds)
         return LLMReply(text=text, backend=self.name, model=self.model, seconds=time.monotonic() - start,
                         prompt_tokens=usage.get("prompt_tokens", prompt_tokens),
-                        completion_tokens=usage.get("completion_tokens"), finish_reason=choice.get("finish_reason"))
+                        completion_tokens=usage.get("completion_tokens"), finish_reason=choice.get("finish_reason"),
+                        raw={"prompt_seconds": round(read_seconds, 3), "cached_prompt_tokens": reused})
+
+    def _read_prompt(self, llm, tokens: list[int], deadline: float, timeout: float) -> int:
+        """Evaluate all but the last prompt token in batches, checking the deadline between them.
+
+        llama-cpp reads a prompt in one uninterruptible call; reading it here first, batch by
+        batch, lets a long prompt end on time too.  The completion call then finds the prompt in
+        the cache and evaluates only its last token.  A prefix shared with the previous call (the
+        opening of a correction turn) is kept, not read again.  Returns the tokens reused.
+        """
+        cached = llm.n_tokens
+        same = 0
+        limit = min(cached, len(tokens) - 1)
+        ids = llm.input_ids
+        while same < limit and ids[same] == tokens[same]:
+            same += 1
+        llm.n_tokens = same  # eval() drops the cache from here on
+        step = max(32, min(llm.n_batch, 256))
+        with _quiet_stderr():
+            for i in range(same, len(tokens) - 1, step):
+                if time.monotonic() > deadline:
+                    raise LLMTimeout(f"reading the prompt did not finish within {timeout:.1f}s "
+                                     f"({i} of {len(tokens)} tokens read)", backend=self.name)
+                llm.eval(tokens[i:min(i + step, len(tokens) - 1)])
+        return same
 
     @staticmethod
     def _format(llm, messages: list[Message]) -> tuple[str, list[str]]:
