@@ -29,8 +29,20 @@ def _gnn(**options) -> Scorer:
     return GNNScorer.load(options["model"], options.get("fingerprint"))
 
 
+def _relaxed(**options) -> Scorer:
+    from .structural import RelaxedScorer
+
+    return RelaxedScorer(**options)
+
+
+def _llm(**options) -> Scorer:
+    from .llm import LLMScorer
+
+    return LLMScorer(**options)
+
+
 #: name -> factory(**options) -> Scorer
-SCORERS: dict[str, Callable[..., Scorer]] = {"uniform": UniformScorer, "gnn": _gnn}
+SCORERS: dict[str, Callable[..., Scorer]] = {"uniform": UniformScorer, "gnn": _gnn, "relaxed": _relaxed, "llm": _llm}
 
 
 def get_scorer(name: str, **options) -> Scorer:

@@ -60,3 +60,20 @@ def test_gen_rules_with_the_embedded_model_ends_in_an_artifact_or_a_report(tmp_p
     with OneshotPlanner(name="llmflax", params={"rules": str(artifact)}) as planner:
         result = planner.solve(problem, timeout=30)
     assert result.plan is not None and up_validate(problem, result.plan)
+
+
+def test_full_config_with_the_embedded_model_honours_the_timeout():
+    import time as _time
+
+    from up_llmflax.from_pddl import task_from_pddl
+    from up_llmflax.planner import LLMFlaxPlanner
+    from up_llmflax.validate import check_plan
+
+    task = task_from_pddl(MAZE_DOMAIN, REPO / "domains" / "mazenamo" / "problems" / "10x10_easy_problem_0.pddl")
+    planner = LLMFlaxPlanner(config="full", rules="paper-gemma3-12b", llm={"backend": "llama-cpp"})
+    t0 = _time.monotonic()
+    res = planner.solve_task(task, timeout=20)
+    assert _time.monotonic() - t0 < 20 + 3.0  # the model may need a moment past its deadline to stop
+    scoring = res.attempts[0]
+    assert scoring.stage == "scoring" and scoring.seconds <= 0.25 * 20 + 3.0
+    assert res.plan is not None and check_plan(task, res.plan).valid

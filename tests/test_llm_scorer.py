@@ -123,3 +123,13 @@ def test_llm_scorer_needs_a_backend():
         get_scorer("llm")
     with pytest.raises(ScorerError, match="mode must be one of"):
         get_scorer("llm", backend=object(), mode="vibes")
+
+
+def test_scoring_shows_in_the_trace_with_its_latency(httpserver, maze3):
+    fake = FakeLLM(httpserver, "ollama", [json.dumps({"ranking": ["p6", "p3", "o1"]})])
+    planner = LLMFlaxPlanner(rules="manual", scorer="llm", llm={"backend": "ollama", "url": fake.url,
+                                                                 "model": "gemma3:12b"})
+    res = planner.solve_task(maze3, timeout=20)
+    first = res.attempts[0]
+    assert first.stage == "scoring" and first.status == "ok" and "mode=ranked" in first.detail
+    assert "scoring_seconds" in res.metrics() and res.plan is not None

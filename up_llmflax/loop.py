@@ -389,11 +389,16 @@ def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | 
              rules: RuleSet = EMPTY_RULES, planner: fd.FastDownward | None = None,
              budget: Budget = Budget(), timeout: float = 60.0, start: float | None = None,
              steps: Sequence[Step] | None = None,
-             clock: Callable[[], float] = time.monotonic) -> PlanningResult:
-    """Run one configuration on ``task`` within ``timeout`` seconds counted from ``start``."""
+             clock: Callable[[], float] = time.monotonic, preface: Sequence[Attempt] = ()) -> PlanningResult:
+    """Run one configuration on ``task`` within ``timeout`` seconds counted from ``start``.
+
+    ``preface`` holds attempts made before the loop (object scoring), so they appear in the
+    result's trace and metrics.
+    """
     ctx = Context(task=task, scores=scores or dict.fromkeys(task.objects, 0.5), rules=rules,
                   planner=planner or fd.FastDownward(), budget=budget,
-                  start=clock() if start is None else start, timeout=timeout, clock=clock)
+                  start=clock() if start is None else start, timeout=timeout, clock=clock,
+                  attempts=list(preface))
     plan, stage = None, None
     for step in steps if steps is not None else configuration(config, budget):
         if ctx.time_left() < fd.MIN_CALL_SECONDS or ctx.proven_unsolvable:

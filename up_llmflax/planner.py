@@ -17,7 +17,7 @@ from typing import Any, Mapping
 
 from . import fast_downward as fd
 from .errors import ConfigError, RuleError
-from .loop import CONFIGS, Budget, PlanningResult, configuration, run_loop
+from .loop import CONFIGS, Attempt, Budget, PlanningResult, configuration, run_loop
 from .rules import EMPTY_RULES, RuleSet, load_rules
 from .shipped import artifacts_for, models_for
 from .task import Task
@@ -207,6 +207,7 @@ class LLMFlaxPlanner:
         rules = self.rules_for(task)
         t0 = time.monotonic()
         scores = {}
+        preface: list[Attempt] = []
         if self.params["config"] != "pure":
             with self._lock:  # one scorer instance may be shared by threads
                 scorer = self.scorer_for(task)
@@ -214,8 +215,13 @@ class LLMFlaxPlanner:
                 if "time_limit" in inspect.signature(scorer.score).parameters:
                     kwargs["time_limit"] = max(0.5, float(self.params["scorer_time_fraction"]) * total)
                 scores = scorer.score(task, **kwargs)
-            log.info("scored %d objects with %s in %.3fs", len(scores), getattr(scorer, "name", "?"),
-                     time.monotonic() - t0)
+                info = dict(getattr(scorer, "last", None) or {})
+            seconds = time.monotonic() - t0
+            log.info("scored %d objects with %s in %.3fs", len(scores), getattr(scorer, "name", "?"), seconds)
+            if info:  # scorers that keep accounting (the LLM scorer) show it in the trace
+                detail = ", ".join(f"{k}={v}" for k, v in info.items() if k not in ("error", "objects"))
+                preface.append(Attempt("scoring", len(task.objects), "failed" if info.get("error") else "ok", seconds,
+                                       detail + (f"; {info['error']}" if info.get("error") else "")))
         budget_time = max(0.0, total - float(self.params["margin"]))
         recovery = None
         if self.recovery_policy is not None:
@@ -224,7 +230,7 @@ class LLMFlaxPlanner:
             recovery = Recovery(self.backend, self.recovery_policy)
         steps = configuration(self.params["config"], self.budget, recovery)
         return run_loop(task, config=self.params["config"], scores=scores, rules=rules, planner=self.fd,
-                        budget=self.budget, timeout=budget_time, start=start, steps=steps)
+                        budget=self.budget, timeout=budget_time, start=start, steps=steps, preface=preface)
 
     def describe(self) -> Mapping[str, Any]:
         return dict(self.params)
