@@ -207,4 +207,5 @@ def test_flax_with_the_relaxed_scorer_solves_a_mazenamo_dev_problem():
     res = LLMFlaxPlanner(config="flax", scorer="relaxed", rules="manual").solve_task(t, timeout=30)
     assert res.status == "solved" and res.plan, res.trace()
     assert check_plan(t, res.plan).valid
-    assert res.attempts[0].stage == "step1" and res.attempts[0].objects < len(t.objects)
+    assert res.attempts[0].stage == "scoring" and "relaxed_plan" in res.attempts[0].detail  # accounting in the trace
+    assert res.attempts[1].stage == "step1" and res.attempts[1].objects < len(t.objects)
