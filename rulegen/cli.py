@@ -48,6 +48,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="most relaxation rules the constrained answer may hold (default 8)")
     ap.add_argument("--temperature", type=float, default=0.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--retry-temperature", type=float, default=0.4,
+                    help="temperature of correction turns (default 0.4; the first answer uses --temperature)")
     ap.add_argument("--unconstrained", action="store_true",
                     help="do not hand the model a domain-specific JSON schema for constrained decoding")
     ap.add_argument("--no-retry-on-typos", action="store_true",
@@ -141,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         report = generate_rules(args.domain, backend, attempts=args.attempts, salvage=args.salvage,
                                 retry_on_typos=not args.no_retry_on_typos, constrained=not args.unconstrained,
-                                max_rules=args.max_rules,
+                                max_rules=args.max_rules, retry_temperature=args.retry_temperature,
                                 progress=progress)
     except GenerationFailed as exc:
         if exc.report is not None:

@@ -109,7 +109,8 @@ class GenerationReport:
 
 def _ask(report: KindReport, backend: LLMBackend, domain_text: str, signatures: Mapping[str, tuple[str, ...]],
          arities: Mapping[str, int], typing: Typing, attempts: int, retry_on_typos: bool, salvage: bool,
-         constrained: bool, max_rules: int, call_timeout: float | None, progress: Callable[[str], None]) -> KindReport:
+         constrained: bool, max_rules: int, call_timeout: float | None, progress: Callable[[str], None],
+         retry_temperature: float | None = None) -> KindReport:
     kind = report.kind
     opening: list[Message] = build_messages(kind, domain_text, signatures)
     messages = opening
@@ -118,7 +119,8 @@ def _ask(report: KindReport, backend: LLMBackend, domain_text: str, signatures: 
     best_salvage: tuple[int, CheckedAnswer] | None = None
     for n in range(1, attempts + 1):
         progress(f"{kind}: attempt {n} of {attempts} ...")
-        reply = backend.chat(messages, schema=schema, timeout=call_timeout)
+        temp = retry_temperature if n > 1 and retry_temperature is not None else None
+        reply = backend.chat(messages, schema=schema, timeout=call_timeout, temperature=temp)
         checked = check_answer(reply.text, kind, arities, typing)
         if reply.finish_reason == "length":
             checked.notes.append(f"the answer was cut off at the token limit ({reply.completion_tokens} tokens)")
@@ -161,6 +163,7 @@ def _usable(answer: CheckedAnswer) -> int:
 def generate_rules(domain_file: str | Path, backend: LLMBackend, *, attempts: int = 3,
                    kinds: tuple[str, ...] = KINDS, retry_on_typos: bool = True, salvage: bool = False,
                    constrained: bool = True, max_rules: int = 8, call_timeout: float | None = None,
+                   retry_temperature: float | None = 0.4,
                    progress: Callable[[str], None] | None = None) -> GenerationReport:
     """Generate, validate and post-process rules for ``domain_file`` with ``backend``.
 
@@ -168,6 +171,8 @@ def generate_rules(domain_file: str | Path, backend: LLMBackend, *, attempts: in
     at most ``max_rules`` relaxation rules) for constrained decoding; turn it off to see what the
     model writes unaided.  ``salvage``
     keeps the individually valid rules of an answer that never became fully well-formed.
+    Correction turns are sampled at ``retry_temperature`` (with the backend's seed, so runs
+    repeat): at temperature 0 a model often answers a correction with its first answer again.
     Returns the report with ``report.rules`` set; raises :class:`GenerationFailed` (with the
     report) when a rule type has no usable answer or the model cannot be reached.
     """
@@ -191,7 +196,7 @@ def generate_rules(domain_file: str | Path, backend: LLMBackend, *, attempts: in
         rep = report.kinds[kind] = KindReport(kind, prompt_id(kind))
         try:
             _ask(rep, backend, domain_text, signatures, arities, typing, attempts, retry_on_typos, salvage,
-                 constrained, max_rules, call_timeout, progress)
+                 constrained, max_rules, call_timeout, progress, retry_temperature)
         except LLMError as exc:
             rep.failure = f"{kind}: the model could not be asked: {exc}"
             report.seconds = time.monotonic() - start
@@ -215,6 +220,7 @@ def generate_rules(domain_file: str | Path, backend: LLMBackend, *, attempts: in
                       "attempts": {k: len(r.attempts) for k, r in report.kinds.items()},
                       "accepted_attempt": {k: r.accepted for k, r in report.kinds.items()},
                       "constrained_decoding": constrained, "salvage": salvage,
+                      "retry_temperature": retry_temperature,
                       "validation": {k: r.quality_rows() for k, r in report.kinds.items()},
                       "llm_seconds": round(report.llm_seconds(), 3), **report.tokens()},
     }

@@ -170,10 +170,13 @@ def answer_schema(kind: str, arities: Mapping[str, int] | None = None, max_rules
                 "additionalProperties": False}
         return {"type": "object", "required": ["rule0"],
                 "properties": {f"rule{i}": rule for i in range(max(1, max_rules))}, "additionalProperties": False}
-    positions = {"type": "array", "minItems": 1, "items": idx}
-    comp = {"type": "object", "required": ["cond", "cmpl"], "properties": {"cond": positions, "cmpl": positions},
-            "additionalProperties": False}
-    if arities:
-        return {"type": "object", "properties": {p: comp for p, n in sorted(arities.items()) if n >= 1},
+    def comp(n: int | None) -> dict:
+        pos = {"type": "integer", "minimum": 0, **({"enum": list(range(n))} if n else {})}
+        positions = {"type": "array", "minItems": 1, "items": {"type": "array", "items": pos, "minItems": 1}}
+        return {"type": "object", "required": ["cond", "cmpl"], "properties": {"cond": positions, "cmpl": positions},
                 "additionalProperties": False}
-    return {"type": "object", "additionalProperties": comp}
+
+    if arities:  # positions are limited to each predicate's arguments
+        return {"type": "object", "properties": {p: comp(n) for p, n in sorted(arities.items()) if n >= 1},
+                "additionalProperties": False}
+    return {"type": "object", "additionalProperties": comp(None)}

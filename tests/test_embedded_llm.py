@@ -35,6 +35,7 @@ def test_embedded_model_answers_json_and_honours_its_deadline():
     assert time.monotonic() - t0 < 10
 
 
+@pytest.mark.timeout(2400)
 def test_gen_rules_with_the_embedded_model_ends_in_an_artifact_or_a_report(tmp_path):
     from unified_planning.shortcuts import OneshotPlanner
 

@@ -151,6 +151,8 @@ def test_domain_schema_allows_only_domain_predicates_with_their_arity():
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate({"rule0": {**MANUAL_RULE, "precond": {"islight": [0, 1]}}}, schema)
     jsonschema.validate(json.loads(GOOD_COMP), answer_schema("complementary", ARITY))
+    with pytest.raises(jsonschema.ValidationError):  # a position past the predicate's arity
+        jsonschema.validate({"posempty": {"cond": [[0], [1]], "cmpl": [[1], [0]]}}, answer_schema("complementary", ARITY))
 
 
 # ----------------------------------------------------------------------------- the loop, scripted
@@ -188,6 +190,8 @@ def test_papers_failure_sequence_is_fixed_on_attempt_2(httpserver):
     # the correction turn carried the previous answer and the errors, verbatim
     second = [b for b in fake.requests if "RELAXATION RULES" in b["messages"][1]["content"]][1]["messages"]
     assert second[-2] == {"role": "assistant", "content": PAPER_ATTEMPT_1}
+    relax_bodies = [b for b in fake.requests if "RELAXATION RULES" in b["messages"][1]["content"]]
+    assert [b["options"]["temperature"] for b in relax_bodies] == [0.0, 0.4]  # corrections are resampled
     assert "relaxation.rule0.precond.islight[0]: index '0' is a string" in second[-1]["content"]
     assert len(report.rules.relaxation[0]) == 1
     assert "| relaxation | Attempt 1 (raw) | no | 8 | 1 | 6 |" in report.quality_table()

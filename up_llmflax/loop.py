@@ -75,6 +75,7 @@ class Attempt:
     status: str
     seconds: float
     detail: str = ""
+    llm_seconds: float = 0.0  # time spent waiting for a language model (scoring, recovery)
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,9 @@ class PlanningResult:
              "plan_length": str(len(self.plan)) if self.plan is not None else "-"}
         for stage, secs in self.stage_times().items():
             m[f"{stage}_seconds"] = f"{secs:.3f}"
+        llm = sum(a.llm_seconds for a in self.attempts)
+        if llm:
+            m["llm_seconds"] = f"{llm:.3f}"
         for stage in dict.fromkeys(a.stage for a in self.attempts):
             m[f"{stage}_objects"] = ",".join(str(a.objects) for a in self.attempts if a.stage == stage)
         return m
@@ -146,8 +150,9 @@ class Context:
     def time_left(self, until: float | None = None) -> float:
         return min(until or self.deadline, self.deadline) - self.clock()
 
-    def record(self, stage: str, objects: int, status: str, seconds: float, detail: str = "") -> None:
-        a = Attempt(stage, objects, status, seconds, detail)
+    def record(self, stage: str, objects: int, status: str, seconds: float, detail: str = "",
+               llm_seconds: float = 0.0) -> None:
+        a = Attempt(stage, objects, status, seconds, detail, llm_seconds)
         self.attempts.append(a)
         log.info("%s: %d/%d objects -> %s in %.2fs%s", stage, objects, len(self.task.objects), status,
                  seconds, f" ({detail})" if detail else "")

@@ -221,7 +221,8 @@ class LLMFlaxPlanner:
             if info:  # scorers that keep accounting (the LLM scorer) show it in the trace
                 detail = ", ".join(f"{k}={v}" for k, v in info.items() if k not in ("error", "objects"))
                 preface.append(Attempt("scoring", len(task.objects), "failed" if info.get("error") else "ok", seconds,
-                                       detail + (f"; {info['error']}" if info.get("error") else "")))
+                                       detail + (f"; {info['error']}" if info.get("error") else ""),
+                                       llm_seconds=seconds if getattr(scorer, "name", "") == "llm" else 0.0))
         budget_time = max(0.0, total - float(self.params["margin"]))
         recovery = None
         if self.recovery_policy is not None:

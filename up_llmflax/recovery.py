@@ -170,7 +170,7 @@ class Recovery(Step):
                   + (f", {advice.unknown} unknown or not excluded dropped" if advice.unknown else ""))
         if advice.error or not advice.names:
             ctx.record(self.name, len(included), "llm-failed" if advice.error else "no-advice", latency,
-                       detail + (f": {advice.error}" if advice.error else ""))
+                       detail + (f": {advice.error}" if advice.error else ""), llm_seconds=latency)
             return None
         keep = included | set(advice.names)  # as the paper does: the model's objects alone, no rule expansion
         now = ctx.clock()
@@ -182,8 +182,10 @@ class Recovery(Step):
             until = min(now + p.replan_cap_fraction * ctx.timeout, step2_deadline - p.t_step2_min)
         until = min(until, ctx.deadline)
         if until - now < max(p.t_replan_min, fd.MIN_CALL_SECONDS):
-            ctx.record(self.name, len(keep), "skipped", latency, detail + f"; only {until - now:.1f}s left to replan")
+            ctx.record(self.name, len(keep), "skipped", latency, detail + f"; only {until - now:.1f}s left to replan",
+                       llm_seconds=latency)
             return None
-        ctx.record(self.name, len(included), "advised", latency, detail + f": {', '.join(advice.names[:10])}")
+        ctx.record(self.name, len(included), "advised", latency, detail + f": {', '.join(advice.names[:10])}",
+                   llm_seconds=latency)
         out, plan = ctx.subtask_attempt(self.name, keep, until, f"replan with {len(advice.names)} added")
         return plan

@@ -74,14 +74,17 @@ class LLMBackend:
         self.calls: list[dict] = []  # accounting of every call, for reports
 
     def chat(self, messages: Sequence[Message], *, schema: Mapping[str, Any] | None = None,
-             timeout: float | None = None, max_tokens: int | None = None) -> LLMReply:
-        """Send ``messages``; the model's answer.  ``schema`` asks for JSON of that shape."""
+             timeout: float | None = None, max_tokens: int | None = None,
+             temperature: float | None = None) -> LLMReply:
+        """Send ``messages``; the model's answer.  ``schema`` asks for JSON of that shape;
+        ``temperature`` overrides the backend's for this call."""
         limit = self.timeout if timeout is None else min(float(timeout), self.timeout)
         if limit <= 0:
             raise LLMError("no time left for the call", backend=self.name, url=self.url or "")
         start = time.monotonic()
         try:
-            reply = self._chat(list(messages), schema, limit, max_tokens or self.max_tokens)
+            reply = self._chat(list(messages), schema, limit, max_tokens or self.max_tokens,
+                               self.temperature if temperature is None else float(temperature))
         except LLMError as exc:
             self.calls.append({"ok": False, "seconds": round(time.monotonic() - start, 3), "error": str(exc)})
             raise
@@ -114,7 +117,8 @@ class LLMBackend:
         ex = extract_json(text)
         return ex.data, ex.error, reply
 
-    def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int) -> LLMReply:
+    def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int,
+              temperature: float) -> LLMReply:
         raise NotImplementedError
 
     def check(self, timeout: float = 5.0) -> str:

@@ -103,7 +103,8 @@ class LlamaCppBackend(LLMBackend):
                 log.info("loaded %s in %.1fs", path.name, time.monotonic() - t0)
             return _models[key]
 
-    def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int) -> LLMReply:
+    def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int,
+              temperature: float) -> LLMReply:
         import json
 
         from llama_cpp.llama_grammar import JSON_GBNF, LlamaGrammar
@@ -133,7 +134,7 @@ class LlamaCppBackend(LLMBackend):
 
         try:
             with _quiet_stderr():
-                out = llm.create_completion(prompt, grammar=grammar, temperature=self.temperature, seed=self.seed,
+                out = llm.create_completion(prompt, grammar=grammar, temperature=temperature, seed=self.seed,
                                             max_tokens=max_tokens, stop=stop,
                                             stopping_criteria=llama_cpp_stopping([past_deadline]))
         except ValueError as exc:  # llama-cpp raises ValueError for an over-long prompt

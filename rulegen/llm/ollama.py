@@ -58,7 +58,8 @@ class OllamaBackend(LLMBackend):
     def __init__(self, model: str | None = None, url: str | None = None, **options):
         super().__init__(model or DEFAULT_MODEL, ollama_url(url), **options)
 
-    def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int) -> LLMReply:
+    def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int,
+              temperature: float) -> LLMReply:
         prompt_chars = sum(len(m.content) for m in messages)
         estimate = estimate_tokens("".join(m.content for m in messages))
         if estimate + max_tokens > self.num_ctx:
@@ -69,7 +70,7 @@ class OllamaBackend(LLMBackend):
         payload = {
             "model": self.model, "messages": [m.to_json() for m in messages], "stream": False,
             "format": dict(schema) if schema else "json",
-            "options": {"temperature": self.temperature, "seed": self.seed, "num_ctx": self.num_ctx,
+            "options": {"temperature": temperature, "seed": self.seed, "num_ctx": self.num_ctx,
                         "num_predict": max_tokens},
         }
         http = request_json("POST", self.url + "/api/chat", payload=payload, timeout=timeout,

@@ -34,12 +34,13 @@ class OpenAIBackend(LLMBackend):
         key = os.environ.get(self.api_key_env)
         return {"Authorization": f"Bearer {key}"} if key else {}
 
-    def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int) -> LLMReply:
+    def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int,
+              temperature: float) -> LLMReply:
         model = self.model or self._only_model(timeout)
         fmt = ({"type": "json_schema", "json_schema": {"name": "answer", "schema": dict(schema)}}
                if schema else {"type": "json_object"})
         payload = {"model": model, "messages": [m.to_json() for m in messages], "stream": False,
-                   "temperature": self.temperature, "seed": self.seed, "max_tokens": max_tokens,
+                   "temperature": temperature, "seed": self.seed, "max_tokens": max_tokens,
                    "response_format": fmt}
         http = request_json("POST", self.url + "/chat/completions", payload=payload, timeout=timeout,
                             retries=self.retries, backoff=self.backoff, headers=self._headers(),
