@@ -169,7 +169,7 @@ class LlamaCppBackend(LLMBackend):
         while same < limit and ids[same] == tokens[same]:
             same += 1
         llm.n_tokens = same  # eval() drops the cache from here on
-        step = max(32, min(llm.n_batch, 256))
+        step = max(32, min(llm.n_batch, 128))
         with _quiet_stderr():
             for i in range(same, len(tokens) - 1, step):
                 if time.monotonic() > deadline:
