@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from conftest import DATA, MAZE_DOMAIN, REPO, shared_path, up_problem, up_validate
+from conftest import DATA, MAZE_DOMAIN, shared_path, up_problem, up_validate
 from scorers.base import ScorerError
 from scorers.gnn import GNNScorer, ModelConfig, numpy_forward
 from scorers.graph import GraphSchema, encode
-from scorers.training import make_examples, solve_dataset, train
+from scorers.training import solve_dataset, train
 from up_llmflax.task import Literal, Task
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from conftest import DATA, MAZE_DOMAIN, REPO
 from fake_llm import FakeLLM, Fault
-from rulegen.errors import LLMTimeout, LLMUnavailable
+from rulegen.errors import LLMTimeout
 from rulegen.llm import LLMReply
 from up_llmflax import fast_downward as fd
 from up_llmflax.errors import ConfigError

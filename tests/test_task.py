@@ -6,7 +6,7 @@ import string
 
 from hypothesis import given, settings, strategies as st
 
-from conftest import BENCH, DATA, MAZE_DOMAIN, shared_path, up_problem
+from conftest import DATA, MAZE_DOMAIN, shared_path, up_problem
 from up_llmflax.from_pddl import task_from_pddl
 from up_llmflax.from_up import task_from_up
 from up_llmflax.pddl_writer import domain_pddl, problem_pddl
