@@ -1,0 +1,212 @@
+"""tools/gen_problems and up_llmflax.generate_problems: form, determinism, filtering, CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections import Counter
+from types import SimpleNamespace
+
+import pytest
+
+from conftest import MAZE_DOMAIN, REPO, shared_path
+from up_llmflax import generate_problems as gp
+from up_llmflax.from_pddl import task_from_pddl
+from up_llmflax.validate import check_plan
+
+SHIPPED = [("dev_10x10_easy", "problem_0.pddl"), ("dev_12x12_hard", "problem_0.pddl"),
+           ("train_8x8", "problem_3.pddl")]
+
+
+class FakePlanner:
+    """Stands in for FastDownward: a fixed time and a plan of ``length`` dummy steps."""
+
+    def __init__(self, seconds=0.1, length=12, status="found"):
+        self.seconds, self.length, self.status, self.calls = seconds, length, status, 0
+
+    def plan(self, domain_text, problem_text, time_limit):
+        self.calls += 1
+        steps = tuple(("turnleftwhenup", "r") for _ in range(self.length)) if self.status == "found" else None
+        return SimpleNamespace(status=self.status, plan=steps, seconds=self.seconds)
+
+
+def no_check(domain_file, text, plan):
+    return ""
+
+
+# ------------------------------------------------------------------ form of the PDDL
+
+@pytest.mark.parametrize("folder,name", SHIPPED)
+def test_writer_reproduces_shipped_problems_byte_for_byte(folder, name):
+    text = shared_path("benchmarks", "mazenamo", folder, name).read_text()
+    assert gp.grid_to_pddl(gp.grid_from_pddl(text)) == text
+
+
+def _fact_predicates(task):
+    return {f[0] for f in task.init if not f[0].startswith("diris")}
+
+
+def test_generated_problem_parses_with_the_shipped_predicates(tmp_path):
+    shipped = task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_10x10_easy", "problem_0.pddl"))
+    path = tmp_path / "p.pddl"
+    path.write_text(gp.grid_to_pddl(gp.random_grid(10, 3)))
+    task = task_from_pddl(MAZE_DOMAIN, path)
+    assert _fact_predicates(task) == _fact_predicates(shipped)
+    assert len([f for f in task.init if f[0].startswith("diris")]) == 1
+    assert set(task.objects.values()) == {"robot", "pos", "obstacle"}
+    assert sum(1 for t in task.objects.values() if t == "pos") == 100
+    assert [lit.fact[0] for lit in task.goal] == ["rat"]
+
+
+# ------------------------------------------------------------------ determinism
+
+def test_same_seed_same_text_different_seed_different_text():
+    a = gp.grid_to_pddl(gp.random_grid(10, 42))
+    assert a == gp.grid_to_pddl(gp.random_grid(10, 42))
+    assert a != gp.grid_to_pddl(gp.random_grid(10, 43))
+    assert gp.derive_seed(0, 5) == gp.derive_seed(0, 5)
+    assert len({gp.derive_seed(0, k) for k in range(50)} | {gp.derive_seed(1, 0)}) == 51
+
+
+def test_problem_n_does_not_depend_on_count(tmp_path):
+    gp.generate(tmp_path / "a", 8, 2, seed=7, planner=FakePlanner(), validate=no_check)
+    gp.generate(tmp_path / "b", 8, 4, seed=7, planner=FakePlanner(), validate=no_check)
+    for n in range(2):
+        assert (tmp_path / "a" / f"problem_{n}.pddl").read_bytes() == (tmp_path / "b" / f"problem_{n}.pddl").read_bytes()
+    assert (tmp_path / "a" / "problem_0.pddl").read_bytes() != (tmp_path / "a" / "problem_1.pddl").read_bytes()
+    c = gp.generate(tmp_path / "c", 8, 2, seed=8, planner=FakePlanner(), validate=no_check)
+    assert (tmp_path / "c" / "problem_0.pddl").read_bytes() != (tmp_path / "a" / "problem_0.pddl").read_bytes()
+    assert c.attempts >= 2
+
+
+def test_proportions_roughly_respected():
+    counts, cells = Counter(), 0
+    for seed in range(40):
+        g = gp.random_grid(20, seed)
+        inner = gp.interior(20)
+        ring = set(range(400)) - set(inner)
+        assert all(g.cells[i] == gp.WALL for i in ring)
+        assert g.robot != g.goal and g.cells[g.robot] is None and g.cells[g.goal] is None
+        assert g.robot in inner and g.goal in inner
+        counts.update(g.cells[i] for i in inner if i not in (g.robot, g.goal))
+        cells += len(inner) - 2
+    assert abs(counts[gp.WALL] / cells - 0.20) < 0.02
+    assert abs(counts[gp.HEAVY] / cells - 0.10) < 0.02
+    assert abs(counts[gp.LIGHT] / cells - 0.15) < 0.02
+    g = gp.random_grid(12, 0, walls=0.0, heavy=0.0, light=1.0)
+    assert Counter(g.cells[i] for i in gp.interior(12))[gp.LIGHT] == 100 - 2
+
+
+def test_bad_parameters_are_refused(tmp_path):
+    with pytest.raises(gp.GenerationError):
+        gp.random_grid(10, 0, walls=0.6, heavy=0.3, light=0.3)
+    with pytest.raises(gp.GenerationError):
+        gp.random_grid(3, 0)
+    with pytest.raises(gp.GenerationError):
+        gp.generate(tmp_path, 8, 1, difficulty="impossible", planner=FakePlanner())
+
+
+def test_goal_walled_off_is_detected_without_planning(tmp_path):
+    empty = [None if i in gp.interior(8) else gp.WALL for i in range(64)]
+    g = gp.Grid(8, tuple(empty), robot=9, goal=36, direction="Up")
+    assert gp.goal_reachable(g)
+    boxed = list(empty)
+    for j in (28, 44, 35, 37):  # the goal's four neighbours
+        boxed[j] = gp.WALL
+    assert not gp.goal_reachable(gp.Grid(8, tuple(boxed), 9, 36, "Up"))
+    boxed[28] = gp.HEAVY  # a box may be pushed away: not walled off
+    assert gp.goal_reachable(gp.Grid(8, tuple(boxed), 9, 36, "Up"))
+    planner = FakePlanner()
+    res = gp.generate(tmp_path, 8, 1, walls=1.0, heavy=0.0, light=0.0, max_attempts=5,
+                      planner=planner, validate=no_check)
+    assert res.rejected["goal walled off"] >= 1  # walls everywhere: only adjacent goals are reachable
+    assert planner.calls + res.rejected["goal walled off"] == res.attempts
+
+
+# ------------------------------------------------------------------ difficulty
+
+def test_classify_is_a_pure_function_of_the_time():
+    t = (1.5, 4.0, 10.0)
+    assert [gp.classify(s, t) for s in (0.2, 1.49, 1.5, 3.9, 4.0, 9.99, 10.0, 120)] == \
+        ["easy", "easy", "medium", "medium", "hard", "hard", "expert", "expert"]
+    with pytest.raises(gp.GenerationError):
+        gp.classify(1.0, (4.0, 1.5, 10.0))
+
+
+def test_default_thresholds_scale_with_size():
+    assert gp.default_thresholds(10) == (1.5, 4.0, 10.0)
+    t8, t12, t15 = gp.default_thresholds(8), gp.default_thresholds(12), gp.default_thresholds(15)
+    assert t8 < (1.5, 4.0, 10.0) < t12 < t15
+    assert gp.default_thresholds(5) == (0.75, 2.0, 5.0)  # floor at half the 10x10 values
+
+
+@pytest.mark.parametrize("seconds,label", [(0.5, "easy"), (2.0, "medium"), (5.0, "hard"), (20.0, "expert")])
+def test_injected_timings_label_the_problems(tmp_path, seconds, label):
+    res = gp.generate(tmp_path, 10, 2, seed=1, planner=FakePlanner(seconds=seconds), validate=no_check)
+    assert [p["difficulty"] for p in res.kept] == [label, label]
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert index["complete"] and [p["difficulty"] for p in index["problems"]] == [label, label]
+    assert index["solved_by_difficulty"][label] == 2
+
+
+def test_difficulty_bound_gives_up_with_a_clear_message(tmp_path, caplog):
+    planner = FakePlanner(seconds=0.2)  # always "easy" on 10x10
+    with caplog.at_level("WARNING", logger="up_llmflax.generate_problems"):
+        res = gp.generate(tmp_path, 10, 3, seed=0, difficulty="hard", max_attempts=6,
+                          planner=planner, validate=no_check)
+    assert res.bound_hit and res.kept == [] and res.attempts == 6
+    assert "gave up after 6 attempts" in res.message and "kept 0 of 3 hard problems" in res.message
+    assert "--max-attempts" in res.message and "easy" in res.message
+    assert res.message in caplog.text
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert index["complete"] is False and index["problems"] == [] and index["attempts"] == 6
+
+
+def test_short_plans_unsolved_and_invalid_plans_are_rejected(tmp_path):
+    res = gp.generate(tmp_path / "a", 8, 1, max_attempts=3, planner=FakePlanner(length=3), validate=no_check)
+    assert res.bound_hit and res.rejected["plan too short"] + res.rejected["goal walled off"] == 3
+    res = gp.generate(tmp_path / "b", 8, 1, max_attempts=2, planner=FakePlanner(status="unsolvable"))
+    assert res.rejected["fd unsolvable"] + res.rejected["goal walled off"] == 2
+    res = gp.generate(tmp_path / "c", 8, 1, max_attempts=1, planner=FakePlanner(length=12))
+    assert res.rejected["invalid plan"] + res.rejected["goal walled off"] == 1  # the real check_plan
+
+
+# ------------------------------------------------------------------ real Fast Downward
+
+def test_small_generated_problem_is_solved_by_fd_and_validates(tmp_path):
+    res = gp.generate(tmp_path, 8, 1, seed=0, min_plan_length=5, fd_time_limit=30)
+    assert not res.bound_hit
+    entry = res.kept[0]
+    path = tmp_path / entry["file"]
+    from up_llmflax.fast_downward import FastDownward
+
+    out = FastDownward().plan(MAZE_DOMAIN.read_text(), path.read_text(), 30)
+    assert out.status == "found"
+    assert check_plan(task_from_pddl(MAZE_DOMAIN, path), out.plan).valid
+    assert entry["plan_length"] >= 5 and entry["difficulty"] in gp.DIFFICULTIES
+
+
+def test_cli_writes_problems_and_index(tmp_path):
+    out = tmp_path / "gen"
+    proc = subprocess.run([sys.executable, str(REPO / "tools" / "gen_problems"), "--size", "8",
+                           "--count", "1", "--seed", "0", "-o", str(out), "--fd-time-limit", "30"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("wrote 1 problems to ")
+    assert "problem_0 <- candidate" in proc.stderr  # progress goes to the log
+    index = json.loads((out / "index.json").read_text())
+    assert index["seed"] == 0 and index["parameters"]["size"] == 8
+    assert index["parameters"]["walls"] == 0.2 and index["complete"]
+    [p] = index["problems"]
+    assert p["file"] == "problem_0.pddl" and p["plan_length"] >= 10 and p["objects"]["pos"] == 64
+    assert p["seed"] == gp.derive_seed(0, p["candidate"])
+    expected = gp.grid_to_pddl(gp.random_grid(8, p["seed"]))
+    assert (out / "problem_0.pddl").read_text() == expected
+
+
+def test_cli_bad_input_exits_1(tmp_path):
+    proc = subprocess.run([sys.executable, str(REPO / "tools" / "gen_problems"), "--size", "8",
+                           "-o", str(tmp_path), "--walls", "0.9", "--heavy", "0.5"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1 and "at most 1" in proc.stderr
