@@ -24,6 +24,7 @@ EXAMPLES = """examples:
   gen_rules domain.pddl --backend ollama --model qwen2.5:14b --url http://gpu-box:11434
   gen_rules domain.pddl --backend openai --url http://localhost:8000/v1 --model my-model   # vLLM, llama-server
   gen_rules domain.pddl --backend llama-cpp               # embedded Gemma 3 270M, no server (weak model)
+  gen_rules domain.pddl --backend analytic                # no model: rules from an analysis of the actions
 """
 
 
@@ -34,7 +35,8 @@ def _parser() -> argparse.ArgumentParser:
                                  "PDDL domain with a language model.", epilog=EXAMPLES,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("domain", help="PDDL domain file")
-    ap.add_argument("--backend", choices=sorted(BACKENDS), default="ollama")
+    ap.add_argument("--backend", choices=[*sorted(BACKENDS), "analytic"], default="ollama",
+                    help="an LLM backend, or 'analytic': rules derived from the action schemas, no model")
     ap.add_argument("--model", help="model name (ollama/openai) or .gguf path (llama-cpp)")
     ap.add_argument("--url", help="server address (default: OLLAMA_HOST or http://127.0.0.1:11434 for ollama; "
                                   "OPENAI_BASE_URL or http://127.0.0.1:8000/v1 for openai)")
@@ -84,8 +86,9 @@ def _advice(exc: LLMError, backend: str) -> str:
             lines.append("  * start Ollama and pull a model: `ollama serve` and `ollama pull gemma3:12b` "
                          "(or point --url / OLLAMA_HOST at a running server);")
         lines += ["  * use an OpenAI-compatible server (vLLM, llama-server, LM Studio): --backend openai --url URL --model NAME;",
-                  "  * or run the embedded model in-process, no server needed: --backend llama-cpp "
-                  "(Gemma 3 270M; weak, good for trying the pipeline)."]
+                  "  * run the embedded model in-process, no server needed: --backend llama-cpp "
+                  "(Gemma 3 270M; weak, good for trying the pipeline);",
+                  "  * or derive rules without any model from the domain's actions: --backend analytic."]
         return "\n".join(lines)
     return str(exc)
 
@@ -103,6 +106,42 @@ def _write_report(report, json_path: Path, md_path: Path) -> None:
     md_path.write_text("\n".join(md))
 
 
+def _print_rules(rules, signatures) -> None:
+    from .describe import describe_complementary, describe_relaxation
+
+    for li, level in enumerate(rules.relaxation):
+        for r in level:
+            print(f"relaxation {'' if len(rules.relaxation) == 1 else f'level {li} '}{r.name}: "
+                  f"{describe_relaxation(r, signatures)}")
+    for r in rules.complementary:
+        print(f"complementary {r.predicate}: {describe_complementary(r, signatures)}")
+
+
+def _analytic(args, progress) -> int:
+    from up_llmflax.errors import LLMFlaxError
+    from up_llmflax.from_pddl import domain_signature
+    from up_llmflax.rules import save_artifact
+
+    from .analytic import synthesize
+
+    try:
+        _, signatures = domain_signature(args.domain)
+        progress("analysing the action schemas ...")
+        rules, why = synthesize(args.domain)
+    except LLMFlaxError as exc:
+        print(f"gen_rules: {exc}", file=sys.stderr)
+        return 1
+    artifact = Path(args.out) if args.out.endswith(".json") else Path(args.out) / "analytic.json"
+    artifact.parent.mkdir(parents=True, exist_ok=True)
+    save_artifact(rules, artifact)
+    for line in why:
+        print(f"why: {line}")
+    _print_rules(rules, signatures)
+    print(f"\nwrote {artifact}")
+    print(f"use it with: OneshotPlanner(name='llmflax', params={{'rules': '{artifact}'}})")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     from up_llmflax.errors import LLMFlaxError
 
@@ -112,7 +151,6 @@ def main(argv: list[str] | None = None) -> int:
     from up_llmflax.from_pddl import domain_signature
     from up_llmflax.rules import save_artifact
 
-    from .describe import describe_complementary, describe_relaxation
     from .generate import generate_rules
     from .llm import make_backend
 
@@ -125,6 +163,8 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(args.domain).is_file():
         print(f"gen_rules: {args.domain}: no such file", file=sys.stderr)
         return 1
+    if args.backend == "analytic":
+        return _analytic(args, progress)
     try:
         _, signatures = domain_signature(args.domain)
         opts = {"timeout": args.timeout, "num_ctx": args.num_ctx, "temperature": args.temperature, "seed": args.seed}
@@ -165,11 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     rules = report.rules
     print(report.quality_table())
     print()
-    for level in rules.relaxation:
-        for r in level:
-            print(f"relaxation {r.name}: {describe_relaxation(r, signatures)}")
-    for r in rules.complementary:
-        print(f"complementary {r.predicate}: {describe_complementary(r, signatures)}")
+    _print_rules(rules, signatures)
     print(f"\nwrote {artifact} ({report.seconds:.1f}s, {report.llm_seconds():.1f}s in the model); report {rep_json}")
     print(f"use it with: OneshotPlanner(name='llmflax', params={{'rules': '{artifact}'}})")
     return 0

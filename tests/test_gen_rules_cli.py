@@ -56,6 +56,7 @@ def test_no_server_says_what_to_run_instead(tmp_path):
     out = gen(MAZE_DOMAIN, "--url", closed_port_url(), "-o", tmp_path / "out")
     assert out.returncode == 3
     assert "cannot connect" in out.stderr and "ollama serve" in out.stderr and "--backend llama-cpp" in out.stderr
+    assert "--backend analytic" in out.stderr  # named, not switched to
     assert not (tmp_path / "out").exists()
 
 

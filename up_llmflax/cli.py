@@ -87,12 +87,23 @@ def cmd_validate(args) -> int:
             "against the header's predicates" if rs.predicates else "format only (give --domain)")
         print(f"ok   {f}: {n_relax} relaxation rule(s) in {len(rs.relaxation)} level(s), "
               f"{len(rs.complementary)} complementary rule(s); checked {checked}")
-        if args.explain_rules:
+        if args.explain_rules or args.explain:
             for level in rs.relaxation:
                 for r in level:
                     print(f"       {r.name}: {r.describe()}")
             for r in rs.complementary:
                 print(f"       {r.predicate}: {r.describe()}")
+        if args.explain:
+            if not args.domain:
+                print("       (give --domain to have the rules critiqued against the domain's actions)")
+            else:
+                from rulegen.analytic import critique
+
+                findings = critique(rs, args.domain)
+                for line in findings:
+                    print(f"  note {line}")
+                if not findings:
+                    print("       the action analysis finds nothing unsafe or pointless")
     return 1 if failed else 0
 
 
@@ -150,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("files", nargs="+")
     v.add_argument("--domain", help="also check predicate names and arities against this domain")
     v.add_argument("--explain-rules", action="store_true", help="print each rule in words")
+    v.add_argument("--explain", action="store_true",
+                   help="print each rule in words and, with --domain, what an analysis of the domain's actions "
+                        "considers unsafe or pointless (findings are notes: they do not fail the check)")
     v.add_argument("-v", "--verbose", action="count", default=0)
     v.set_defaults(func=cmd_validate)
 

@@ -44,6 +44,16 @@ def domain_declarations(domain_file: str | Path) -> tuple[str, dict[str, tuple[s
 
 def task_from_pddl(domain_file: str | Path, problem_file: str | Path) -> Task:
     """Parse ``domain_file`` and ``problem_file``; errors name the file."""
+    return _build(domain_file, problem_file)
+
+
+def domain_task(domain_file: str | Path) -> Task:
+    """The domain alone as a :class:`Task`: its types, predicates, action schemas and constants,
+    with no initial state and no goal (for analyses of the domain, e.g. rule synthesis)."""
+    return _build(domain_file, None)
+
+
+def _build(domain_file: str | Path, problem_file: str | Path | None) -> Task:
     from tarski.io import PDDLReader
     from tarski.syntax import CompoundFormula, Connective, Tautology
     from tarski.syntax.formulas import Atom
@@ -56,10 +66,13 @@ def task_from_pddl(domain_file: str | Path, problem_file: str | Path) -> Task:
     except Exception as exc:  # tarski raises many types; keep the message, name the file
         raise PDDLParseError(f"{domain_file}: cannot parse domain: {exc}") from exc
     constants = {canonical_name(c.name) for c in reader.problem.language.constants()}
-    try:
-        problem = reader.parse_instance(str(problem_file))
-    except Exception as exc:
-        raise PDDLParseError(f"{problem_file}: cannot parse problem: {exc}") from exc
+    if problem_file is None:
+        problem = reader.problem
+    else:
+        try:
+            problem = reader.parse_instance(str(problem_file))
+        except Exception as exc:
+            raise PDDLParseError(f"{problem_file}: cannot parse problem: {exc}") from exc
     lang = problem.language
 
     types: dict[str, str] = {}
@@ -113,13 +126,17 @@ def task_from_pddl(domain_file: str | Path, problem_file: str | Path) -> Task:
             (adds if isinstance(e, AddEffect) else dels).append(atom(e.atom))
         schemas.append(ActionSchema(canonical_name(act.name), params, tuple(pre), tuple(adds), tuple(dels)))
 
-    init = frozenset(atom(a) for a in problem.init.as_atoms())
-    goal = tuple(literals(problem.goal, f"{problem_file}: goal"))
+    if problem_file is None:
+        init, goal = frozenset(), ()
+    else:
+        init = frozenset(atom(a) for a in problem.init.as_atoms())
+        goal = tuple(literals(problem.goal, f"{problem_file}: goal"))
     return Task(
-        domain_name=canonical_name(problem.domain_name), problem_name=canonical_name(problem.name),
+        domain_name=canonical_name(problem.domain_name),
+        problem_name=canonical_name(problem.name) if problem_file is not None else "domain-only",
         types=types, predicates=predicates, actions=tuple(schemas), objects=objects,
         constants=frozenset(constants), init=init, goal=goal,
     )
 
 
-__all__ = ["task_from_pddl", "domain_signature", "NameTable"]
+__all__ = ["task_from_pddl", "domain_task", "domain_signature", "NameTable"]

@@ -1,0 +1,183 @@
+"""Rule synthesis from the domain's action schemas alone, with no model (``--backend analytic``).
+
+The analysis works on the lifted schemas (:func:`up_llmflax.from_pddl.domain_task`):
+
+1. **Static and fluent predicates.** A predicate no action adds or deletes is *static*: it is a
+   fixed property (``isLight``, ``OBJ``) or fixed structure (grid adjacency, roads).
+
+2. **Relaxation: what "removing an object" must restore.** An object is in the way when some
+   action can *take it out of its place*: the action deletes a binary fluent ``B(?o, ?p)`` (the
+   object at its place) and adds a unary fluent ``F(?p)`` (the place is free) — e.g. MazeNamo's
+   pick-up deletes ``oAt(?o, ?p)`` and adds ``posEmpty(?p)``, DifficultLogistics' loading deletes
+   ``at(?obj, ?loc)`` and adds ``ground-free(?loc)``.  Removing such an object from the task, and
+   asserting ``F(p)`` for its place, gives a task the object could have been moved out of anyway —
+   a relaxation, never a contradiction.  The rule keeps the *static* unary preconditions the action
+   demands of the object (only objects with those properties can be taken away: light boxes),
+   looks the place up with ``pre_compute {B: [0, 1]}``, retracts ``B`` and the object's unary
+   facts, and asserts ``F``.  Actions that take the object away for good (``B`` deleted, no other
+   ``B(?o, ?q)`` added: pick-up, load) give the first, least aggressive level; actions that move it
+   elsewhere (``B(?o, ?q)`` added: push) give a second level with their own static preconditions
+   (every moveable box) when those differ.
+   A unary fluent that actions only ever require *false* (``(not (locked ?l))``) is a pure blocker:
+   a rule retracts it (the place is unlocked), in the first level.
+
+3. **Complementary rules: what must come along.** A binary *fluent* links two objects through the
+   state (a box and its cell, a package and its truck, a stacked box and the one below): keeping
+   one without the other would leave the kept one with no place, so both directions are added.
+   Static binary predicates (adjacency, roads) are left out: following them pulls in the whole
+   map, which is what pruning is there to avoid.  Objects carrying a pure-blocker property are
+   always kept (``{"locked": {"cond": [[0]], "cmpl": [[0]]}}``): leaving one out would open a path
+   that does not exist.
+
+:func:`critique` is the same analysis used as a critic of any rule set: it flags relaxation rules
+that assert a fact no action makes true (a contradiction), remove objects no action can take
+away, or do nothing, and complementary rules over static predicates or that are no-ops.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from up_llmflax.rules import ComplementaryRule, RelaxationRule, RuleSet, check_rules, now_iso
+from up_llmflax.task import ActionSchema, Task, predicates_fingerprint
+
+
+@dataclass(frozen=True)
+class Removal:
+    """An action that takes a parameter ``var`` out of its place."""
+
+    action: str
+    var: str
+    at: str           # the binary fluent B(var, place)
+    free: str         # the unary fluent F(place) it adds
+    keeps_place: bool  # True when it puts the object at another place (a move, not a take)
+    requires: tuple[str, ...]  # static unary preconditions on var
+
+
+def static_predicates(task: Task) -> set[str]:
+    changed = {f[0] for a in task.actions for f in a.add_effects + a.del_effects}
+    return set(task.predicates) - changed
+
+
+def _removals(task: Task, static: set[str]) -> list[Removal]:
+    out = []
+    for a in task.actions:
+        adds = {f for f in a.add_effects}
+        for d in a.del_effects:
+            if len(d) != 3 or d[0] in static:
+                continue
+            pred, obj, place = d
+            freed = [f[0] for f in adds if len(f) == 2 and f[1] == place and f[0] not in static]
+            if not freed:
+                continue
+            # a move puts the object somewhere else (another B fact, or any binary fluent led by it:
+            # a push adds oAt(o, q), a load adds in(obj, truck)); a take leaves it nowhere (pick-up
+            # adds holding(r, o), with the robot first)
+            moved = any(len(f) == 3 and f[1] == obj and f[0] not in static and f != d for f in adds)
+            requires = tuple(sorted({lit.fact[0] for lit in a.preconditions
+                                     if lit.positive and len(lit.fact) == 2 and lit.fact[1] == obj
+                                     and lit.fact[0] in static}))
+            for free in freed:
+                out.append(Removal(a.name, obj, pred, free, moved, requires))
+    return out
+
+
+def _unary_of(task: Task, a: ActionSchema, var: str) -> set[str]:
+    return {lit.fact[0] for lit in a.preconditions if len(lit.fact) == 2 and lit.fact[1] == var}
+
+
+def _blockers(task: Task, static: set[str]) -> list[str]:
+    """Unary fluents every precondition mentioning them requires false."""
+    uses: dict[str, set[bool]] = {}
+    for a in task.actions:
+        for lit in a.preconditions:
+            if len(lit.fact) == 2 and lit.fact[0] not in static:
+                uses.setdefault(lit.fact[0], set()).add(lit.positive)
+    return sorted(p for p, signs in uses.items() if signs == {False})
+
+
+def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
+    """Rules for ``domain_file`` and, line by line, why each was made."""
+    from up_llmflax.from_pddl import domain_task
+
+    task = domain_task(domain_file)
+    static = static_predicates(task)
+    why: list[str] = [f"static predicates: {', '.join(sorted(static)) or 'none'}"]
+    by_action = {a.name: a for a in task.actions}
+    levels: dict[int, dict[str, RelaxationRule]] = {0: {}, 1: {}}
+    for r in _removals(task, static):
+        if not r.requires:
+            why.append(f"{r.action}: takes {r.var} out of {r.at} but demands no static property of it; no rule")
+            continue
+        unary = sorted(_unary_of(task, by_action[r.action], r.var) | set(r.requires))
+        rule = RelaxationRule(
+            name="", precond=tuple((p, (0,)) for p in r.requires), pre_compute=((r.at, (0, 1)),),
+            delete_objects=(0,), delete_effects=tuple((p, (0,)) for p in unary) + ((r.at, (0, 1)),),
+            add_effects=((r.free, (1,)),))
+        level = 1 if r.keeps_place else 0
+        key = rule.content_key()
+        if key not in levels[0] and key not in levels[1]:
+            levels[level][key] = rule
+            why.append(f"{r.action}: {'moves' if r.keeps_place else 'takes'} a {'/'.join(r.requires)} "
+                       f"{r.var} out of {r.at}(x0, x1) and makes {r.free}(x1) true -> level {level}")
+    for b in _blockers(task, static):
+        rule = RelaxationRule(name="", precond=((b, (0,)),), pre_compute=(), delete_objects=(),
+                              delete_effects=((b, (0,)),), add_effects=())
+        levels[0][rule.content_key()] = rule
+        why.append(f"{b}: only ever required false (a blocker) -> level 0 retracts it")
+    rel_levels = [lv for lv in (levels[0], levels[1]) if lv]
+    relaxation = tuple(tuple(RelaxationRule(f"rule{i}", r.precond, r.pre_compute, r.delete_objects,
+                                            r.delete_effects, r.add_effects) for i, r in enumerate(lv.values()))
+                       for lv in rel_levels)
+    comp = []
+    for p, types in sorted(task.predicates.items()):
+        if len(types) == 2 and p not in static:
+            comp.append(ComplementaryRule(p, (((0,), (1,)), ((1,), (0,)))))
+            why.append(f"{p}: a binary fluent links its two objects -> both directions")
+    for b in _blockers(task, static):
+        comp.append(ComplementaryRule(b, (((0,), (0,)),)))
+        why.append(f"{b}: a blocker property -> always keep its objects")
+    arity = {p: len(t) for p, t in task.predicates.items()}
+    rules = RuleSet(relaxation=relaxation, complementary=tuple(comp), domain_name=task.domain_name,
+                    fingerprint=predicates_fingerprint(arity.items()), predicates=arity,
+                    provenance={"author": "rulegen.analytic", "method": "analytic", "created": now_iso(),
+                                "source": Path(domain_file).name, "notes": " ".join(why)})
+    errors = check_rules(rules, arity)
+    if errors:  # the analysis only writes rules it can check; anything else is a bug here
+        raise AssertionError("analytic rules fail validation: " + "; ".join(errors))
+    return rules, why
+
+
+def critique(rules: RuleSet, domain_file: str | Path) -> list[str]:
+    """What the analysis considers unsafe or pointless in ``rules``, one line per finding."""
+    from up_llmflax.from_pddl import domain_task
+
+    task = domain_task(domain_file)
+    static = static_predicates(task)
+    added = {f[0] for a in task.actions for f in a.add_effects}
+    taken_via = {r.at for r in _removals(task, static)}
+    out = []
+    for li, level in enumerate(rules.relaxation):
+        for r in level:
+            where = f"relaxation[{li}].{r.name}"
+            if not (r.delete_objects or r.delete_effects or r.add_effects):
+                out.append(f"{where}: pointless: it changes nothing")
+            for p, _ in r.add_effects:
+                if p in static or p not in added:
+                    out.append(f"{where}: unsafe: asserts {p}, which no action makes true, so the relaxed task "
+                               "may contain states the real one can never reach")
+            if r.delete_objects:
+                lookups = {p for p, _ in r.pre_compute} | {p for p, idx in r.precond if len(idx) == 2}
+                if not lookups & taken_via:
+                    out.append(f"{where}: unsafe: removes objects without finding their place through a relation "
+                               f"that some action frees ({', '.join(sorted(taken_via)) or 'none'}); their place "
+                               "stays occupied or the task loses its meaning")
+    for r in rules.complementary:
+        where = f"complementary.{r.predicate}"
+        if r.predicate in static and len(r.pairs) > 1:
+            out.append(f"{where}: costly: {r.predicate} is static structure (no action changes it); following it "
+                       "pulls in whole regions of the map")
+        if all(c == m for c, m in r.pairs) and len(r.pairs) > 1:
+            out.append(f"{where}: pointless: every pair brings the objects it starts from")
+    return out
