@@ -87,6 +87,14 @@ class LLMFlaxPlanner:
             if p["llm"].get("backend", "ollama") not in BACKENDS:
                 raise ConfigError(f"llm.backend: unknown backend {p['llm'].get('backend')!r}; choose one of: "
                                   f"{', '.join(BACKENDS)}")
+        if self.recovery_policy is not None or p["scorer"] == "llm" or p["config"] == "full":
+            # load an in-process model now, so that no solve's budget pays for it
+            from rulegen.errors import LLMError, RuleGenError
+
+            try:
+                self.backend().warm_up()
+            except (LLMError, RuleGenError) as exc:
+                raise ConfigError(f"llm: {exc}") from exc
         if _is_rule_file(p["rules"]):
             load_rules(p["rules"])  # fail fast on a malformed file; the domain check happens per task
 

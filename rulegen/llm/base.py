@@ -125,6 +125,9 @@ class LLMBackend:
         """Raise an :class:`LLMError` unless the server is up and has the model; a short description."""
         raise NotImplementedError
 
+    def warm_up(self) -> None:
+        """Do the slow one-time work (loading an in-process model) now, outside any call's budget."""
+
     def describe(self) -> dict:
         return {"backend": self.name, "model": self.model, **({"url": self.url} if self.url else {}),
                 "temperature": self.temperature, "seed": self.seed}

@@ -155,7 +155,7 @@ class LlamaCppBackend(LLMBackend):
                         raw={"prompt_seconds": round(read_seconds, 3), "cached_prompt_tokens": reused})
 
     def _read_prompt(self, llm, tokens: list[int], deadline: float, timeout: float) -> int:
-        """Evaluate all but the last prompt token in batches, checking the deadline between them.
+        """Evaluate all but the last prompt token in batches of 64, checking the deadline between them.
 
         llama-cpp reads a prompt in one uninterruptible call; reading it here first, batch by
         batch, lets a long prompt end on time too.  The completion call then finds the prompt in
@@ -169,7 +169,7 @@ class LlamaCppBackend(LLMBackend):
         while same < limit and ids[same] == tokens[same]:
             same += 1
         llm.n_tokens = same  # eval() drops the cache from here on
-        step = max(32, min(llm.n_batch, 128))
+        step = max(32, min(llm.n_batch, 64))
         with _quiet_stderr():
             for i in range(same, len(tokens) - 1, step):
                 if time.monotonic() > deadline:
@@ -193,6 +193,9 @@ class LlamaCppBackend(LLMBackend):
         turns = "".join(f"<start_of_turn>{'model' if m.role == 'assistant' else 'user'}\n{m.content}<end_of_turn>\n"
                         for m in _merge_system(messages))
         return turns + "<start_of_turn>model\n", ["<end_of_turn>"]
+
+    def warm_up(self) -> None:
+        self._llama()
 
     def check(self, timeout: float = 5.0) -> str:
         self._llama()
