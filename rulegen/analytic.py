@@ -18,16 +18,19 @@ The analysis works on the lifted schemas (:func:`up_llmflax.from_pddl.domain_tas
    ``B(?o, ?q)`` added: pick-up, load) give the first, least aggressive level; actions that move it
    elsewhere (``B(?o, ?q)`` added: push) give a second level with their own static preconditions
    (every moveable box) when those differ.
-   A unary fluent that actions only ever require *false* (``(not (locked ?l))``) is a pure blocker:
-   a rule retracts it (the place is unlocked), in the first level.
+   A unary fluent some action requires *false* (``(not (locked ?l))``) is a blocker: a rule
+   retracts it (the place is unlocked), in the first level.
 
 3. **Complementary rules: what must come along.** A binary *fluent* links two objects through the
    state (a box and its cell, a package and its truck, a stacked box and the one below): keeping
    one without the other would leave the kept one with no place, so both directions are added.
    Static binary predicates (adjacency, roads) are left out: following them pulls in the whole
-   map, which is what pruning is there to avoid.  Objects carrying a pure-blocker property are
-   always kept (``{"locked": {"cond": [[0]], "cmpl": [[0]]}}``): leaving one out would open a path
-   that does not exist.
+   map, which is what pruning is there to avoid.  Objects carrying a blocker property are always
+   kept (``{"locked": {"cond": [[0]], "cmpl": [[0]]}}``): leaving one out would open a path that
+   does not exist.  So is what clearing a blocker takes: the static relation that ties another
+   object to the blocked one in the clearing action (``switch-for(?panel, ?loc)``, both directions)
+   and the static properties that action demands of the objects it uses (``key-package(?key)``,
+   always kept).
 
 :func:`critique` is the same analysis used as a critic of any rule set: it flags relaxation rules
 that assert a fact no action makes true (a contradiction), remove objects no action can take
@@ -88,13 +91,31 @@ def _unary_of(task: Task, a: ActionSchema, var: str) -> set[str]:
 
 
 def _blockers(task: Task, static: set[str]) -> list[str]:
-    """Unary fluents every precondition mentioning them requires false."""
-    uses: dict[str, set[bool]] = {}
+    """Unary fluents some action requires false: a property that stands in the way."""
+    return sorted({lit.fact[0] for a in task.actions for lit in a.preconditions
+                   if not lit.positive and len(lit.fact) == 2 and lit.fact[0] not in static})
+
+
+def _unlock_needs(task: Task, static: set[str], blocker: str) -> tuple[list[str], list[str]]:
+    """What the actions that clear ``blocker`` need: static binary predicates tying another object
+    to the blocked one (a switch for a lock), and static unary properties of other parameters
+    that no other action asks for (a key; not a type-like ``OBJ``)."""
+    binary, unary = set(), set()
+    clearing = {a.name for a in task.actions if any(d[0] == blocker for d in a.del_effects)}
+    # a property other actions use too is a type-like predicate (OBJ, TRUCK), not what clearing needs
+    used_elsewhere = {lit.fact[0] for a in task.actions if a.name not in clearing for lit in a.preconditions}
     for a in task.actions:
-        for lit in a.preconditions:
-            if len(lit.fact) == 2 and lit.fact[0] not in static:
-                uses.setdefault(lit.fact[0], set()).add(lit.positive)
-    return sorted(p for p, signs in uses.items() if signs == {False})
+        for d in a.del_effects:
+            if d[0] != blocker:
+                continue
+            x = d[1]
+            for lit in a.preconditions:
+                f = lit.fact
+                if lit.positive and f[0] in static and len(f) == 3 and x in f[1:]:
+                    binary.add(f[0])
+                elif lit.positive and f[0] in static and len(f) == 2 and f[1] != x and f[0] not in used_elsewhere:
+                    unary.add(f[0])
+    return sorted(binary), sorted(unary)
 
 
 def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
@@ -135,9 +156,22 @@ def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
         if len(types) == 2 and p not in static:
             comp.append(ComplementaryRule(p, (((0,), (1,)), ((1,), (0,)))))
             why.append(f"{p}: a binary fluent links its two objects -> both directions")
+    have = {r.predicate for r in comp}
     for b in _blockers(task, static):
         comp.append(ComplementaryRule(b, (((0,), (0,)),)))
+        have.add(b)
         why.append(f"{b}: a blocker property -> always keep its objects")
+        binary, unary = _unlock_needs(task, static, b)
+        for p in binary:
+            if p not in have:
+                comp.append(ComplementaryRule(p, (((0,), (1,)), ((1,), (0,)))))
+                have.add(p)
+                why.append(f"{p}: ties an object to a {b} one in the action that clears {b} -> both directions")
+        for p in unary:
+            if p not in have and task.predicates.get(p) is not None:
+                comp.append(ComplementaryRule(p, (((0,), (0,)),)))
+                have.add(p)
+                why.append(f"{p}: a property the action that clears {b} demands -> always keep its objects")
     arity = {p: len(t) for p, t in task.predicates.items()}
     rules = RuleSet(relaxation=relaxation, complementary=tuple(comp), domain_name=task.domain_name,
                     fingerprint=predicates_fingerprint(arity.items()), predicates=arity,
@@ -173,9 +207,10 @@ def critique(rules: RuleSet, domain_file: str | Path) -> list[str]:
                     out.append(f"{where}: unsafe: removes objects without finding their place through a relation "
                                f"that some action frees ({', '.join(sorted(taken_via)) or 'none'}); their place "
                                "stays occupied or the task loses its meaning")
+    justified = {p for b in _blockers(task, static) for p in _unlock_needs(task, static, b)[0]}
     for r in rules.complementary:
         where = f"complementary.{r.predicate}"
-        if r.predicate in static and len(r.pairs) > 1:
+        if r.predicate in static and len(r.pairs) > 1 and r.predicate not in justified:
             out.append(f"{where}: costly: {r.predicate} is static structure (no action changes it); following it "
                        "pulls in whole regions of the map")
         if all(c == m for c, m in r.pairs) and len(r.pairs) > 1:

@@ -45,7 +45,9 @@ def test_tiny_domain_gives_the_known_rules(tiny):
     unlock = RelaxationRule("x", (("locked", (0,)),), (), (), (("locked", (0,)),), ())
     assert level0 == {lift.content_key(), unlock.content_key()} and len(rules.relaxation) == 1
     comp = {r.predicate: r.pairs for r in rules.complementary}
-    assert comp == {"at": (((0,), (1,)), ((1,), (0,))), "locked": (((0,), (0,)),)}  # no static adj/switch
+    # no static adj; the switch that clears a lock comes along with it
+    assert comp == {"at": (((0,), (1,)), ((1,), (0,))), "locked": (((0,), (0,)),),
+                    "switch": (((0,), (1,)), ((1,), (0,)))}
     assert any("blocker" in w for w in why) and rules.provenance["method"] == "analytic"
 
 
@@ -59,6 +61,14 @@ def test_mazenamo_recovers_the_hand_written_levels():
     assert [dict(r.precond) for r in rules.relaxation[1]] == [dict(manual.relaxation[1][0].precond)]
     preds = {r.predicate for r in rules.complementary}
     assert "oat" in preds and not preds & {"upto", "downto", "leftto", "rightto"}
+
+
+def test_difficultlogistics_recovers_the_hand_written_complementary_set():
+    d = REPO / "domains" / "difficultlogistics"
+    rules, _ = synthesize(d / "domain.pddl")
+    manual = load_rules(d / "rules" / "manual.json")
+    assert set(rules.complementary) == set(manual.complementary)
+    assert dict(rules.relaxation[0][0].precond) == {"locked": (0,)}  # unlock everything first
 
 
 def test_sokomindplus_recovers_the_hand_written_rule_exactly():
