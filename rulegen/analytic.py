@@ -19,7 +19,8 @@ The analysis works on the lifted schemas (:func:`up_llmflax.from_pddl.domain_tas
    elsewhere (``B(?o, ?q)`` added: push) give a second level with their own static preconditions
    (every moveable box) when those differ.
    A unary fluent some action requires *false* (``(not (locked ?l))``) is a blocker: a rule
-   retracts it (the place is unlocked), in the first level.
+   retracts it (the place is unlocked), in the first level (a level of its own would give a
+   "relaxed" task as large as the real one).
 
 3. **Complementary rules: what must come along.** A binary *fluent* links two objects through the
    state (a box and its cell, a package and its truck, a stacked box and the one below): keeping
@@ -142,11 +143,12 @@ def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
             levels[level][key] = rule
             why.append(f"{r.action}: {'moves' if r.keeps_place else 'takes'} a {'/'.join(r.requires)} "
                        f"{r.var} out of {r.at}(x0, x1) and makes {r.free}(x1) true -> level {level}")
+    first = 0 if levels[0] or not levels[1] else 1  # blockers go with the first level there is
     for b in _blockers(task, static):
         rule = RelaxationRule(name="", precond=((b, (0,)),), pre_compute=(), delete_objects=(),
                               delete_effects=((b, (0,)),), add_effects=())
-        levels[0][rule.content_key()] = rule
-        why.append(f"{b}: only ever required false (a blocker) -> level 0 retracts it")
+        levels[first][rule.content_key()] = rule
+        why.append(f"{b}: some action requires it false (a blocker) -> the first level retracts it")
     rel_levels = [lv for lv in (levels[0], levels[1]) if lv]
     relaxation = tuple(tuple(RelaxationRule(f"rule{i}", r.precond, r.pre_compute, r.delete_objects,
                                             r.delete_effects, r.add_effects) for i, r in enumerate(lv.values()))

@@ -68,7 +68,9 @@ def test_difficultlogistics_recovers_the_hand_written_complementary_set():
     rules, _ = synthesize(d / "domain.pddl")
     manual = load_rules(d / "rules" / "manual.json")
     assert set(rules.complementary) == set(manual.complementary)
-    assert dict(rules.relaxation[0][0].precond) == {"locked": (0,)}  # unlock everything first
+    # one level, as the hand-written one: unlock every location, take the packages away
+    assert len(rules.relaxation) == 1
+    assert {tuple(dict(r.precond)) for r in rules.relaxation[0]} == {("obj",), ("locked",)}
 
 
 def test_sokomindplus_recovers_the_hand_written_rule_exactly():
