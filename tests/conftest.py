@@ -20,6 +20,16 @@ def pytest_configure(config):
     get_environment().credits_stream = None  # UP prints engine credits on every use otherwise
 
 
+class FakeClock:
+    """A clock that only moves when a test (or a scripted planner) moves it: ``clock.now += 5``."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
 def shared_path(*parts: str) -> Path:
     """A path under ../shared; the suite needs it (CI lays it beside the checkout)."""
     path = SHARED.joinpath(*parts)

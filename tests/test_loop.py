@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from conftest import DATA, MAZE_DOMAIN, REPO
+from conftest import FakeClock, DATA, MAZE_DOMAIN, REPO
 from up_llmflax import fast_downward as fd
 from up_llmflax.from_pddl import task_from_pddl
 from up_llmflax.loop import (SOLVED, TIMEOUT, UNSOLVABLE_INCOMPLETE, UNSOLVABLE_PROVEN, Budget, decay_sets,
@@ -16,14 +16,6 @@ from up_llmflax.rules import load_rules
 from up_llmflax.validate import check_plan
 
 MAZE_RULES = REPO / "domains" / "mazenamo" / "rules" / "manual.json"
-
-
-class Clock:
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
 
 
 class ScriptedPlanner:
@@ -66,7 +58,7 @@ def test_decay_sets_grow_and_end_with_everything(maze3):
 
 
 def test_step1_is_capped_at_a_sixth_then_step2_and_step3_follow(maze3):
-    clock = Clock()
+    clock = FakeClock()
     n_all = len(maze3.objects)
     planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE if n < 4 else fd.TIMEOUT if n == n_all else fd.FOUND,
                               plan=known_plan())
@@ -83,7 +75,7 @@ def test_step1_is_capped_at_a_sixth_then_step2_and_step3_follow(maze3):
 
 
 def test_fallback_grows_the_set_down_to_the_full_task(maze3):
-    clock = Clock()
+    clock = FakeClock()
     n_all = len(maze3.objects)
     # only the full task is solvable
     planner = ScriptedPlanner(clock, lambda n: fd.FOUND if n == n_all else fd.UNSOLVABLE, plan=known_plan())
@@ -100,7 +92,7 @@ def test_fallback_grows_the_set_down_to_the_full_task(maze3):
 
 
 def test_flax_step1_may_try_the_full_task_when_asked(maze3):
-    clock = Clock()
+    clock = FakeClock()
     n_all = len(maze3.objects)
     planner = ScriptedPlanner(clock, lambda n: fd.FOUND if n == n_all else fd.UNSOLVABLE, plan=known_plan())
     res = run_loop(maze3, config="flax", scores=dict.fromkeys(maze3.objects, 0.5), rules=load_rules(MAZE_RULES),
@@ -116,7 +108,7 @@ def test_neighbours_are_objects_sharing_a_fact(maze3):
 
 
 def test_an_invalid_plan_is_never_returned(maze3):
-    clock = Clock()
+    clock = FakeClock()
     planner = ScriptedPlanner(clock, lambda n: fd.FOUND, plan=(("moveforwardwhenup", "r", "p6", "p3"),))
     res = run_loop(maze3, config="flax", scores=dict.fromkeys(maze3.objects, 0.5),
                    rules=load_rules(MAZE_RULES), planner=planner, timeout=10.0, clock=clock)
@@ -125,7 +117,7 @@ def test_an_invalid_plan_is_never_returned(maze3):
 
 
 def test_pruned_unsolvable_is_not_a_proof(maze3):
-    clock = Clock()
+    clock = FakeClock()
     n_all = len(maze3.objects)
     planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE if n < n_all else fd.TIMEOUT)
     res = run_loop(maze3, config="ploi", scores=dict.fromkeys(maze3.objects, 0.5), planner=planner,
@@ -138,7 +130,7 @@ def test_full_task_proof_is_reported_and_pruned_failures_are_incomplete():
     for config in ("pure", "ploi", "flax"):
         res = run_loop(task, config=config, timeout=30.0)
         assert res.status == UNSOLVABLE_PROVEN, (config, res.trace())
-    clock = Clock()
+    clock = FakeClock()
     planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE)  # exit code 12: not proven
     res = run_loop(task, config="flax", planner=planner, timeout=30.0, clock=clock)
     assert res.status == UNSOLVABLE_INCOMPLETE
@@ -166,7 +158,7 @@ def test_budget_parameters_are_checked():
 
 
 def test_step3_tries_goal_plus_rough_objects_before_the_larger_set(maze3):
-    clock = Clock()
+    clock = FakeClock()
     n_all = len(maze3.objects)
     rough = (("moveforwardwhenup", "r", "p6", "p3"), ("moveforwardwhenup", "r", "p3", "p0"))  # invalid: o1 on p3
     planner = ScriptedPlanner(clock, lambda n: fd.FOUND if n == n_all - 1 else fd.UNSOLVABLE, plan=rough)

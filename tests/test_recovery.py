@@ -9,7 +9,7 @@ import re
 
 import pytest
 
-from conftest import DATA, MAZE_DOMAIN, REPO
+from conftest import FakeClock, DATA, MAZE_DOMAIN, REPO
 from fake_llm import FakeLLM, Fault
 from rulegen.errors import LLMTimeout
 from rulegen.llm import LLMReply
@@ -24,14 +24,6 @@ from up_llmflax.validate import check_plan
 
 RULES = load_rules(REPO / "domains" / "mazenamo" / "rules" / "manual.json")
 NEEDED = {"r", "o1", "p6", "p3", "p0"}  # the objects of tests/data/maze3/plan.txt
-
-
-class Clock:
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
 
 
 def known_plan():
@@ -103,7 +95,7 @@ def step2_limits(res, planner):
 
 
 def test_gate_skips_the_call_when_the_budget_is_tight(maze3):
-    model = FakeModel(Clock(), 1.0, {"objects": ["o1"]})
+    model = FakeModel(FakeClock(), 1.0, {"objects": ["o1"]})
     res, _ = run(maze3, 30.0, model)  # Step 1 ends at 5 s; 10 s before the Step 2 deadline < 11 s
     rec = [a for a in res.attempts if a.stage == "recovery"]
     assert rec[0].status == "skipped" and "< t_llm + t_replan_min + t_step2_min = 11.0s" in rec[0].detail
@@ -111,7 +103,7 @@ def test_gate_skips_the_call_when_the_budget_is_tight(maze3):
 
 
 def test_helpful_answer_gives_a_validated_plan_from_the_recovery_replan(maze3):
-    model = FakeModel(Clock(), 2.0, {"objects": ["o1", "ghost", "p0"]})  # ghost: unknown; p0: already kept
+    model = FakeModel(FakeClock(), 2.0, {"objects": ["o1", "ghost", "p0"]})  # ghost: unknown; p0: already kept
     res, planner = run(maze3, 40.0, model)
     assert res.status == SOLVED and res.stage == "recovery"
     assert check_plan(maze3, res.plan).valid
@@ -124,7 +116,7 @@ def test_helpful_answer_gives_a_validated_plan_from_the_recovery_replan(maze3):
 
 
 def test_unhelpful_answer_falls_through_to_step2_unchanged(maze3):
-    model = FakeModel(Clock(), 1.0, {"objects": ["o2"]})
+    model = FakeModel(FakeClock(), 1.0, {"objects": ["o2"]})
     res, planner = run(maze3, 40.0, model)
     stages = [a.stage for a in res.attempts]
     assert "recovery" in stages and "step2" in stages
@@ -136,14 +128,14 @@ def test_unhelpful_answer_falls_through_to_step2_unchanged(maze3):
 @pytest.mark.parametrize("answer,status", [({"objects": []}, "no-advice"), ({"reply": "no idea"}, "llm-failed"),
                                            (["o1x"], "no-advice")])
 def test_garbage_or_empty_answers_are_recorded_and_skipped(maze3, answer, status):
-    model = FakeModel(Clock(), 1.0, answer)
+    model = FakeModel(FakeClock(), 1.0, answer)
     res, _ = run(maze3, 40.0, model)
     rec = [a for a in res.attempts if a.stage == "recovery"]
     assert rec[0].status == status
 
 
 def test_slow_model_never_starves_step2_under_the_gated_policy(maze3):
-    model = FakeModel(Clock(), 12.0, {"objects": ["o2"]})  # far slower than the 5 s reserved for it
+    model = FakeModel(FakeClock(), 12.0, {"objects": ["o2"]})  # far slower than the 5 s reserved for it
     res, planner = run(maze3, 40.0, model)
     rec = next(a for a in res.attempts if a.stage == "recovery")
     assert rec.status == "llm-failed" and "no answer within 5.0s" in rec.detail
@@ -153,7 +145,7 @@ def test_slow_model_never_starves_step2_under_the_gated_policy(maze3):
 
 @pytest.mark.parametrize("design", ["shared", "capped"])
 def test_the_papers_unsafe_designs_do_starve_step2(maze3, design):
-    model = FakeModel(Clock(), 12.0, {"objects": ["o2"]})
+    model = FakeModel(FakeClock(), 12.0, {"objects": ["o2"]})
     res, planner = run(maze3, 40.0, model, design=design)
     limits = step2_limits(res, planner)
     assert not limits or limits[0] < 5.0  # Step 2 got less than the gated policy guarantees
@@ -161,13 +153,13 @@ def test_the_papers_unsafe_designs_do_starve_step2(maze3, design):
 
 def test_step2_keeps_its_minimum_even_past_its_deadline(maze3):
     # the replan ends right at deadline - t_step2_min; a late clock still leaves Step 2 its 5 s
-    model = FakeModel(Clock(), 4.9, {"objects": ["o2"]})
+    model = FakeModel(FakeClock(), 4.9, {"objects": ["o2"]})
     res, planner = run(maze3, 40.0, model)
     assert step2_limits(res, planner)[0] >= 5.0 - 1e-9
 
 
 def test_no_recovery_when_step1_did_not_time_out(maze3):
-    clock = Clock()
+    clock = FakeClock()
     model = FakeModel(clock, 1.0, {"objects": ["o1"]})
     s = {o: 0.9 if o in NEEDED else 0.1 for o in maze3.objects}
     planner = ByObjects(clock, frozenset())  # every set with the needed objects solves at once
