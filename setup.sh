@@ -21,3 +21,9 @@ if [ "${LLMFLAX_SKIP_EMBEDDED:-0}" != "1" ]; then
 fi
 echo "== solving domains/mazenamo/problems/10x10_easy_problem_0.pddl (timeout 10 s)"
 .venv/bin/llmflax solve domains/mazenamo/domain.pddl domains/mazenamo/problems/10x10_easy_problem_0.pddl --timeout 10 -v
+if [ "${LLMFLAX_SKIP_EMBEDDED:-0}" != "1" ]; then
+  echo "== the same problem with every LLM stage on the embedded model (config full: transcribed LLM rules,"
+  echo "   LLM scorer and gated recovery on Gemma 3 270M in-process; timeout 20 s)"
+  .venv/bin/llmflax solve domains/mazenamo/domain.pddl domains/mazenamo/problems/10x10_easy_problem_0.pddl \
+    --timeout 20 --config full --rules paper-gemma3-12b --llm-backend llama-cpp -v
+fi
