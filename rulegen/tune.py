@@ -56,9 +56,9 @@ class TuneError(RuleGenError):
 class Variant:
     """The artifact, or the artifact without one rule."""
 
-    name: str                       # "baseline", "relaxation[0].rule0", "complementary.upto"
+    name: str                       # "baseline", "relaxation[0].rule0", "complementary.upto", "group.upto+downto"
     rules: RuleSet
-    kind: str = BASELINE            # "baseline" | "relaxation" | "complementary"
+    kind: str = BASELINE            # "baseline" | "relaxation" | "complementary" | "group" (complementary rules)
     level: int | None = None        # relaxation level of the removed rule
     rule: str | None = None         # relaxation rule name or complementary predicate
 
@@ -72,6 +72,10 @@ def without(rules: RuleSet, kind: str, rule: str, level: int | None = None) -> R
     elif kind == "complementary":
         relaxation = rules.relaxation
         complementary = tuple(r for r in rules.complementary if r.predicate != rule)
+    elif kind == "group":  # several complementary rules at once: "upto+downto+leftto+rightto"
+        relaxation = rules.relaxation
+        gone = set(rule.split("+"))
+        complementary = tuple(r for r in rules.complementary if r.predicate not in gone)
     else:
         raise TuneError(f"unknown rule kind {kind!r}")
     return RuleSet(relaxation=relaxation, complementary=complementary, domain_name=rules.domain_name,
@@ -79,8 +83,10 @@ def without(rules: RuleSet, kind: str, rule: str, level: int | None = None) -> R
                    predicates=rules.predicates)
 
 
-def variants(rules: RuleSet) -> list[Variant]:
-    """The baseline, then one variant per relaxation rule and per complementary rule."""
+def variants(rules: RuleSet, groups: Sequence[Sequence[str]] = ()) -> list[Variant]:
+    """The baseline, then one variant per relaxation rule and per complementary rule, then one per
+    group of complementary rules removed together (rules that stand in for each other, such as
+    mirror relations, are each redundant alone: only removing the group shows what they cost)."""
     out = [Variant(BASELINE, rules)]
     for li, level in enumerate(rules.relaxation):
         for r in level:
@@ -89,7 +95,30 @@ def variants(rules: RuleSet) -> list[Variant]:
     for r in rules.complementary:
         out.append(Variant(f"complementary.{r.predicate}", without(rules, "complementary", r.predicate),
                            "complementary", None, r.predicate))
+    have = {r.predicate for r in rules.complementary}
+    for g in groups:
+        members = [p for p in g if p in have]
+        if len(members) >= 2:
+            key = "+".join(members)
+            out.append(Variant(f"group.{key}", without(rules, "group", key), "group", None, key))
     return out
+
+
+def structure_groups(rules: RuleSet, domain: str | Path) -> list[list[str]]:
+    """Complementary rules over *static* binary predicates with the same argument types (grid
+    directions, road kinds): candidates that are redundant with each other."""
+    from up_llmflax.from_pddl import domain_task
+
+    from .analytic import static_predicates
+
+    task = domain_task(domain)
+    static = static_predicates(task)
+    by_sig: dict[tuple, list[str]] = {}
+    for r in rules.complementary:
+        sig = task.predicates.get(r.predicate)
+        if r.predicate in static and sig is not None and len(sig) == 2:
+            by_sig.setdefault(tuple(sig), []).append(r.predicate)
+    return [ps for ps in by_sig.values() if len(ps) >= 2]
 
 
 # ----------------------------------------------------------------------------- measuring
@@ -468,19 +497,19 @@ class TuneOutcome:
 def tune(rules: RuleSet, problems: Sequence[tuple[str, Any]], *, timeout: float, scorer: str, min_gain: float,
          source: str, min_seconds: float = 0.0, make_planner: Callable[[RuleSet], Any] | None = None,
          confirm: bool = False, progress: Callable[[Run], None] | None = None,
-         clock: Callable[[], float] = time.monotonic) -> TuneOutcome:
+         clock: Callable[[], float] = time.monotonic, groups: Sequence[Sequence[str]] = ()) -> TuneOutcome:
     """Measure, decide, build the tuned artifact and the report (``problems``: ``(name, Task)`` pairs)."""
     if not problems:
         raise TuneError("no sample problems")
     make_planner = make_planner or default_planner(scorer)
     t0 = time.monotonic()
-    vl = variants(rules)
+    vl = variants(rules, groups)
     runs = measure(vl, problems, timeout, make_planner, progress, clock)
     decisions = decide(runs, vl, min_gain, min_seconds)
     names = [v.name for v in vl]
     tuning: dict[str, Any] = {
         "problems": [p for p, _ in problems], "timeout": timeout, "scorer": scorer, "min_gain": min_gain,
-        "min_seconds": min_seconds, "source": source,
+        "min_seconds": min_seconds, "source": source, "groups": [list(g) for g in groups],
         "order": "variants interleaved per problem (rotated by one each problem)",
         "variants": {n: summarize(runs, n).to_json() for n in names},
         "decisions": [d.to_json() for d in decisions],
@@ -521,6 +550,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("-o", "--out", default="tuned.json", help="tuned artifact (default tuned.json)")
     ap.add_argument("--report", help="Markdown report (default: the artifact's path with .report.md)")
     ap.add_argument("--confirm", action="store_true", help="one more run of the tuned set against the original")
+    ap.add_argument("--group", action="append", default=[], metavar="P1,P2,...",
+                    help="also ablate these complementary rules together (repeatable); by default the rules over "
+                         "static binary predicates with the same argument types form groups (--no-auto-groups)")
+    ap.add_argument("--no-auto-groups", action="store_true", help="only the groups given with --group")
     ap.add_argument("-v", "--verbose", action="count", default=0)
     return ap
 
@@ -538,11 +571,14 @@ def main(argv: list[str] | None = None) -> int:
         rules, source = resolve_rules(args.rules, args.domain)
         files = sample_problems(args.problems, args.domain)
         problems = [(str(f), task_from_pddl(args.domain, f)) for f in files]
-        n_var = 1 + sum(len(lv) for lv in rules.relaxation) + len(rules.complementary)
+        groups = [g.split(",") for g in args.group]
+        if not args.no_auto_groups:
+            groups += [g for g in structure_groups(rules, args.domain) if g not in groups]
+        n_var = 1 + sum(len(lv) for lv in rules.relaxation) + len(rules.complementary) + len(groups)
         logging.getLogger("llmflax.tune_rules").warning(
             "%d variants x %d problems, up to %.0fs each", n_var, len(problems), args.timeout)
         outcome = tune(rules, problems, timeout=args.timeout, scorer=args.config_scorer, min_gain=args.min_gain,
-                       min_seconds=args.min_seconds, source=source, confirm=args.confirm,
+                       min_seconds=args.min_seconds, source=source, confirm=args.confirm, groups=groups,
                        progress=lambda r: log.warning("%s %s: %s %.2fs", Path(r.problem).stem, r.variant,
                                                       "solved" if r.solved else r.status, r.seconds))
     except LLMFlaxError as exc:

@@ -182,7 +182,9 @@ def test_cli_on_a_tiny_problem(tmp_path):
     assert proc.returncode == 0, proc.stderr
     tuned = load_rules(out)
     t = tuned.provenance["tuning"]
-    assert t["variants"][BASELINE]["solved"] == 1 and len(t["decisions"]) == 8 and len(t["runs"]) == 9
+    # 1 relaxation + 7 complementary rules, and the four directions as one group
+    assert t["variants"][BASELINE]["solved"] == 1 and len(t["decisions"]) == 9 and len(t["runs"]) == 10
+    assert t["groups"] == [["upto", "downto", "leftto", "rightto"]]
     assert tuned.relaxation  # the only relaxation rule is never dropped
     assert "## Decisions" in report.read_text() and "wrote" in proc.stdout
     data = json.loads(out.read_text())
@@ -190,3 +192,21 @@ def test_cli_on_a_tiny_problem(tmp_path):
     bad = subprocess.run([sys.executable, str(REPO / "tools" / "tune_rules"), "nope", "--domain", str(MAZE_DOMAIN),
                           str(MAZE3)], capture_output=True, text=True, cwd=tmp_path, timeout=60)
     assert bad.returncode == 1 and "nope" in bad.stderr
+
+
+def test_mirror_rules_are_ablated_as_a_group(rules):
+    from rulegen.tune import structure_groups
+
+    groups = structure_groups(rules, MAZE_DOMAIN)
+    assert groups == [["upto", "downto", "leftto", "rightto"]]  # static pos x pos relations
+    vl = variants(rules, groups)
+    group = vl[-1]
+    assert group.name == "group.upto+downto+leftto+rightto" and group.kind == "group"
+    assert [r.predicate for r in group.rules.complementary] == ["upon", "oat", "rat"]
+    base = [(True, 10.0, 70), (True, 8.0, 60)]
+    table = {v.name: base for v in vl}  # each direction alone: a tie (its mirror stands in for it)
+    table[group.name] = [(True, 10.0, 33), (True, 8.0, 30)]  # together: same time, far fewer objects
+    d = by_rule(decide(runs_for(table), vl, min_gain=0.05))
+    assert d[group.name].action == "drop" and d["complementary.upto"].action == "keep"
+    tuned = apply_decisions(rules, list(d.values()))
+    assert [r.predicate for r in tuned.complementary] == ["upon", "oat", "rat"]
