@@ -38,6 +38,25 @@ def _loads(text: str) -> Any:
     return json.loads(text, object_pairs_hook=_keep_duplicates)
 
 
+def _outside_strings(text: str, start: int = 0):
+    """``(index, char)`` for every character of ``text`` from ``start`` that is not inside a JSON
+    string literal (escapes respected): the structure the scanners below look at."""
+    in_str, esc = False, False
+    for j in range(start, len(text)):
+        ch = text[j]
+        if in_str:
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        else:
+            yield j, ch
+
+
 def _balanced_objects(text: str):
     """Every substring that is a brace-balanced ``{...}``, outermost first, in order."""
     i = 0
@@ -45,19 +64,9 @@ def _balanced_objects(text: str):
         start = text.find("{", i)
         if start < 0:
             return
-        depth, in_str, esc = 0, False, False
-        for j in range(start, len(text)):
-            ch = text[j]
-            if in_str:
-                if esc:
-                    esc = False
-                elif ch == "\\":
-                    esc = True
-                elif ch == '"':
-                    in_str = False
-            elif ch == '"':
-                in_str = True
-            elif ch == "{":
+        depth = 0
+        for j, ch in _outside_strings(text, start):
+            if ch == "{":
                 depth += 1
             elif ch == "}":
                 depth -= 1
@@ -79,18 +88,9 @@ def repair_truncated(chunk: str) -> tuple[Any, int] | None:
     Returns the object made of the members before the last top-level comma that parses, and how
     many characters were dropped; None when nothing complete is left.
     """
-    depth, in_str, esc, commas = 0, False, False, []
-    for j, ch in enumerate(chunk):
-        if in_str:
-            if esc:
-                esc = False
-            elif ch == "\\":
-                esc = True
-            elif ch == '"':
-                in_str = False
-        elif ch == '"':
-            in_str = True
-        elif ch in "{[":
+    depth, commas = 0, []
+    for j, ch in _outside_strings(chunk):
+        if ch in "{[":
             depth += 1
         elif ch in "}]":
             depth -= 1

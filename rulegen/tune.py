@@ -560,8 +560,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    level = logging.WARNING if args.verbose == 0 else logging.INFO if args.verbose == 1 else logging.DEBUG
-    logging.basicConfig(level=level, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s", datefmt="%H:%M:%S")
+    from up_llmflax.cli import setup_logging
+
+    setup_logging(args.verbose)
     from up_llmflax.errors import LLMFlaxError
     from up_llmflax.from_pddl import task_from_pddl
 

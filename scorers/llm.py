@@ -172,7 +172,7 @@ class LLMScorer:
         return scores, info
 
     def _ranked(self, task, limit: float):
-        from up_llmflax.task_text import facts_about, facts_text, goal_text, objects_text
+        from up_llmflax.task_text import facts_about, facts_text, goal_text, names_from_answer, names_schema, objects_text
 
         goal_objs = task.goal_objects
         ordered = facts_about(task, goal_objs) + [f for f in sorted(task.init) if not set(f[1:]) & goal_objs]
@@ -183,26 +183,14 @@ class LLMScorer:
         prompt = RANKED_PROMPT.format(k=k, goal=goal_text(task), objects=objects_text(task, task.objects),
                                       facts=text, cut=f"; {left_out} left out for length" if left_out else "")
         info: dict[str, Any] = {"prompt_chars": len(prompt), "facts_shown": written, "facts_total": len(task.init)}
-        items: dict[str, Any] = {"type": "string"}
-        if len(task.objects) <= 500:
-            items["enum"] = sorted(task.objects)
-        schema = {"type": "object", "required": ["ranking"],
-                  "properties": {"ranking": {"type": "array", "items": items, "maxItems": k}}}
-        data, why, reply, err = self._call(prompt, schema, limit, 12 * k + 32)
+        data, why, reply, err = self._call(prompt, names_schema("ranking", task.objects, k), limit, 12 * k + 32)
         if reply is not None:
             info.update(llm_seconds=round(reply.seconds, 3), prompt_tokens=reply.prompt_tokens,
                         completion_tokens=reply.completion_tokens)
-        if isinstance(data, dict):
-            data = data.get("ranking", next((v for v in data.values() if isinstance(v, list)), None))
-        if err or not isinstance(data, list):
+        found = None if err else names_from_answer(data, "ranking", task.objects)
+        if found is None:
             return self._fail(task, info, err or why or "the answer holds no ranking list")
-        ranked, unknown = [], 0
-        for item in data:
-            name = str(item).strip().lower()
-            if name in task.objects and name not in ranked:
-                ranked.append(name)
-            else:
-                unknown += 1
+        ranked, unknown = found
         scores = rank_scores(task, ranked[:k])
         info.update(scored=len(ranked[:k]), unknown=unknown)
         return scores, info
@@ -217,10 +205,9 @@ def rank_scores(task, ranked: list[str], top: float = 0.95, bottom: float = 0.55
         scores[name] = top - (top - bottom) * (r / (n - 1) if n > 1 else 0.0)
     for g in task.goal_objects:
         scores[g] = max(scores.get(g, 0.0), top)
-    adj: dict[str, set[str]] = {}
-    for f in task.init:
-        for a in f[1:]:
-            adj.setdefault(a, set()).update(f[1:])
+    from up_llmflax.loop import object_adjacency
+
+    adj = object_adjacency(task)
     dist = {o: 0 for o in scores}
     queue = deque(scores)
     while queue:

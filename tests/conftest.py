@@ -91,3 +91,22 @@ def fd_processes() -> list:
 
     me = psutil.Process()
     return [p for p in me.children(recursive=True) if p.is_running()]
+
+
+def assert_artifact_plans(artifact: Path, timeout: float) -> None:
+    """A generated rule artifact passes ``validate-rules --domain`` and plans a shipped MazeNamo
+    problem through the UP engine, with the plan checked by UP's validator."""
+    import subprocess
+    import sys
+
+    from unified_planning.shortcuts import OneshotPlanner
+
+    import up_llmflax  # noqa: F401
+
+    check = subprocess.run([sys.executable, "-m", "up_llmflax.cli", "validate-rules", "--domain", str(MAZE_DOMAIN),
+                            str(artifact)], capture_output=True, text=True, cwd=REPO)
+    assert check.returncode == 0, check.stdout + check.stderr
+    problem = up_problem(MAZE_DOMAIN, REPO / "domains" / "mazenamo" / "problems" / "10x10_easy_problem_0.pddl")
+    with OneshotPlanner(name="llmflax", params={"rules": str(artifact)}) as planner:
+        result = planner.solve(problem, timeout=timeout)
+    assert result.plan is not None and up_validate(problem, result.plan)

@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from conftest import MAZE_DOMAIN, REPO, up_problem, up_validate
+from conftest import MAZE_DOMAIN, REPO, assert_artifact_plans
 
 pytestmark = pytest.mark.slow
 llama_cpp = pytest.importorskip("llama_cpp", reason="the llm-embedded extra is not installed (see DEVELOPERS.md)")
@@ -39,10 +39,6 @@ def test_embedded_model_answers_json_and_honours_its_deadline():
 
 @pytest.mark.timeout(2400)
 def test_gen_rules_with_the_embedded_model_ends_in_an_artifact_or_a_report(tmp_path):
-    from unified_planning.shortcuts import OneshotPlanner
-
-    import up_llmflax  # noqa: F401
-
     out = subprocess.run([sys.executable, str(REPO / "tools" / "gen_rules"), str(MAZE_DOMAIN), "--backend", "llama-cpp",
                           "--attempts", "2", "--max-tokens", "256", "--max-rules", "2", "--timeout", "400",
                           "-o", str(tmp_path / "out")], capture_output=True, text=True, timeout=2400, cwd=REPO)
@@ -56,13 +52,7 @@ def test_gen_rules_with_the_embedded_model_ends_in_an_artifact_or_a_report(tmp_p
         assert "no valid rules" in out.stderr
         return
     artifact = next(p for p in (tmp_path / "out").glob("*.json") if not p.name.endswith(".report.json"))
-    check = subprocess.run([sys.executable, "-m", "up_llmflax.cli", "validate-rules", "--domain", str(MAZE_DOMAIN),
-                            str(artifact)], capture_output=True, text=True, cwd=REPO)
-    assert check.returncode == 0, check.stdout + check.stderr
-    problem = up_problem(MAZE_DOMAIN, REPO / "domains" / "mazenamo" / "problems" / "10x10_easy_problem_0.pddl")
-    with OneshotPlanner(name="llmflax", params={"rules": str(artifact)}) as planner:
-        result = planner.solve(problem, timeout=30)
-    assert result.plan is not None and up_validate(problem, result.plan)
+    assert_artifact_plans(artifact, timeout=30)
 
 
 def test_full_config_with_the_embedded_model_honours_the_timeout():

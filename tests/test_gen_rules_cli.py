@@ -7,7 +7,7 @@ import json
 import subprocess
 import sys
 
-from conftest import MAZE_DOMAIN, REPO, up_problem, up_validate
+from conftest import MAZE_DOMAIN, REPO, assert_artifact_plans
 from fake_llm import FakeLLM
 from test_rulegen import GOOD_COMP, GOOD_RELAX, MANUAL_RULE, stringify
 from test_llm_backends import closed_port_url
@@ -21,10 +21,6 @@ def gen(*args):
 
 
 def test_gen_rules_writes_an_artifact_the_engine_plans_with(httpserver, tmp_path):
-    from unified_planning.shortcuts import OneshotPlanner
-
-    import up_llmflax  # noqa: F401
-
     fake = FakeLLM(httpserver, "ollama").by_kind([GOOD_RELAX], [GOOD_COMP])
     out = gen(MAZE_DOMAIN, "--url", fake.url, "-o", tmp_path)
     assert out.returncode == 0, out.stderr
@@ -34,13 +30,7 @@ def test_gen_rules_writes_an_artifact_the_engine_plans_with(httpserver, tmp_path
     assert "for every obstacle x0, pos x1 with islight(x0) and oat(x0, x1): remove x0" in out.stdout
     assert "oat(obstacle, pos): a kept obstacle brings its pos; a kept pos brings its obstacle" in out.stdout
     assert "relaxation: attempt 1 of 3" in out.stderr  # progress with timings
-    check = subprocess.run([sys.executable, "-m", "up_llmflax.cli", "validate-rules", "--domain", str(MAZE_DOMAIN),
-                            str(artifact)], capture_output=True, text=True, cwd=REPO)
-    assert check.returncode == 0, check.stdout + check.stderr
-    problem = up_problem(MAZE_DOMAIN, REPO / "domains" / "mazenamo" / "problems" / "10x10_easy_problem_0.pddl")
-    with OneshotPlanner(name="llmflax", params={"rules": str(artifact)}) as planner:
-        result = planner.solve(problem, timeout=20)
-    assert result.plan is not None and up_validate(problem, result.plan)
+    assert_artifact_plans(artifact, timeout=20)
 
 
 def test_gen_rules_to_a_named_file(httpserver, tmp_path):

@@ -247,8 +247,9 @@ def test_server_error_mid_generation_is_reported(httpserver):
 def test_unconstrained_mode_sends_plain_json_format(httpserver):
     fake = FakeLLM(httpserver, "ollama").by_kind([GOOD_RELAX], [GOOD_COMP])
     generate_rules(MAZE_DOMAIN, make_backend("ollama", model="gemma3:12b", url=fake.url), constrained=False)
-    assert "properties" not in json.dumps(fake.requests[0]["format"]).split("rule0")[0] or \
-        "ismoveable" not in json.dumps(fake.requests[0]["format"])
+    sent = json.dumps(fake.requests[0]["format"])
+    # the generic schema: literal keys are free (not the domain's predicates)
+    assert "ismoveable" not in sent and '"precond": {"type": "object", "additionalProperties": {' in sent
 
 
 def test_variable_used_for_two_types_is_a_format_error():

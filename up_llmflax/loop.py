@@ -357,8 +357,8 @@ class Fallback(Step):
         return None
 
 
-def neighbours(task: Task, objects: frozenset[str]) -> set[str]:
-    """Objects that share an initial fact with a member of ``objects``."""
+def object_adjacency(task: Task) -> Mapping[str, set[str]]:
+    """Object -> the objects it shares an initial fact with (itself included); built once per task."""
     adj = task._cache.get("adjacency")
     if adj is None:
         adj = {}
@@ -366,6 +366,12 @@ def neighbours(task: Task, objects: frozenset[str]) -> set[str]:
             for a in f[1:]:
                 adj.setdefault(a, set()).update(f[1:])
         task._cache["adjacency"] = adj
+    return adj
+
+
+def neighbours(task: Task, objects: frozenset[str]) -> set[str]:
+    """Objects that share an initial fact with a member of ``objects``."""
+    adj = object_adjacency(task)
     out: set[str] = set()
     for o in objects:
         out |= adj.get(o, set())

@@ -28,12 +28,11 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Any
 
 from . import fast_downward as fd
 from .errors import ConfigError
 from .loop import Context, Step
-from .task_text import facts_about, facts_text, goal_text, objects_text
+from .task_text import facts_about, facts_text, goal_text, names_from_answer, names_schema, objects_text
 
 log = logging.getLogger(__name__)
 
@@ -103,29 +102,17 @@ def ask_for_blockers(backend, task, included: frozenset[str], excluded: list[str
     prompt = PROMPT.format(k=policy.max_objects, goal=goal_text(task), included=objects_text(task, included),
                            excluded=objects_text(task, excluded), facts=text,
                            cut=f"; {left_out} more left out for length" if left_out else "")
-    items: dict[str, Any] = {"type": "string"}
-    if len(excluded) <= 500:
-        items["enum"] = sorted(excluded)
-    schema = {"type": "object", "required": ["objects"],
-              "properties": {"objects": {"type": "array", "items": items, "maxItems": policy.max_objects}}}
+    schema = names_schema("objects", excluded, policy.max_objects)
     try:
         data, why, reply = backend.chat_json([Message("user", prompt)], schema=schema, timeout=timeout,
                                              max_tokens=16 * policy.max_objects + 32)
     except LLMError as exc:
         return Advice([], error=str(exc), prompt_chars=len(prompt))
-    if isinstance(data, dict):
-        data = data.get("objects", next((v for v in data.values() if isinstance(v, list)), None))
-    if not isinstance(data, list):
+    found = names_from_answer(data, "objects", set(excluded))
+    if found is None:
         return Advice([], seconds=reply.seconds, prompt_chars=len(prompt),
                       error=why or f"expected a list of object names, got {type(data).__name__}")
-    wanted = set(excluded)
-    names, unknown = [], 0
-    for item in data:
-        name = str(item).strip().lower() if isinstance(item, (str, int)) else None
-        if name in wanted and name not in names:
-            names.append(name)
-        else:
-            unknown += 1
+    names, unknown = found
     return Advice(names[: policy.max_objects], unknown, reply.seconds, len(prompt))
 
 

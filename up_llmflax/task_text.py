@@ -8,7 +8,7 @@ left out, so prompts can be fitted to a context window and a time budget.
 
 from __future__ import annotations
 
-from typing import Iterable
+from typing import Any, Collection, Iterable
 
 from .task import Fact, Task
 
@@ -62,3 +62,35 @@ def facts_about(task: Task, objects: Iterable[str]) -> list[Fact]:
     wanted = set(objects)
     scored = [(-sum(a in wanted for a in f[1:]), f) for f in task.init if any(a in wanted for a in f[1:])]
     return [f for _, f in sorted(scored)]
+
+
+#: above this many candidates the answer schema lists none (a grammar with thousands of alternatives
+#: is slow to build); the names are still checked against the candidates afterwards
+MAX_ENUM = 500
+
+
+def names_schema(key: str, candidates: Collection[str], max_items: int) -> dict:
+    """The schema of an answer ``{key: [object name, ...]}``, names limited to ``candidates``."""
+    items: dict[str, Any] = {"type": "string"}
+    if len(candidates) <= MAX_ENUM:
+        items["enum"] = sorted(candidates)
+    return {"type": "object", "required": [key],
+            "properties": {key: {"type": "array", "items": items, "maxItems": max_items}}}
+
+
+def names_from_answer(data: Any, key: str, valid: Collection[str]) -> tuple[list[str], int] | None:
+    """The valid, distinct names of an answer ``{key: [...]}`` (or of its first list, or of a bare
+    list), in order, and how many entries were dropped; None when the answer holds no list."""
+    if isinstance(data, dict):
+        data = data.get(key, next((v for v in data.values() if isinstance(v, list)), None))
+    if not isinstance(data, list):
+        return None
+    names: list[str] = []
+    dropped = 0
+    for item in data:
+        name = str(item).strip().lower() if isinstance(item, (str, int)) else None
+        if name in valid and name not in names:
+            names.append(name)
+        else:
+            dropped += 1
+    return names, dropped
