@@ -110,7 +110,8 @@ class FastDownward:
                 try:
                     proc = subprocess.Popen(self.command(d, p, plan), cwd=tmp, stdout=log_file,
                                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                            start_new_session=True)
+                                            process_group=0)  # own group, same session: a
+                    # benchmark runner that kills our session (see up_llmflax.bench.runner) reaches it too
                 except OSError as exc:
                     raise PlannerError(f"cannot start Fast Downward ({self.driver}): {exc}") from exc
                 with _LIVE_LOCK:

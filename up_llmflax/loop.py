@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Iterator, Mapping, Sequence
 
 from . import fast_downward as fd
 from .pddl_writer import domain_pddl, problem_pddl
@@ -76,6 +76,8 @@ class Attempt:
     seconds: float
     detail: str = ""
     llm_seconds: float = 0.0  # time spent waiting for a language model (scoring, recovery)
+    #: the objects of the task Fast Downward was given (None for steps that did not call it)
+    kept: frozenset[str] | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,8 @@ class PlanningResult:
     total_objects: int
     message: str = ""
     fd_log_tail: str = ""
+    #: the object scores the loop ran on (for traces and figures)
+    scores: Mapping[str, float] = field(default_factory=dict, repr=False, compare=False)
 
     def stage_times(self) -> dict[str, float]:
         out: dict[str, float] = {}
@@ -151,8 +155,8 @@ class Context:
         return min(until or self.deadline, self.deadline) - self.clock()
 
     def record(self, stage: str, objects: int, status: str, seconds: float, detail: str = "",
-               llm_seconds: float = 0.0) -> None:
-        a = Attempt(stage, objects, status, seconds, detail, llm_seconds)
+               llm_seconds: float = 0.0, kept: frozenset[str] | None = None) -> None:
+        a = Attempt(stage, objects, status, seconds, detail, llm_seconds, kept)
         self.attempts.append(a)
         log.info("%s: %d/%d objects -> %s in %.2fs%s", stage, objects, len(self.task.objects), status,
                  seconds, f" ({detail})" if detail else "")
@@ -162,7 +166,7 @@ class Context:
         t0 = self.clock()
         text_d, text_p = domain_pddl(task), problem_pddl(task)
         out = self.planner.plan(text_d, text_p, self.time_left(until))
-        self.record(stage, len(task.objects), out.status, self.clock() - t0, detail)
+        self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects))
         if out.status in (fd.ERROR, fd.MEMOUT):
             tail = out.log_tail(15)
             self.errors.append(f"{stage}: Fast Downward {out.status} (exit code {out.exit_code}):\n{tail}")
@@ -430,4 +434,4 @@ def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | 
     else:
         status, message = UNSOLVABLE_INCOMPLETE, "every attempted (pruned) task was unsolvable"
     return PlanningResult(status, plan, stage, tuple(ctx.attempts), seconds, len(task.objects),
-                          message, ctx.last_log)
+                          message, ctx.last_log, dict(ctx.scores))

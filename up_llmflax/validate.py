@@ -6,8 +6,8 @@ tasks prove nothing).  Tests additionally check plans with UP's own validator.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from .task import EQUALITY, Task
 
@@ -22,12 +22,17 @@ class PlanCheck:
         return self.valid
 
 
-def check_plan(task: Task, steps: Sequence[tuple[str, ...]]) -> PlanCheck:
-    """Simulate ``steps`` (``(action, arg, ...)``) from ``task.init``; check the goal at the end."""
+def check_plan(task: Task, steps: Sequence[tuple[str, ...]], states: list[frozenset] | None = None) -> PlanCheck:
+    """Simulate ``steps`` (``(action, arg, ...)``) from ``task.init``; check the goal at the end.
+
+    ``states``, if given, receives the initial state and the state after each applied step.
+    """
     schemas = task._cache.get("schemas_by_name")
     if schemas is None:
         schemas = task._cache["schemas_by_name"] = {a.name: a for a in task.actions}
     state = set(task.init)
+    if states is not None:
+        states.append(frozenset(state))
     for i, step in enumerate(steps):
         act = schemas.get(step[0])
         if act is None:
@@ -54,6 +59,8 @@ def check_plan(task: Task, steps: Sequence[tuple[str, ...]]) -> PlanCheck:
                 return PlanCheck(False, f"step {i} ({' '.join(step)}): precondition {'' if lit.positive else 'not '}({shown}) does not hold", i)
         state.difference_update(ground(f) for f in act.del_effects)
         state.update(ground(f) for f in act.add_effects)
+        if states is not None:
+            states.append(frozenset(state))
     for lit in task.goal:
         g = lit.fact
         holds = (g[1] == g[2]) if g[0] == EQUALITY else (g in state)

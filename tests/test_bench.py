@@ -1,0 +1,352 @@
+"""The benchmark harness: aggregation maths, tables, resumption, the per-run hard limit, Dask."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import BENCH, DATA, MAZE_DOMAIN, REPO, shared_path
+
+from up_llmflax.bench import BenchError
+from up_llmflax.bench.aggregate import (
+    baselines_table,
+    delta,
+    main_table,
+    report,
+    summarize,
+)
+from up_llmflax.bench.configs import (
+    ConfigOptions,
+    ConfigSpec,
+    load_config_file,
+    resolve,
+)
+from up_llmflax.bench.runner import (
+    HARD_LIMIT,
+    Job,
+    Results,
+    job_seed,
+    make_jobs,
+    run_all,
+    run_job,
+)
+from up_llmflax.bench.suites import PRESETS, Suite, directory_suite, preset_suites
+
+DOORS = DATA / "doors"
+
+
+def row(suite, config, solved, seconds=1.0, length=10, status=None, **kw):
+    r = {"suite": suite, "suite_label": suite.replace("_", " "), "config": config, "config_label": config,
+         "problem": kw.pop("problem", "p"), "timeout": kw.pop("timeout", 10.0), "fingerprint": "f",
+         "solved": solved, "seconds": seconds, "plan_length": length if solved else "",
+         "status": status or ("solved" if solved else "timeout")}
+    r.update(kw)
+    return r
+
+
+# ------------------------------------------------------------------------------ aggregation
+def test_success_rate_and_means_count_only_valid_plans_within_time():
+    rows = [row("a", "m", True, 1.0, 10, problem="0"), row("a", "m", True, 3.0, 20, problem="1"),
+            row("a", "m", False, 9.9, problem="2"),
+            row("a", "m", False, 2.0, status="invalid-plan", problem="3", plan_valid=False),
+            row("a", "m", False, 12.0, status="over-time", problem="4")]
+    (s,) = summarize(rows)
+    assert (s.n, s.solved, s.sr) == (5, 2, 0.4)
+    assert s.mean_seconds == pytest.approx(2.0) and s.median_seconds == pytest.approx(2.0)
+    assert s.mean_length == pytest.approx(15.0)
+    assert s.statuses == {"solved": 2, "timeout": 1, "invalid-plan": 1, "over-time": 1}
+
+
+def test_nothing_solved_has_no_mean_time():
+    (s,) = summarize([row("a", "m", False), row("a", "m", False, problem="1")])
+    assert s.sr == 0.0 and s.mean_seconds is None and s.mean_length is None
+
+
+def test_stage_objects_average_the_last_attempt_of_each_stage():
+    rows = [row("a", "m", True, step1_objects="12,40", step3_objects="20", total_objects="100"),
+            row("a", "m", True, problem="1", step1_objects="60", total_objects="100")]
+    (s,) = summarize(rows)
+    assert s.stages == {"step1": 50.0, "step3": 20.0} and s.total_objects == 100.0
+
+
+def test_delta_sr_formatting():
+    assert delta(0.733, 0.0) == "+0.733" and delta(0.9, 1.0) == "-0.100" and delta(0.5, 0.5) == "±0.000"
+
+
+def test_main_table_pairs_manual_and_llm_with_delta_bold_and_dagger():
+    rows = ([row("t1", "flax-manual", True, 2.0, 20, problem=str(i)) for i in range(2)]
+            + [row("t1", "llm-flax", True, 1.0, 18, problem="0"), row("t1", "llm-flax", False, problem="1")]
+            + [row("t2", "flax-manual", False, problem=str(i)) for i in range(2)]
+            + [row("t2", "llm-flax", True, 4.0, 30, problem=str(i)) for i in range(2)])
+    text = main_table(summarize(rows))
+    lines = text.splitlines()
+    assert lines[2] == "| t1 | flax-manual | **1.000** | -0.500 | 2.000 | 20.0 |"
+    assert lines[3] == "| | llm-flax | 0.500 | | **1.000** | 18.0 |"
+    assert lines[4] == "| t2 | flax-manual | 0.000 | +1.000 | — | — |"
+    assert lines[5] == "| | llm-flax | **1.000** | | **4.000** | 30.0 |"
+    # averages: SR over both tasks; manual's time and length skip t2 (nothing solved) and say so
+    assert lines[6] == "| Average (2 tasks) | flax-manual | 0.500 | +0.250 | 2.000† | 20.0† |"
+    assert lines[7] == "|  | llm-flax | **0.750** |  | 2.500 | 24.0 |"
+    assert "exclude t2" in text
+
+
+def test_main_table_needs_both_configurations():
+    assert main_table(summarize([row("t", "flax-manual", True)])) == ""
+
+
+def test_baselines_table_bolds_best_sr_and_best_time():
+    rows = [row("t", "pure-fd", True, 5.0), row("t", "ploi", False), row("t", "flax-manual", True, 2.0)]
+    text = baselines_table(summarize(rows))
+    assert "| t | pure-fd | **1.000** | 5.000 | 10.0 |" in text
+    assert "|  | ploi | 0.000 | — | — |" in text
+    assert "|  | flax-manual | **1.000** | **2.000** | 10.0 |" in text
+
+
+def test_report_orders_configurations_as_asked():
+    rows = [row("t", "b", True), row("t", "a", True)]
+    text = report(rows, order=["a", "b"])
+    assert text.index("| a |") < text.index("| b |")
+    assert "Table main" not in text
+
+
+# ------------------------------------------------------------------------------ configurations, suites
+def test_named_configurations_resolve_and_fingerprint_what_runs():
+    manual = resolve("flax-manual")
+    assert manual.params == {"config": "flax", "scorer": "gnn", "rules": "manual"} and manual.label == "Manual"
+    assert resolve("pure-fd").params == {"config": "pure"}
+    a = resolve("llm-flax", ConfigOptions(llm_rules="paper-gemma3-12b"))
+    b = resolve("llm-flax", ConfigOptions(llm_rules="paper-qwen2.5-14b"))
+    assert a.fingerprint() != b.fingerprint()
+    assert ConfigSpec.from_json(a.to_json()) == a
+
+
+def test_llm_configurations_need_a_rule_artifact():
+    with pytest.raises(BenchError, match="--llm-rules"):
+        resolve("llm-flax")
+    with pytest.raises(BenchError, match="no such rule file"):
+        resolve("llm-flax", ConfigOptions(llm_rules="/nonexistent/rules.json"))
+
+
+def test_unknown_configuration_and_up_engine_are_named():
+    with pytest.raises(BenchError, match="unknown configuration 'fast'"):
+        resolve("fast")
+    with pytest.raises(BenchError, match="no unified-planning OneshotPlanner named 'nope'.*fast-downward"):
+        resolve("up:nope")
+    assert resolve("up:fast-downward").up_name == "fast-downward"
+
+
+def test_config_file_is_checked(tmp_path):
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"mine": {"engine": "llmflax", "params": {"config": "pure"}, "colour": 1}}))
+    with pytest.raises(BenchError, match=r"'mine' has unknown field\(s\) \['colour'\]"):
+        load_config_file(f)
+    f.write_text("{nope")
+    with pytest.raises(BenchError, match="c.json: not JSON"):
+        load_config_file(f)
+    f.write_text(json.dumps({"mine": {"engine": "llmflax", "label": "Mine", "params": {"config": "pure"}}}))
+    spec = resolve("mine", ConfigOptions(extra=load_config_file(f)))
+    assert spec.label == "Mine" and spec.params == {"config": "pure"}
+
+
+def test_mazenamo_paper_preset_has_the_papers_suites_and_timeouts():
+    suites = preset_suites("mazenamo-paper", BENCH.parent)
+    assert [s.name for s in suites] == ["10x10_easy", "10x10_medium", "10x10_hard", "12x12_medium", "12x12_hard",
+                                        "12x12_expert", "15x15_medium", "15x15_hard"]
+    assert {s.group: s.timeout for s in suites} == {"10x10": 10.0, "12x12": 30.0, "15x15": 40.0}
+    assert all(len(s.problems) == 10 for s in suites)
+    assert [p.name for p in suites[0].problems[:3]] == ["problem_0.pddl", "problem_1.pddl", "problem_2.pddl"]
+    assert suites[2].label == "10x10 Hard" and PRESETS["mazenamo-paper"].llm_rules == "paper-gemma3-12b"
+    two = preset_suites("mazenamo-paper", BENCH.parent, ["15x15_hard"], limit=2)
+    assert len(two) == 1 and len(two[0].problems) == 2
+    with pytest.raises(BenchError, match=r"no suite\(s\) \['20x20'\]"):
+        preset_suites("mazenamo-paper", BENCH.parent, ["20x20"])
+
+
+@pytest.mark.parametrize("name", ["difficultlogistics", "sokomindplus"])
+def test_other_domain_presets_exist(name):
+    suites = preset_suites(name, BENCH.parent)
+    assert suites and all(s.timeout == 40.0 and s.problems and s.domain.is_file() for s in suites)
+
+
+def test_directory_suite_errors_name_the_path(tmp_path):
+    with pytest.raises(BenchError, match="no .pddl problem files"):
+        directory_suite(DOORS / "domain.pddl", tmp_path, 10)
+    with pytest.raises(BenchError, match="no such file"):
+        directory_suite(tmp_path / "d.pddl", tmp_path, 10)
+
+
+def test_job_seeds_do_not_depend_on_order_or_count():
+    assert job_seed(0, "ploi", "s", "p1") == job_seed(0, "ploi", "s", "p1")
+    assert job_seed(0, "ploi", "s", "p1") != job_seed(0, "ploi", "s", "p2") != job_seed(1, "ploi", "s", "p2")
+    suite = Suite("s", "s", DOORS / "domain.pddl", (DOORS / "problem.pddl",), 5.0)
+    jobs_a = make_jobs([resolve("pure-fd"), resolve("ploi")], [suite], "doors")
+    jobs_b = make_jobs([resolve("ploi")], [suite], "doors")
+    assert jobs_a[1].seed == jobs_b[0].seed
+
+
+# ------------------------------------------------------------------------------ running (real processes)
+def two_problem_suites(tmp_path) -> list[Suite]:
+    """Two tiny problems with known plans: the doors fixture and a 3x3 MazeNamo grid."""
+    return [Suite("doors", "Doors", DOORS / "domain.pddl", (DOORS / "problem.pddl",), 20.0),
+            Suite("maze3", "Maze 3x3", MAZE_DOMAIN, (DATA / "maze3" / "problem.pddl",), 20.0)]
+
+
+def leftover_processes(tmp: Path) -> list[int]:
+    """Live processes whose TMPDIR lies in this test's temp folder (job workers and their FD calls)."""
+    import psutil
+
+    out = []
+    for p in psutil.process_iter(["pid"]):
+        try:
+            if str(tmp) in p.environ().get("TMPDIR", ""):
+                out.append(p.pid)
+        except (psutil.AccessDenied, psutil.NoSuchProcess, psutil.ZombieProcess):
+            continue
+    return out
+
+
+def test_run_job_solves_and_checks_the_plan_with_up(tmp_path, private_tempdir):
+    job = Job(resolve("pure-fd"), "doors", two_problem_suites(tmp_path)[0], DOORS / "problem.pddl", 7)
+    r = run_job(job.to_json())
+    assert r["status"] == "solved" and r["solved"] is True and r["plan_valid"] is True
+    assert r["plan_length"] == 4 and 0 < r["seconds"] <= r["wall_seconds"]
+    assert r["config_label"] == "Pure FD" and r["total_objects"] == "8" and r["max_rss_mb"] > 10
+    assert list(private_tempdir.iterdir()) == []
+
+
+def test_a_worker_error_becomes_a_row_with_its_message(tmp_path):
+    bad = Suite("x", "x", DOORS / "domain.pddl", (tmp_path / "missing.pddl",), 5.0)
+    r = run_job(Job(resolve("pure-fd"), "doors", bad, tmp_path / "missing.pddl", 0).to_json())
+    assert r["status"] == "error" and r["solved"] is False and "missing.pddl" in r["error"]
+
+
+def test_overrunning_run_is_killed_recorded_and_the_run_goes_on(tmp_path, private_tempdir):
+    """12x12 hard with plain FD runs far past 8 s; the hard limit (timeout 25 s + grace -17 s, so
+    8 s of wall time) kills the worker and the FD it started; the next job still runs."""
+    hard = shared_path("benchmarks", "mazenamo", "dev_12x12_hard", "problem_0.pddl")
+    suites = [Suite("h", "h", MAZE_DOMAIN, (hard,), 25.0), two_problem_suites(tmp_path)[1]]
+    suites[1] = Suite("maze3", "maze3", MAZE_DOMAIN, suites[1].problems, 30.0)
+    results = Results(tmp_path / "out")
+    rows = run_all(make_jobs([resolve("pure-fd")], suites, "mazenamo"), results, grace=-17.0, progress=False)
+    assert [r["status"] for r in rows] == [HARD_LIMIT, "solved"]
+    assert rows[0]["solved"] is False and "hard limit of 8s" in rows[0]["error"]
+    assert 7.9 < rows[0]["wall_seconds"] < 12
+    assert leftover_processes(private_tempdir) == []
+    assert list(private_tempdir.iterdir()) == []  # the killed job's temporary folder went too
+
+
+def test_resumption_skips_finished_runs_and_reruns_changed_or_cut_ones(tmp_path):
+    suites = two_problem_suites(tmp_path)
+    jobs = make_jobs([resolve("pure-fd")], suites, "mix")
+    results = Results(tmp_path / "out")
+    first = run_all(jobs, results, progress=False)
+    assert [r["status"] for r in first] == ["solved", "solved"]
+    again = run_all(jobs, Results(tmp_path / "out"), progress=False)
+    assert again == first  # nothing ran: the same rows come back
+    assert len((tmp_path / "out" / "rows.jsonl").read_text().splitlines()) == 2
+    # a line cut by a crash is set aside and its job runs again
+    path = tmp_path / "out" / "rows.jsonl"
+    lines = path.read_text().splitlines()
+    path.write_text(lines[0] + "\n" + lines[1][:40] + "\n")
+    res = Results(tmp_path / "out")
+    assert len(res.rows) == 1 and (tmp_path / "out" / "rows.jsonl.unreadable").read_text().startswith(lines[1][:40])
+    rows = run_all(jobs, res, progress=False)
+    assert [r["problem"] for r in rows] == ["problem", "problem"] and len(res.rows) == 2
+    # a different configuration behind the same name (another fingerprint) is not taken for done
+    other = ConfigSpec("pure-fd", "llmflax", "Pure FD", {"config": "pure", "planner": "lama-first"})
+    assert all(j.key() not in res.done() for j in make_jobs([other], suites, "mix"))
+
+
+def test_two_local_workers(tmp_path):
+    rows = run_all(make_jobs([resolve("pure-fd")], two_problem_suites(tmp_path), "mix"), Results(tmp_path / "o"),
+                   workers=2, progress=False)
+    assert [r["suite"] for r in rows] == ["doors", "maze3"] and all(r["solved"] for r in rows)
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_runs_two_tiny_problems(tmp_path):
+    import distributed  # the test extra brings Dask (and matplotlib, pymimir): nothing here is skipped
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        rows = run_all(make_jobs([resolve("pure-fd")], two_problem_suites(tmp_path), "mix"),
+                       Results(tmp_path / "o"), scheduler=cl.scheduler_address, progress=False)
+    assert [(r["suite"], r["status"], r["plan_valid"]) for r in rows] == [("doors", "solved", True),
+                                                                        ("maze3", "solved", True)]
+
+
+def test_mimir_peer_plans_are_checked_by_up(tmp_path):
+    suite = two_problem_suites(tmp_path)[1]
+    r = run_job(Job(resolve("mimir"), "mazenamo", suite, suite.problems[0], 0).to_json())
+    assert r["status"] == "solved" and r["plan_valid"] is True and r["engine"] == "mimir"
+
+
+# ------------------------------------------------------------------------------ the command line
+def bench(*args, cwd=REPO):
+    return subprocess.run([sys.executable, str(REPO / "tools" / "bench"), "--no-progress", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, timeout=600, check=False)
+
+
+def test_cli_writes_tables_csv_json_and_resumes(tmp_path):
+    probs = tmp_path / "problems"
+    probs.mkdir()
+    for i in range(2):
+        (probs / f"problem_{i}.pddl").write_text((DOORS / "problem.pddl").read_text())
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps({"flax-norules": {"label": "Flax (no rules)",
+                                                "params": {"config": "flax", "scorer": "uniform"}}}))
+    args = ["--domain", DOORS / "domain.pddl", "--problems", probs, "--configs", "pure-fd,flax-norules",
+            "--config-file", cfg, "--timeout", "10", "--out", tmp_path / "out"]
+    out = bench(*args)
+    assert out.returncode == 0, out.stderr
+    assert "| problems | Pure FD | **1.000** |" in out.stdout and "Flax (no rules)" in out.stdout
+    folder = tmp_path / "out"
+    assert {p.name for p in folder.iterdir()} >= {"rows.jsonl", "rows.csv", "results.json", "tables.md"}
+    data = json.loads((folder / "results.json").read_text())
+    assert len(data["rows"]) == 4 and {s["sr"] for s in data["summaries"]} == {1.0}
+    assert (folder / "rows.csv").read_text().splitlines()[0].startswith("benchmark,suite,")
+    again = bench(*args, "-v")
+    assert again.returncode == 0 and "resuming: 4 of 4 runs" in again.stderr
+    assert len((folder / "rows.jsonl").read_text().splitlines()) == 4
+
+
+def test_cli_bad_input_exits_1_with_the_reason(tmp_path):
+    out = bench("--preset", "mazenamo-paper", "--configs", "pure-fd,warp", "--out", tmp_path)
+    assert out.returncode == 1 and "unknown configuration 'warp'" in out.stderr
+    out = bench("--out", tmp_path)
+    assert out.returncode == 1 and "nothing to run" in out.stderr
+    out = bench("--preset", "mazenamo-paper", "--report-only", "--out", tmp_path / "empty")
+    assert out.returncode == 1 and "no rows" in out.stderr
+
+
+# ------------------------------------------------------------------------------ plots
+def test_result_plots_are_pngs(tmp_path):
+    from up_llmflax.bench.plots import result_plots
+
+    rows = [row(f"{g}_{lvl}", c, ok, 1.0 + i, group=g, level=lvl, problem=str(i))
+            for g in ("10x10", "12x12") for lvl in ("easy", "hard") for c in ("a", "b")
+            for i, ok in enumerate((True, False))]
+    paths = result_plots(rows, tmp_path)
+    assert [p.name for p in paths] == ["sr_heatmap.png", "sr_vs_difficulty.png", "time_distributions.png"]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+
+
+def test_maze_of_reads_the_grid_of_a_generated_problem():
+    from up_llmflax.bench.plots import maze_of
+    from up_llmflax.from_pddl import task_from_pddl
+
+    task = task_from_pddl(str(MAZE_DOMAIN), str(DATA / "maze3" / "problem.pddl"))
+    maze = maze_of(task)
+    assert maze.size == 3 and maze.robot == 6 and maze.kind == {"o1": "light", "o2": "heavy"}
+    assert maze.obstacle_at == {"o1": 3, "o2": 4}
+
+
+def test_pipeline_trace_figure(tmp_path):
+    from up_llmflax.bench.plots import pipeline_trace
+
+    problem = REPO / "domains" / "mazenamo" / "problems" / "10x10_easy_problem_0.pddl"
+    out = pipeline_trace(MAZE_DOMAIN, problem, {"config": "flax", "scorer": "gnn", "rules": "manual"}, 20.0,
+                         tmp_path / "trace.png")
+    assert out.read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,207 @@
+"""From rows to the paper's numbers and tables.
+
+Per (suite, configuration), as in the paper: success rate SR = solved / problems, where a
+problem is solved only by a valid plan within the timeout; mean planning time over the solved
+problems; mean plan length over the solved problems. The median time, objects per stage and the
+failure classes are reported beside them.
+
+Tables (Markdown):
+
+* ``main`` — the paper's Table "main": for each task, Manual vs LLM rules (``flax-manual`` vs
+  ``llm-flax`` unless another pair is asked for), SR, ΔSR = SR(LLM) − SR(Manual), time and length,
+  the better value of each pair in bold, and an average row. A configuration's average time and
+  length skip the tasks where it solved nothing, marked †, as the paper does.
+* ``baselines`` — the paper's Table "baselines": every configuration per task (Pure FD / PLOI /
+  Manual / LLM-Flax, and any others run), best SR and best time in bold.
+* ``detail`` — everything per (task, configuration).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+STAGE_FIELDS = ("step1_objects", "step2_objects", "step3_objects", "fallback_objects", "ploi_objects",
+                "recovery_objects")
+
+
+@dataclass(frozen=True)
+class Summary:
+    suite: str
+    label: str
+    config: str
+    config_label: str
+    n: int
+    solved: int
+    mean_seconds: float | None   # over solved problems
+    median_seconds: float | None
+    mean_length: float | None
+    statuses: dict[str, int] = field(default_factory=dict)
+    stages: dict[str, float] = field(default_factory=dict)  # mean objects of each stage's last attempt
+    total_objects: float | None = None
+    llm_share: float | None = None  # mean LLM seconds / timeout
+    peak_rss_mb: float | None = None
+
+    @property
+    def sr(self) -> float:
+        return self.solved / self.n if self.n else float("nan")
+
+    def to_json(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        d["sr"] = self.sr
+        return d
+
+
+def _num(v: Any) -> float | None:
+    if v in (None, "", "-"):
+        return None
+    try:
+        x = float(str(v).split(",")[-1])  # "12,40": the stage's last attempt
+    except ValueError:
+        return None
+    return None if math.isnan(x) else x
+
+
+def _mean(xs: Sequence[float]) -> float | None:
+    return statistics.fmean(xs) if xs else None
+
+
+def summarize(rows: Iterable[dict[str, Any]]) -> list[Summary]:
+    """One :class:`Summary` per (suite, configuration), in the order they first appear."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["suite"], r["config"]), []).append(r)
+    out = []
+    for (suite, config), rs in groups.items():
+        ok = [r for r in rs if r.get("solved") in (True, "True", "true", 1)]
+        secs = [float(r["seconds"]) for r in ok]
+        lens = [float(r["plan_length"]) for r in ok if _num(r.get("plan_length")) is not None]
+        statuses: dict[str, int] = {}
+        for r in rs:
+            statuses[str(r.get("status"))] = statuses.get(str(r.get("status")), 0) + 1
+        stages = {}
+        for k in STAGE_FIELDS:
+            vals = [_num(r.get(k)) for r in rs if _num(r.get(k)) is not None]
+            if vals:
+                stages[k.removesuffix("_objects")] = statistics.fmean(vals)
+        llm = [(_num(r.get("llm_seconds")) or 0.0) / float(r["timeout"]) for r in rs if float(r["timeout"]) > 0]
+        totals = [_num(r.get("total_objects")) for r in rs if _num(r.get("total_objects")) is not None]
+        rss = [_num(r.get("max_rss_mb")) for r in rs if _num(r.get("max_rss_mb")) is not None]
+        out.append(Summary(suite, rs[0].get("suite_label") or suite, config, rs[0].get("config_label") or config,
+                           len(rs), len(ok), _mean(secs), statistics.median(secs) if secs else None,
+                           _mean(lens), statuses, stages, _mean(totals), _mean(llm) if any(llm) else None,
+                           max(rss) if rss else None))
+    return out
+
+
+def _f(x: float | None, digits: int = 3) -> str:
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+def _bold(text: str, on: bool) -> str:
+    return f"**{text}**" if on and text != "—" else text
+
+
+def _index(summaries: Sequence[Summary]):
+    by = {(s.suite, s.config): s for s in summaries}
+    suites = list(dict.fromkeys(s.suite for s in summaries))
+    configs = list(dict.fromkeys(s.config for s in summaries))
+    labels = {s.suite: s.label for s in summaries}
+    return by, suites, configs, labels
+
+
+def delta(sr_new: float, sr_old: float) -> str:
+    d = sr_new - sr_old
+    return "±0.000" if abs(d) < 5e-4 else f"{d:+.3f}"
+
+
+def main_table(summaries: Sequence[Summary], manual: str = "flax-manual", llm: str = "llm-flax") -> str:
+    """The paper's Table "main" (Manual vs LLM rules with ΔSR); empty if either configuration is missing."""
+    by, suites, _, labels = _index(summaries)
+    suites = [s for s in suites if (s, manual) in by and (s, llm) in by]
+    if not suites:
+        return ""
+    lines = ["| Task | Rules | SR | ΔSR | Time (s) | Len |", "|---|---|---|---|---|---|"]
+    for suite in suites:
+        a, b = by[(suite, manual)], by[(suite, llm)]
+        lines += _pair_rows(labels[suite], a, b)
+    # averages over tasks; time and length over the tasks a configuration solved something in
+    avg = {}
+    for c in (manual, llm):
+        ss = [by[(s, c)] for s in suites]
+        solved = [s for s in ss if s.mean_seconds is not None]
+        avg[c] = (ss[0].config_label, statistics.fmean(s.sr for s in ss), _mean([s.mean_seconds for s in solved]),
+                  _mean([s.mean_length for s in solved]), [s.label for s in ss if s.mean_seconds is None])
+    sra, srb = avg[manual][1], avg[llm][1]
+    for i, c in enumerate((manual, llm)):
+        label, sr, t, ln, skipped = avg[c]
+        dag = "†" if skipped else ""
+        lines.append(f"| {f'Average ({len(suites)} tasks)' if i == 0 else ''} | {label} | "
+                     f"{_bold(f'{sr:.3f}', sr >= (srb if i == 0 else sra))} | {delta(srb, sra) if i == 0 else ''} | "
+                     f"{_f(t)}{dag} | {_f(ln, 1)}{dag} |")
+    notes = [f"† {avg[c][0]}'s average time and length exclude {', '.join(avg[c][4])} (no solved problems)."
+             for c in (manual, llm) if avg[c][4]]
+    return "\n".join(lines + ([""] + notes if notes else [])) + "\n"
+
+
+def _pair_rows(label: str, a: Summary, b: Summary) -> list[str]:
+    better_sr = (a.sr >= b.sr, b.sr >= a.sr)
+    ta, tb = a.mean_seconds, b.mean_seconds
+    better_t = ((ta is not None and (tb is None or ta <= tb)), (tb is not None and (ta is None or tb <= ta)))
+    first = (f"| {label} | {a.config_label} | {_bold(f'{a.sr:.3f}', better_sr[0])} | {delta(b.sr, a.sr)} | "
+             f"{_bold(_f(ta), better_t[0])} | {_f(a.mean_length, 1)} |")
+    second = (f"| | {b.config_label} | {_bold(f'{b.sr:.3f}', better_sr[1])} | | "
+              f"{_bold(_f(tb), better_t[1])} | {_f(b.mean_length, 1)} |")
+    return [first, second]
+
+
+def baselines_table(summaries: Sequence[Summary], order: Sequence[str] | None = None) -> str:
+    """The paper's Table "baselines": every configuration per task, best SR and best time in bold."""
+    by, suites, configs, labels = _index(summaries)
+    configs = [c for c in (order or configs) if any((s, c) in by for s in suites)]
+    lines = ["| Task | Config | SR | Time (s) | Len |", "|---|---|---|---|---|"]
+    for suite in suites:
+        ss = [by[(suite, c)] for c in configs if (suite, c) in by]
+        best_sr = max(s.sr for s in ss)
+        times = [s.mean_seconds for s in ss if s.mean_seconds is not None]
+        best_t = min(times) if times else None
+        for i, s in enumerate(ss):
+            lines.append(f"| {labels[suite] if i == 0 else ''} | {s.config_label} | "
+                         f"{_bold(f'{s.sr:.3f}', s.sr == best_sr)} | "
+                         f"{_bold(_f(s.mean_seconds), s.mean_seconds is not None and s.mean_seconds == best_t)} | "
+                         f"{_f(s.mean_length, 1)} |")
+    return "\n".join(lines) + "\n"
+
+
+def detail_table(summaries: Sequence[Summary]) -> str:
+    lines = [("| Task | Config | SR (solved/n) | mean s (solved) | median s | Len | objects per stage (last attempt) "
+              "| LLM share of T | peak MB | outcomes |"), "|---|---|---|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        stages = ", ".join(f"{k} {v:.0f}" for k, v in s.stages.items()) or "—"
+        if s.total_objects is not None:
+            stages += f" (of {s.total_objects:.0f})"
+        outcomes = ", ".join(f"{k} {v}" for k, v in sorted(s.statuses.items()))
+        lines.append(f"| {s.label} | {s.config_label} | {s.sr:.2f} ({s.solved}/{s.n}) | {_f(s.mean_seconds, 2)} | "
+                     f"{_f(s.median_seconds, 2)} | {_f(s.mean_length, 1)} | {stages} | "
+                     f"{'—' if s.llm_share is None else f'{s.llm_share:.0%}'} | {_f(s.peak_rss_mb, 0)} | {outcomes} |")
+    return "\n".join(lines) + "\n"
+
+
+def report(rows: Sequence[dict[str, Any]], order: Sequence[str] | None = None, header: str = "",
+           pair: tuple[str, str] = ("flax-manual", "llm-flax")) -> str:
+    """The Markdown report: header, Table main (if both configurations ran), baselines, detail."""
+    summaries = summarize(rows)
+    if order:
+        rank = {c: i for i, c in enumerate(order)}
+        summaries.sort(key=lambda s: rank.get(s.config, len(rank)))
+        suites = list(dict.fromkeys(r["suite"] for r in rows))
+        summaries.sort(key=lambda s: suites.index(s.suite))
+    parts = [header] if header else []
+    main = main_table(summaries, *pair)
+    if main:
+        parts += ["## Table main: manual vs LLM rules", "", main]
+    parts += ["## Table baselines", "", baselines_table(summaries, order), "## Detail", "", detail_table(summaries)]
+    return "\n".join(parts)

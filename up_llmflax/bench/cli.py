@@ -1,0 +1,196 @@
+"""``tools/bench``: configurations × problem suites, one process per run, the paper's tables.
+
+    tools/bench --preset mazenamo-paper --configs pure-fd,ploi,flax-manual,llm-flax [--plot]
+    tools/bench --domain D.pddl --problems DIR [--problems DIR2] --configs pure-fd,flax-manual --timeout 10
+    tools/bench --list                      # configurations, presets, installed UP planners
+
+Writes into ``--out`` (default ``bench-results/<preset or folder>``): ``rows.jsonl`` (appended as
+runs finish; a second start resumes), ``rows.csv``, ``results.json`` (rows and per-task summaries),
+``tables.md`` (Table main, Table baselines, detail) and, with ``--plot``, the PNG figures.
+Exit codes: 0 done, 1 bad input, 130 interrupted (finished rows are kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import os
+import platform
+import shlex
+import signal
+import sys
+from collections.abc import Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+
+from ..cli import setup_logging
+from . import BenchError
+from .aggregate import report, summarize
+from .configs import (
+    NAMED,
+    ConfigOptions,
+    installed_up_planners,
+    load_config_file,
+    resolve,
+)
+from .runner import DEFAULT_GRACE, FIELDS, Results, make_jobs, run_all
+from .suites import PRESETS, Suite, directory_suite, preset_suites
+
+log = logging.getLogger("llmflax.bench")
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = ap.add_argument_group("problems")
+    src.add_argument("--preset", choices=sorted(PRESETS), help="named suites with the paper's timeouts")
+    src.add_argument("--suites", help="only these suites of the preset, comma-separated (e.g. 10x10_hard,15x15_medium)")
+    src.add_argument("--domain", type=Path, help="domain file for --problems")
+    src.add_argument("--problems", type=Path, action="append", default=[], help="a folder of problem files")
+    src.add_argument("--limit", type=int, help="first N problems of each suite")
+    src.add_argument("--shared", type=Path, default=REPO.parent / "shared",
+                     help="folder holding benchmarks/ (default: ../shared beside the repository)")
+    run = ap.add_argument_group("runs")
+    run.add_argument("--configs", help=f"comma-separated; named: {', '.join(NAMED)}, up:<engine>; "
+                     "default: pure-fd,ploi,flax-manual (+ llm-flax when the preset has LLM rules)")
+    run.add_argument("--config-file", type=Path, help="JSON file defining more configurations")
+    run.add_argument("--timeout", type=float, help="seconds per problem (default: the preset's; 30 for --problems)")
+    run.add_argument("--workers", type=int, default=1, help="parallel runs on this machine (at most the cores)")
+    run.add_argument("--pin", action="store_true", help="bind worker slot i to CPU i")
+    run.add_argument("--scheduler", help="run on a Dask cluster at this address (tcp://host:8786) instead")
+    run.add_argument("--grace", type=float, default=DEFAULT_GRACE,
+                     help=f"seconds past the timeout before a run is killed (default {DEFAULT_GRACE:g})")
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--out", type=Path, help="output folder (default bench-results/<preset or folder>)")
+    run.add_argument("--report-only", action="store_true", help="no runs: rebuild tables (and plots) from --out")
+    llm = ap.add_argument_group("LLM configurations")
+    llm.add_argument("--llm-rules", help="rule artifact of llm-flax & co: a tag (paper-gemma3-12b) or a path")
+    llm.add_argument("--llm-backend", default="llama-cpp", help="backend of recovery and the LLM scorer")
+    llm.add_argument("--llm-model")
+    llm.add_argument("--llm-url")
+    out = ap.add_argument_group("output")
+    out.add_argument("--plot", action="store_true", help="also write the PNG figures")
+    out.add_argument("--trace-problem", type=Path,
+                     help="MazeNamo problem of the pipeline figure (default with --plot: the first of 10x10_hard)")
+    out.add_argument("--no-progress", action="store_true")
+    out.add_argument("--list", action="store_true", help="list configurations, presets and UP planners, then exit")
+    out.add_argument("-v", "--verbose", action="count", default=0)
+    return ap
+
+
+def _suites(args) -> tuple[list[Suite], str, str | None]:
+    """(suites, benchmark name, default LLM rules)."""
+    if args.preset and args.problems:
+        raise BenchError("give --preset or --problems, not both")
+    if args.preset:
+        suites = preset_suites(args.preset, args.shared, args.suites.split(",") if args.suites else None, args.limit)
+        if args.timeout:
+            suites = [Suite(s.name, s.label, s.domain, s.problems, args.timeout, s.group, s.level) for s in suites]
+        preset = PRESETS[args.preset]
+        return suites, preset.benchmark, preset.llm_rules
+    if not args.problems:
+        raise BenchError("nothing to run: give --preset NAME or --domain D.pddl --problems DIR")
+    if not args.domain:
+        raise BenchError("--problems needs --domain D.pddl")
+    suites = [directory_suite(args.domain, d, args.timeout or 30.0, args.limit) for d in args.problems]
+    return suites, args.domain.parent.name or "problems", None
+
+
+def _write_outputs(folder: Path, rows: list[dict], order: Sequence[str], header: str) -> str:
+    with open(folder / "rows.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    (folder / "results.json").write_text(json.dumps(
+        {"rows": rows, "summaries": [s.to_json() for s in summarize(rows)]}, indent=1, default=str))
+    text = report(rows, order, header)
+    (folder / "tables.md").write_text(text)
+    return text
+
+
+def _header(args, argv: Sequence[str], suites: list[Suite], configs: Sequence[str]) -> str:
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    where = f"Dask cluster ({args.scheduler})" if args.scheduler else (
+        f"{args.workers} worker(s){' pinned' if args.pin else ''} on {cpus} CPU(s)")
+    timeouts = ", ".join(f"{s.label} {s.timeout:g} s" for s in suites)
+    return (f"# Benchmark results\n\n`tools/bench {shlex.join(argv)}`\n\n"
+            f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC, Python {platform.python_version()}, {where}. "
+            f"Configurations: {', '.join(configs)}. Timeouts: {timeouts}. SR counts valid plans (checked by "
+            "unified-planning's validator) within the timeout; times are means over solved problems.\n")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    setup_logging(args.verbose)
+
+    def terminate(signum, frame):  # SIGTERM stops like Ctrl-C: running jobs are killed, rows kept
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        return _main(args, argv)
+    except BenchError as exc:
+        log.error("%s", exc)
+        return 1
+    except KeyboardInterrupt:
+        log.error("interrupted; finished runs are kept in the results file, run again to resume")
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(args, argv) -> int:
+    import up_llmflax  # noqa: F401  (registers the engine, for installed_up_planners)
+
+    if args.list:
+        print("configurations:", ", ".join(NAMED), "+ up:<engine>")
+        print("UP OneshotPlanners installed:", ", ".join(installed_up_planners()))
+        for p in PRESETS.values():
+            print(f"preset {p.name}: {p.description}")
+        return 0
+    if args.workers < 1:
+        raise BenchError(f"--workers must be at least 1, got {args.workers}")
+    suites, benchmark, default_rules = _suites(args)
+    names = [c for c in (args.configs or "").split(",") if c] or (
+        ["pure-fd", "ploi", "flax-manual"] + (["llm-flax"] if (args.llm_rules or default_rules) else []))
+    llm = {"backend": args.llm_backend, **({"model": args.llm_model} if args.llm_model else {}),
+           **({"url": args.llm_url} if args.llm_url else {})}
+    options = ConfigOptions(args.llm_rules or default_rules, llm,
+                            load_config_file(args.config_file) if args.config_file else {})
+    specs = [resolve(n, options) for n in names]
+    folder = args.out or REPO / "bench-results" / (args.preset or suites[0].name)
+    results = Results(folder)
+    jobs = make_jobs(specs, suites, benchmark, args.seed)
+    if args.report_only:
+        rows = results.latest([j.key() for j in jobs])
+        if not rows:
+            raise BenchError(f"{results.path}: no rows for these configurations and suites")
+    else:
+        log.info("%d runs (%d configurations × %d problems) into %s", len(jobs), len(specs),
+                 sum(len(s.problems) for s in suites), folder)
+        rows = run_all(jobs, results, workers=args.workers, scheduler=args.scheduler, grace=args.grace,
+                       pin=args.pin, progress=not args.no_progress)
+    text = _write_outputs(folder, rows, names, _header(args, argv, suites, names))
+    print(text)
+    if args.plot:
+        from .plots import pipeline_trace, result_plots
+
+        paths = result_plots(rows, folder)
+        trace = args.trace_problem or next((s.problems[0] for s in suites if s.name == "10x10_hard"), None)
+        if trace is not None:
+            spec = next((s for s in reversed(specs) if s.engine == "llmflax" and s.params.get("config") != "pure"), None)
+            if spec is not None:
+                timeout = next((s.timeout for s in suites if trace in s.problems), args.timeout or 10.0)
+                paths.append(pipeline_trace(suites[0].domain, trace, spec.params, timeout,
+                                            folder / f"pipeline_{trace.parent.name}_{trace.stem}.png"))
+        for p in paths:
+            print(f"wrote {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""Named benchmark configurations.
+
+A configuration is what one column of the paper's tables stands for. Each name resolves to a
+:class:`ConfigSpec`: which engine runs (our ``llmflax`` engine with parameters, another
+unified-planning OneshotPlanner, or Mimir) and the label the tables print.
+
+=====================  ==========================================================================
+``pure-fd``            Fast Downward (``lama-first``) alone on the full problem
+``ploi``               threshold decay on GNN scores, no rules (PLOI)
+``flax-manual``        Flax: GNN scores + the hand-written rules (the paper's "Manual")
+``llm-flax``           Flax: GNN scores + an LLM rule artifact (``--llm-rules``, a tag or a path)
+``llm-flax+recovery``  ``llm-flax`` with Stage 2 recovery (the LLM from ``--llm-backend``)
+``full-llm-flax``      ``config="full"``: LLM rules, the LLM scorer and recovery
+``flax-analytic``      Flax: GNN + the rules of ``gen_rules --backend analytic``
+``flax-relaxed``       Flax: the training-free relaxed-plan scorer + the hand-written rules
+``flax-uniform``       Flax: no scorer (every object 0.5) + the hand-written rules
+``up:<engine>``        any installed unified-planning OneshotPlanner (``up:fast-downward``, …)
+``mimir``              Mimir (PyPI ``pymimir``): lifted GBFS with the FF heuristic
+=====================  ==========================================================================
+
+More can be defined in a JSON file (``--config-file``)::
+
+    {"flax-analytic-uniform": {"engine": "llmflax", "label": "Analytic (uniform)",
+                               "params": {"config": "flax", "scorer": "uniform", "rules": "analytic"}}}
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import BenchError
+
+log = logging.getLogger(__name__)
+
+ENGINES = ("llmflax", "up", "mimir")
+
+
+@dataclass(frozen=True)
+class ConfigSpec:
+    name: str
+    engine: str  # one of ENGINES
+    label: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    up_name: str = ""  # the OneshotPlanner name when engine == "up"
+
+    def fingerprint(self) -> str:
+        """Changes when what runs changes: results of another fingerprint are not reused."""
+        text = json.dumps({"engine": self.engine, "up": self.up_name, "params": self.params}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "engine": self.engine, "label": self.label, "params": dict(self.params),
+                "up_name": self.up_name}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> ConfigSpec:
+        return cls(d["name"], d["engine"], d["label"], dict(d.get("params", {})), d.get("up_name", ""))
+
+
+@dataclass(frozen=True)
+class ConfigOptions:
+    """What the named configurations leave open."""
+
+    llm_rules: str | None = None       # tag or path of the rule artifact of llm-flax and friends
+    llm: Mapping[str, Any] = field(default_factory=lambda: {"backend": "llama-cpp"})
+    extra: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # from --config-file
+
+
+#: label of each named configuration (the paper's row names)
+LABELS = {"pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "llm-flax": "LLM-Flax",
+          "llm-flax+recovery": "LLM-Flax + recovery", "full-llm-flax": "Full LLM-Flax",
+          "flax-analytic": "Analytic", "flax-relaxed": "Manual (relaxed scorer)",
+          "flax-uniform": "Manual (no scorer)", "mimir": "Mimir"}
+NAMED = tuple(LABELS)
+
+
+def _llm_rules(options: ConfigOptions, name: str) -> str:
+    if not options.llm_rules:
+        raise BenchError(f"configuration {name!r} needs an LLM rule artifact: pass --llm-rules with a tag "
+                         "(e.g. paper-gemma3-12b, llm-gemma3-270m) or the path of a rule file")
+    spec = options.llm_rules
+    if spec.endswith(".json") or "/" in spec:
+        path = Path(spec).expanduser().resolve()
+        if not path.is_file():
+            raise BenchError(f"--llm-rules {spec}: no such rule file")
+        return str(path)
+    return spec
+
+
+def resolve(name: str, options: ConfigOptions = ConfigOptions()) -> ConfigSpec:
+    """The :class:`ConfigSpec` of a configuration name; :class:`BenchError` names the unknown ones."""
+    if name in options.extra:
+        d = options.extra[name]
+        engine = d.get("engine", "llmflax")
+        if engine not in ENGINES:
+            raise BenchError(f"configuration {name!r}: engine {engine!r} is not one of {', '.join(ENGINES)}")
+        return ConfigSpec(name, engine, d.get("label", name), dict(d.get("params", {})), d.get("up_name", ""))
+    gnn = {"scorer": "gnn"}
+    if name == "pure-fd":
+        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "pure"})
+    if name == "ploi":
+        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "ploi", **gnn})
+    if name == "flax-manual":
+        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", **gnn, "rules": "manual"})
+    if name == "flax-analytic":
+        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", **gnn, "rules": "analytic"})
+    if name == "flax-relaxed":
+        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", "scorer": "relaxed", "rules": "manual"})
+    if name == "flax-uniform":
+        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", "scorer": "uniform", "rules": "manual"})
+    if name == "llm-flax":
+        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", **gnn, "rules": _llm_rules(options, name)})
+    if name == "llm-flax+recovery":
+        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", **gnn, "rules": _llm_rules(options, name),
+                                                          "recovery": True, "llm": dict(options.llm)})
+    if name == "full-llm-flax":
+        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "full", "rules": _llm_rules(options, name),
+                                                          "llm": dict(options.llm)})
+    if name == "mimir":
+        if importlib.util.find_spec("pymimir") is None:
+            raise BenchError("configuration 'mimir' needs the optional extra: pip install 'up-llmflax[mimir]' "
+                             "(PyPI pymimir, GPL-3)")
+        return ConfigSpec(name, "mimir", LABELS[name], {"search": "gbfs-lazy", "heuristic": "ff"})
+    if name.startswith("up:"):
+        engine = name[3:]
+        installed = installed_up_planners()
+        if engine not in installed:
+            raise BenchError(f"configuration {name!r}: no unified-planning OneshotPlanner named {engine!r} is "
+                             f"installed; installed: {', '.join(installed) or 'none'}")
+        return ConfigSpec(name, "up", f"UP {engine}", {}, engine)
+    raise BenchError(f"unknown configuration {name!r}; choose from {', '.join(NAMED)}, up:<engine> "
+                     f"(installed: {', '.join(installed_up_planners())}) or a name from --config-file")
+
+
+def installed_up_planners() -> list[str]:
+    """Names of the unified-planning engines that can act as a OneshotPlanner here."""
+    from unified_planning.engines.mixins.oneshot_planner import OneshotPlannerMixin
+    from unified_planning.environment import get_environment
+
+    factory = get_environment().factory
+    out = []
+    for name in factory.engines:
+        try:
+            cls = factory.engine(name)
+        except Exception as exc:  # noqa: BLE001 - a broken plug-in is simply not offered
+            log.debug("UP engine %s cannot be loaded: %s", name, exc)
+            continue
+        if "[" not in name and isinstance(cls, type) and issubclass(cls, OneshotPlannerMixin):
+            out.append(name)
+    return sorted(out)
+
+
+def load_config_file(path: str | Path) -> dict[str, dict]:
+    """Read ``--config-file``: a JSON object of name -> {"engine", "label", "params", "up_name"}."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text())
+    except OSError as exc:
+        raise BenchError(f"{p}: cannot read the configuration file ({exc.strerror})") from exc
+    except ValueError as exc:
+        raise BenchError(f"{p}: not JSON ({exc})") from exc
+    if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+        raise BenchError(f"{p}: expected an object of configuration name -> "
+                         '{"engine": ..., "label": ..., "params": {...}}')
+    for name, d in data.items():
+        unknown = set(d) - {"engine", "label", "params", "up_name"}
+        if unknown:
+            raise BenchError(f"{p}: configuration {name!r} has unknown field(s) {sorted(unknown)}")
+        if not isinstance(d.get("params", {}), dict):
+            raise BenchError(f"{p}: configuration {name!r}: params must be an object")
+    return data

@@ -1,0 +1,366 @@
+"""Jobs, one process each, with a hard wall-clock limit; resumable results; local or Dask workers.
+
+Each job runs ``python -m up_llmflax.bench.worker`` in a new session with its own temporary
+directory (``TMPDIR``). The engine gets the job's timeout; the runner kills the job's whole session
+(the worker, Fast Downward, anything they started) when it runs past ``timeout + grace`` seconds,
+records the row as ``hard-limit`` and goes on. The temporary directory is removed either way, so a
+killed job leaves no files behind.
+
+Rows are appended to ``rows.jsonl`` as they finish (flushed one by one), so an interrupted run
+loses at most the jobs in flight. Starting again with the same output folder skips every job
+whose key is already there: configuration name *and* fingerprint (what runs), suite, problem and
+timeout.
+
+Timing noise: each worker process runs its numerical libraries with one thread
+(``OMP_NUM_THREADS=1`` and friends), and ``pin=True`` binds worker slot *i* to CPU *i*. Use at most
+as many workers as cores; more make every time longer and the comparison unfair to whichever
+configuration happens to overlap with a heavy neighbour.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import zlib
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from queue import Queue
+from typing import Any
+
+from . import BenchError
+from .configs import ConfigSpec
+from .suites import Suite
+from .worker import ERROR
+
+log = logging.getLogger(__name__)
+
+HARD_LIMIT = "hard-limit"
+INTERRUPTED = "interrupted"
+DEFAULT_GRACE = 20.0  # seconds past the timeout for process start, parsing and model loading
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+#: the columns of rows.csv, in order
+FIELDS = ["benchmark", "suite", "suite_label", "group", "level", "problem", "config", "config_label", "engine",
+          "timeout", "seed", "status", "solved", "seconds", "wall_seconds", "plan_length", "plan_valid", "stage",
+          "total_objects", "step1_objects", "step2_objects", "step3_objects", "fallback_objects", "ploi_objects",
+          "recovery_objects", "llm_seconds", "max_rss_mb", "engine_status", "error", "fingerprint", "finished"]
+
+
+@dataclass(frozen=True)
+class Job:
+    config: ConfigSpec
+    benchmark: str
+    suite: Suite
+    problem: Path
+    seed: int
+
+    def key(self) -> tuple:
+        return row_key({"config": self.config.name, "fingerprint": self.config.fingerprint(),
+                        "suite": self.suite.name, "problem": self.problem.stem, "timeout": self.suite.timeout})
+
+    def to_json(self) -> dict[str, Any]:
+        s = self.suite
+        return {"config": self.config.to_json(), "benchmark": self.benchmark, "suite": s.name,
+                "suite_label": s.label, "group": s.group, "level": s.level, "domain": str(s.domain),
+                "problem": str(self.problem), "timeout": s.timeout, "seed": self.seed}
+
+
+def row_key(row: dict[str, Any]) -> tuple:
+    return (row["config"], row["fingerprint"], row["suite"], str(row["problem"]), float(row["timeout"]))
+
+
+def job_seed(base: int, config: str, suite: str, problem: str) -> int:
+    """A seed per job that does not depend on the order or the number of jobs."""
+    return (base * 1_000_003 + zlib.crc32(f"{config}|{suite}|{problem}".encode())) % 2**31
+
+
+def make_jobs(configs: Sequence[ConfigSpec], suites: Sequence[Suite], benchmark: str, seed: int = 0) -> list[Job]:
+    """Problem-major order: all configurations of a problem run next to each other in time."""
+    return [Job(c, benchmark, s, p, job_seed(seed, c.name, s.name, p.stem))
+            for s in suites for p in s.problems for c in configs]
+
+
+# ---------------------------------------------------------------------------------- one job
+def _session_members(sid: int) -> list[int]:
+    """PIDs of every live process in session ``sid`` (Linux /proc)."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", "rb") as f:
+                stat = f.read().decode(errors="replace")
+        except OSError:
+            continue
+        fields = stat[stat.rfind(")") + 2:].split()  # after "pid (comm) "
+        if len(fields) > 3 and int(fields[3]) == sid:
+            pids.append(int(entry))
+    return pids
+
+
+def kill_session(sid: int) -> None:
+    """SIGKILL a job's worker and everything it started (each FD call has its own group, same session)."""
+    for _ in range(3):  # a process forked during the sweep is caught by the next one
+        members = _session_members(sid) if os.path.isdir("/proc") else [sid]
+        if not members:
+            return
+        for pid in members:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        time.sleep(0.05)
+
+
+def _worker_env(seed: int, tmp: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update({v: "1" for v in THREAD_VARS})
+    env.update({"PYTHONHASHSEED": str(seed), "TMPDIR": tmp, "PYTHONUNBUFFERED": "1"})
+    # the worker must import this very package, also when it is run from a source tree
+    root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None = None,
+            stop: threading.Event | None = None) -> dict[str, Any]:
+    """Run one job (its :meth:`Job.to_json`) in a fresh process; returns its row.
+
+    A plain function of JSON values, so a Dask worker can run it as well as a local thread.
+    """
+    spec = ConfigSpec.from_json(job["config"])
+    row: dict[str, Any] = {k: job.get(k, "") for k in ("benchmark", "suite", "suite_label", "group", "level",
+                                                        "timeout", "seed")}
+    row.update({"problem": Path(job["problem"]).stem, "config": spec.name, "config_label": spec.label,
+                "engine": spec.engine if spec.engine != "up" else f"up:{spec.up_name}",
+                "fingerprint": spec.fingerprint()})
+    limit = float(job["timeout"]) + grace
+    tmp = tempfile.mkdtemp(prefix="llmflax-bench-")
+    try:
+        job_file, result_file, err_file = (os.path.join(tmp, n) for n in ("job.json", "result.json", "stderr.txt"))
+        Path(job_file).write_text(json.dumps(job))
+        t0 = time.monotonic()
+        with open(err_file, "wb") as err:
+            proc = subprocess.Popen([sys.executable, "-m", "up_llmflax.bench.worker", job_file, result_file],
+                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
+                                    env=_worker_env(int(job.get("seed", 0)), tmp), start_new_session=True)
+            if cpu is not None and hasattr(os, "sched_setaffinity"):
+                try:
+                    os.sched_setaffinity(proc.pid, {cpu})
+                except OSError as exc:
+                    log.warning("cannot pin the worker to CPU %d: %s", cpu, exc)
+            outcome = None
+            try:
+                while True:
+                    try:
+                        proc.wait(timeout=0.2)
+                        break
+                    except subprocess.TimeoutExpired:
+                        if time.monotonic() - t0 > limit:
+                            outcome = HARD_LIMIT
+                            break
+                        if stop is not None and stop.is_set():
+                            outcome = INTERRUPTED
+                            break
+            finally:
+                kill_session(proc.pid)  # also after a normal exit: nothing the worker started may outlive it
+                proc.wait()
+        row["wall_seconds"] = round(time.monotonic() - t0, 3)
+        if outcome is not None:
+            row.update({"status": outcome, "solved": False, "seconds": row["wall_seconds"],
+                        "error": (f"killed after {row['wall_seconds']:.1f}s: past the hard limit of "
+                                  f"{limit:.0f}s (timeout {float(job['timeout']):g}s + grace {grace:g}s)"
+                                  if outcome == HARD_LIMIT else "the run was interrupted")})
+            return row
+        if not os.path.exists(result_file):
+            tail = Path(err_file).read_text(errors="replace")[-1500:].strip()
+            row.update({"status": ERROR, "solved": False, "seconds": row["wall_seconds"],
+                        "error": f"the worker exited with code {proc.returncode} without a result: {tail}"})
+            return row
+        result = json.loads(Path(result_file).read_text())
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    metrics = result.pop("metrics", {}) or {}
+    row.update({k: v for k, v in result.items() if k in FIELDS})
+    for k in FIELDS:
+        if (k.endswith("_objects") or k in ("stage", "llm_seconds")) and k in metrics and k not in row:
+            row[k] = metrics[k]
+    if "seconds" in row:
+        row["seconds"] = round(float(row["seconds"]), 3)
+    row["solved"] = row.get("status") == "solved"
+    return row
+
+
+# ---------------------------------------------------------------------------------- results
+class Results:
+    """``rows.jsonl`` in an output folder: read back on start, appended to row by row."""
+
+    def __init__(self, folder: str | Path):
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.path = self.folder / "rows.jsonl"
+        self.rows: list[dict[str, Any]] = []
+        self._lock = threading.Lock()
+        if self.path.exists():
+            self._load()
+
+    def _load(self) -> None:
+        lines = self.path.read_text().splitlines()
+        bad = []
+        for n, line in enumerate(lines, 1):
+            if not line.strip():
+                continue
+            try:
+                row = json.loads(line)
+                row_key(row)
+            except (ValueError, KeyError, TypeError):
+                bad.append(n)
+                continue
+            self.rows.append(row)
+        if bad:
+            # a line cut by a crash is the job that was in flight: it runs again; the text is kept aside
+            keep = self.folder / "rows.jsonl.unreadable"
+            with open(keep, "a") as f:
+                for n in bad:
+                    f.write(lines[n - 1] + "\n")
+            log.warning("%s: %d unreadable line(s) (%s) moved to %s; those jobs run again",
+                        self.path, len(bad), ", ".join(map(str, bad[:5])), keep.name)
+            self.path.write_text("".join(json.dumps(r) + "\n" for r in self.rows))
+
+    def done(self) -> set[tuple]:
+        return {row_key(r) for r in self.rows if r.get("status") != INTERRUPTED}
+
+    def append(self, row: dict[str, Any]) -> None:
+        row = dict(row, finished=datetime.now(UTC).isoformat(timespec="seconds"))
+        with self._lock:
+            with open(self.path, "a") as f:
+                f.write(json.dumps(row, default=str) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            self.rows.append(row)
+
+    def latest(self, keys: Iterable[tuple] | None = None) -> list[dict[str, Any]]:
+        """One row per key (the last written), optionally only for ``keys``, in file order."""
+        last: dict[tuple, dict] = {}
+        for r in self.rows:
+            if r.get("status") != INTERRUPTED:
+                last[row_key(r)] = r
+        if keys is None:
+            return list(last.values())
+        return [last[k] for k in keys if k in last]
+
+
+# ---------------------------------------------------------------------------------- many jobs
+def _progress(total: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="run", desc="bench", file=sys.stderr, disable=not enabled or total == 0,
+                dynamic_ncols=True, smoothing=0.1)
+
+
+def _describe(row: dict[str, Any]) -> str:
+    t = row.get("seconds")
+    return f"{row['config']} {row['suite']}/{row['problem']}: {row['status']}" + (f" {t:.1f}s" if t else "")
+
+
+def run_all(jobs: Sequence[Job], results: Results, *, workers: int = 1, scheduler: Any = None,
+            grace: float = DEFAULT_GRACE, pin: bool = False, progress: bool = True,
+            on_row: Callable[[dict], None] | None = None) -> list[dict[str, Any]]:
+    """Run the jobs not yet in ``results``; returns the rows of all ``jobs`` (old and new).
+
+    ``scheduler``: a Dask scheduler address (``tcp://host:8786``) or a ``distributed`` cluster
+    object; then Dask's workers run the jobs (each still in its own process, with the hard
+    limit) and ``workers`` is ignored.
+    """
+    done = results.done()
+    todo = [j for j in jobs if j.key() not in done]
+    if len(todo) < len(jobs):
+        log.info("resuming: %d of %d runs already in %s", len(jobs) - len(todo), len(jobs), results.path)
+    bar = _progress(len(todo), progress)
+
+    def finished(row: dict[str, Any]) -> None:
+        results.append(row)
+        bar.set_postfix_str(_describe(row), refresh=False)
+        bar.update(1)
+        log.debug("%s", _describe(row))
+        if on_row:
+            on_row(row)
+
+    try:
+        if scheduler is not None:
+            _run_dask(todo, scheduler, grace, finished)
+        else:
+            _run_local(todo, max(1, int(workers)), grace, pin, finished)
+    finally:
+        bar.close()
+    return results.latest([j.key() for j in jobs])
+
+
+def _run_local(todo: Sequence[Job], workers: int, grace: float, pin: bool, finished) -> None:
+    stop = threading.Event()
+    slots: Queue[int] = Queue()
+    ncpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if pin and workers > ncpu:
+        log.warning("%d workers on %d CPUs: pinned workers share CPUs and times grow", workers, ncpu)
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else list(range(ncpu))
+    for i in range(workers):
+        slots.put(i)
+
+    def one(job: Job) -> dict[str, Any]:
+        slot = slots.get()
+        try:
+            return run_job(job.to_json(), grace, cpus[slot % len(cpus)] if pin else None, stop)
+        finally:
+            slots.put(slot)
+
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="bench")
+    futures = []
+    try:
+        futures = [pool.submit(one, j) for j in todo]
+        for fut in as_completed(futures):
+            row = fut.result()
+            if row["status"] != INTERRUPTED:
+                finished(row)
+    except BaseException:
+        stop.set()  # Ctrl-C: running jobs kill their sessions, queued ones do not start
+        for f in futures:
+            f.cancel()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_dask(todo: Sequence[Job], scheduler: Any, grace: float, finished) -> None:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError as exc:
+        raise BenchError("--scheduler needs Dask: pip install 'up-llmflax[bench]'") from exc
+    try:
+        client = Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise BenchError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
+    futures = []
+    try:
+        futures = [client.submit(run_job, j.to_json(), grace, pure=False,
+                                 key=f"llmflax-bench-{j.config.name}-{j.suite.name}-{j.problem.stem}-{i}")
+                   for i, j in enumerate(todo)]
+        for fut in dask_completed(futures):
+            finished(fut.result())
+    except BaseException:
+        if futures:
+            client.cancel(futures)
+        raise
+    finally:
+        client.close()

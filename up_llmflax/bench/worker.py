@@ -1,0 +1,186 @@
+"""Run one (configuration, problem) and report what happened; the runner starts one process per job.
+
+    python -m up_llmflax.bench.worker JOB.json RESULT.json
+
+The problem is parsed and the engine built (models loaded) before the clock starts; ``seconds``
+is the wall time of the solve call alone, as in the paper. Every plan, whichever engine made it,
+is checked by unified-planning's ``SequentialPlanValidator`` on the parsed problem, so an engine
+never vouches for its own plans. A plan counts only if it is valid and came within the timeout
+(plus :data:`TIME_TOLERANCE` for process scheduling).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import random
+import resource
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from .configs import ConfigSpec
+
+log = logging.getLogger(__name__)
+
+#: seconds past the timeout a plan may arrive and still count (the engine's own clock and ours differ)
+TIME_TOLERANCE = 0.5
+
+#: the outcome classes of a row
+SOLVED, TIMEOUT, UNSOLVABLE, INVALID, OVER_TIME, UNSUPPORTED, ERROR = (
+    "solved", "timeout", "unsolvable", "invalid-plan", "over-time", "unsupported", "error")
+
+
+@contextlib.contextmanager
+def silenced_stdout():
+    """Send file descriptor 1 to /dev/null (C++ code that prints past Python's sys.stdout)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    try:
+        import numpy as np
+
+        np.random.seed(seed % 2**32)
+    except ImportError:  # pragma: no cover - numpy is a dependency
+        pass
+    if "torch" in sys.modules:
+        sys.modules["torch"].manual_seed(seed)
+
+
+def _validate(problem, plan) -> bool:
+    from unified_planning.engines import ValidationResultStatus
+    from unified_planning.shortcuts import PlanValidator
+
+    with PlanValidator(name="sequential_plan_validator") as v:
+        return v.validate(problem, plan).status == ValidationResultStatus.VALID
+
+
+def _up_status(status) -> str:
+    from unified_planning.engines import PlanGenerationResultStatus as S
+
+    return {S.SOLVED_SATISFICING: SOLVED, S.SOLVED_OPTIMALLY: SOLVED, S.TIMEOUT: TIMEOUT, S.MEMOUT: ERROR,
+            S.UNSOLVABLE_PROVEN: UNSOLVABLE, S.UNSOLVABLE_INCOMPLETELY: UNSOLVABLE,
+            S.UNSUPPORTED_PROBLEM: UNSUPPORTED, S.INTERNAL_ERROR: ERROR}.get(status, ERROR)
+
+
+def _solve_up(spec: ConfigSpec, problem, timeout: float) -> dict[str, Any]:
+    """Our engine or any other unified-planning OneshotPlanner."""
+    import warnings
+
+    from unified_planning.shortcuts import OneshotPlanner
+
+    name = "llmflax" if spec.engine == "llmflax" else spec.up_name
+    params = dict(spec.params) if spec.engine == "llmflax" else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "engine does not support timeout" is expected of some peers
+        with OneshotPlanner(name=name, params=params) as planner:
+            t0 = time.monotonic()
+            res = planner.solve(problem, timeout=timeout)
+            seconds = time.monotonic() - t0
+    out: dict[str, Any] = {"seconds": seconds, "engine_status": res.status.name, "status": _up_status(res.status),
+                           "metrics": dict(res.metrics or {})}
+    if res.plan is not None and out["status"] == SOLVED:
+        out["plan"] = res.plan
+    if out["status"] in (ERROR, UNSUPPORTED):
+        out["error"] = " | ".join(str(m.message) for m in res.log_messages or [])[-2000:] or res.status.name
+    return out
+
+
+def _solve_mimir(spec: ConfigSpec, problem, domain: Path, problem_file: Path, timeout: float) -> dict[str, Any]:
+    """Mimir's lifted GBFS with FF; its plan goes through UP's PDDL plan reader for the check."""
+    import pymimir
+    from unified_planning.io import PDDLReader
+
+    with silenced_stdout():  # Mimir's grounder dumps on C++ stdout
+        t0 = time.monotonic()
+        d = pymimir.Domain(str(domain))
+        p = pymimir.Problem(d, str(problem_file))
+        search = pymimir.gbfs_lazy if spec.params.get("search", "gbfs-lazy") == "gbfs-lazy" else pymimir.gbfs_eager
+        left = max(0.1, timeout - (time.monotonic() - t0))
+        result = search(p, p.get_initial_state(), pymimir.FFHeuristic(p), max_time_seconds=left)
+        seconds = time.monotonic() - t0
+        steps = [str(a) for a in (result.solution or [])]
+    status = {"solved": SOLVED, "unsolvable": UNSOLVABLE, "exhausted": UNSOLVABLE,
+              "out_of_time": TIMEOUT}.get(result.status, ERROR)
+    out: dict[str, Any] = {"seconds": seconds, "engine_status": result.status, "status": status, "metrics": {}}
+    if status == SOLVED:
+        out["plan"] = PDDLReader().parse_plan_string(problem, "\n".join(steps))
+    elif status == ERROR:
+        out["error"] = f"mimir search ended with status {result.status}"
+    return out
+
+
+def run(job: dict[str, Any]) -> dict[str, Any]:
+    """Solve one job in this process; the result holds no objects, only JSON values."""
+    from unified_planning.environment import get_environment
+    from unified_planning.io import PDDLReader
+
+    import up_llmflax  # noqa: F401  (registers the llmflax engine)
+
+    get_environment().credits_stream = None
+    spec = ConfigSpec.from_json(job["config"])
+    seed_everything(int(job.get("seed", 0)))
+    timeout = float(job["timeout"])
+    domain, problem_file = Path(job["domain"]), Path(job["problem"])
+    problem = PDDLReader().parse_problem(str(domain), str(problem_file))
+    if spec.engine == "mimir":
+        out = _solve_mimir(spec, problem, domain, problem_file, timeout)
+    else:
+        out = _solve_up(spec, problem, timeout)
+    plan = out.pop("plan", None)
+    out["plan_valid"] = None
+    if plan is not None:
+        out["plan_length"] = len(plan.actions)
+        out["plan_valid"] = _validate(problem, plan)
+        if not out["plan_valid"]:
+            out["status"] = INVALID
+            out["error"] = "the plan does not pass unified-planning's SequentialPlanValidator"
+        elif out["seconds"] > timeout + TIME_TOLERANCE:
+            out["status"] = OVER_TIME
+    return out
+
+
+def _peak_rss_mb() -> float:
+    """Peak resident memory of this process and, separately counted, its largest child (FD)."""
+    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return round(max(me, kids) / 1024.0, 1)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 2:
+        print("usage: python -m up_llmflax.bench.worker JOB.json RESULT.json", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    job = json.loads(Path(argv[0]).read_text())
+    try:
+        out = run(job)
+    except Exception as exc:  # noqa: BLE001 - every failure becomes a row, the run goes on
+        out = {"status": ERROR, "error": f"{type(exc).__name__}: {exc}"[:2000],
+               "traceback": traceback.format_exc()[-4000:]}
+    out["max_rss_mb"] = _peak_rss_mb()
+    tmp = Path(argv[1]).with_suffix(".tmp")
+    tmp.write_text(json.dumps(out, default=str))
+    tmp.replace(argv[1])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
