@@ -350,3 +350,20 @@ def test_pipeline_trace_figure(tmp_path):
     out = pipeline_trace(MAZE_DOMAIN, problem, {"config": "flax", "scorer": "gnn", "rules": "manual"}, 20.0,
                          tmp_path / "trace.png")
     assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_plot_cli(tmp_path):
+    tool = [sys.executable, str(REPO / "tools" / "plot")]
+    out = subprocess.run([*tool, "results", tmp_path], capture_output=True, text=True, check=False)
+    assert out.returncode == 1 and "no rows.jsonl" in out.stderr
+    out = subprocess.run([*tool, "trace", MAZE_DOMAIN, tmp_path / "nope.pddl"], capture_output=True, text=True,
+                         check=False)
+    assert out.returncode == 1 and "nope.pddl: no such file" in out.stderr
+    out = subprocess.run([*tool, "trace", MAZE_DOMAIN, DATA / "maze3" / "problem.pddl", "--config", "mimir"],
+                         capture_output=True, text=True, check=False)
+    assert out.returncode == 1 and "runs mimir" in out.stderr
+    results = Results(tmp_path)
+    for r in [row("10x10_easy", "a", True, group="10x10", level="easy")]:
+        results.append(r)
+    out = subprocess.run([*tool, "results", tmp_path], capture_output=True, text=True, check=False)
+    assert out.returncode == 0 and (tmp_path / "sr_heatmap.png").is_file()

@@ -192,5 +192,55 @@ def _main(args, argv) -> int:
     return 0
 
 
+PLOT_USAGE = """figures without running anything:
+
+    tools/plot results DIR                     # sr_heatmap, sr_vs_difficulty, time_distributions from DIR/rows.jsonl
+    tools/plot trace DOMAIN PROBLEM [--config flax-manual] [--llm-rules TAG] [--timeout 10] [-o trace.png]
+"""
+
+
+def plot_main(argv: Sequence[str] | None = None) -> int:
+    """``tools/plot``: the result figures of a results folder, or the pipeline trace of one problem."""
+    ap = argparse.ArgumentParser(prog="plot", description=PLOT_USAGE, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="what", required=True)
+    res = sub.add_parser("results", help="figures from a tools/bench output folder")
+    res.add_argument("folder", type=Path)
+    tr = sub.add_parser("trace", help="solve one MazeNamo problem and draw what each stage kept")
+    tr.add_argument("domain", type=Path)
+    tr.add_argument("problem", type=Path)
+    tr.add_argument("--config", default="flax-manual", help="a named llmflax configuration of tools/bench")
+    tr.add_argument("--llm-rules")
+    tr.add_argument("--timeout", type=float, default=10.0)
+    tr.add_argument("-o", "--out", type=Path)
+    ap.add_argument("-v", "--verbose", action="count", default=0)
+    args = ap.parse_args(argv)
+    setup_logging(args.verbose)
+    try:
+        from .plots import pipeline_trace, result_plots
+
+        if args.what == "results":
+            results = Results(args.folder) if (args.folder / "rows.jsonl").is_file() else None
+            if results is None or not results.latest():
+                raise BenchError(f"{args.folder}: no rows.jsonl with results in it")
+            paths = result_plots(results.latest(), args.folder)
+        else:
+            import up_llmflax  # noqa: F401
+
+            spec = resolve(args.config, ConfigOptions(llm_rules=args.llm_rules))
+            if spec.engine != "llmflax":
+                raise BenchError(f"the trace draws the llmflax loop; {args.config!r} runs {spec.engine}")
+            for f in (args.domain, args.problem):
+                if not f.is_file():
+                    raise BenchError(f"{f}: no such file")
+            out = args.out or Path(f"pipeline_{args.problem.stem}.png")
+            paths = [pipeline_trace(args.domain, args.problem, spec.params, args.timeout, out)]
+    except BenchError as exc:
+        log.error("%s", exc)
+        return 1
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
 if __name__ == "__main__":
     sys.exit(main())
