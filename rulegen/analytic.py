@@ -22,7 +22,31 @@ The analysis works on the lifted schemas (:func:`up_llmflax.from_pddl.domain_tas
    retracts it (the place is unlocked), in the first level (a level of its own would give a
    "relaxed" task as large as the real one).
 
-3. **Complementary rules: what must come along.** A binary *fluent* links two objects through the
+   The rules of a level run one after another on one state, so no rule retracts a fact a later
+   rule of its level selects on: the static properties that pick the objects (``OBJ``) stay in place
+   (they go with the removed objects anyway, and goal objects keep them), so that every rule sees
+   every object.  Otherwise the first removal of a package (``at``) would hide it from the second
+   (``on``), and the package under it would never be made ``clear``.
+
+3. **Relaxation: what a kept object needs once its support is removed.** Goal objects stay, and
+   a fact tying one to a removed object, ``B(kept, removed)``, goes with the removed one; a kept
+   object that stood on a removed one would then stand nowhere.  The schemas say what replaces
+   it: an action ``a`` with a precondition ``B(?v, ?s)`` over a binary fluent has a *substitute*
+   ``b`` when ``b`` contains all of ``a`` that does not mention ``?s`` (preconditions, adds and
+   deletes, under a renaming of the parameters) and asks for exactly one precondition more, a
+   unary fluent ``U(?v)`` that some action makes true.  Then ``b`` does to ``?v`` what ``a`` does,
+   without ``?s``, given ``U(?v)``: LOAD-TRUCK-FROM-GROUND is LOAD-TRUCK-FROM-STACK without the
+   package below, given ``on-ground(?obj)``; MazeNamo's pick-up from the ground is the pick-up
+   from an obstacle, given ``onGround``.  Each level gets, first (before any rule retracts what it
+   reads), a *support rule* per substitute and per object selection of its removal rules:
+   ``precond {sel: [1], B: [0, 1]} -> assert U(x0)`` (a package on a removed package is on the
+   ground).  Asserting ``U`` for an object that is removed too is harmless; for a kept one it is
+   a fact some action makes true (the package could have been unloaded onto the ground), so the
+   relaxed task stays a relaxation.  A substitute
+   whose support is the very fact a removal rule already asserts (UNLOAD-ONTO's
+   ``at(?below, ?loc)`` replaced by ``ground-free(?loc)``) adds nothing.
+
+4. **Complementary rules: what must come along.** A binary *fluent* links two objects through the
    state (a box and its cell, a package and its truck, a stacked box and the one below): keeping
    one without the other would leave the kept one with no place, so both directions are added.
    Static binary predicates (adjacency, roads) are left out: following them pulls in the whole
@@ -43,8 +67,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from up_llmflax.rules import ComplementaryRule, RelaxationRule, RuleSet, check_rules, now_iso
-from up_llmflax.task import ActionSchema, Task, predicates_fingerprint
+from up_llmflax.rules import (
+    ComplementaryRule,
+    RelaxationRule,
+    RuleSet,
+    check_rules,
+    now_iso,
+)
+from up_llmflax.task import ActionSchema, Literal, Task, predicates_fingerprint
 
 
 @dataclass(frozen=True)
@@ -87,6 +117,96 @@ def _removals(task: Task, static: set[str]) -> list[Removal]:
     return out
 
 
+@dataclass(frozen=True)
+class Substitute:
+    """Action ``instead`` does what ``action`` does to an object ``v`` without the object ``s`` that
+    ``action``'s precondition ``link`` ties it to (``link(v, s)`` when ``var_first``, else
+    ``link(s, v)``), once ``support(v)`` holds: LOAD-FROM-GROUND is LOAD-FROM-STACK without the
+    package below, given ``on-ground``."""
+
+    action: str
+    instead: str
+    link: str
+    var_first: bool
+    support: str
+
+
+def _embeddings(pre, add, dele, params: list[str], types: dict, b: ActionSchema):
+    """Injective renamings of ``params`` into ``b``'s (same types) under which the given literals
+    are all among ``b``'s: precondition to precondition, add to add, delete to delete."""
+    b_types = dict(b.parameters)
+    lists = [(lit.fact, [x.fact for x in b.preconditions if x.positive == lit.positive]) for lit in pre]
+    lists += [(f, list(b.add_effects)) for f in add] + [(f, list(b.del_effects)) for f in dele]
+    lists.sort(key=lambda item: len(item[1]))
+
+    def extend(i: int, sigma: dict):
+        if i == len(lists):
+            yield dict(sigma)
+            return
+        src, candidates = lists[i]
+        for dst in candidates:
+            if src[0] != dst[0] or len(src) != len(dst):
+                continue
+            new, ok = dict(sigma), True
+            for a, v in zip(src[1:], dst[1:]):
+                if not a.startswith("?"):
+                    ok = a == v
+                elif a in new:
+                    ok = new[a] == v
+                elif v not in b_types or b_types[v] != types[a] or v in new.values():
+                    ok = False
+                else:
+                    new[a] = v
+                if not ok:
+                    break
+            if ok:
+                yield from extend(i + 1, new)
+
+    for sigma in extend(0, {}):
+        if all(p in sigma for p in params):
+            yield sigma
+
+
+def _substitutes(task: Task, static: set[str]) -> list[Substitute]:
+    """Pairs of actions where one is the other minus an object it stands on, plus a support fact.
+
+    For an action ``a`` with a positive precondition ``B(?v, ?s)`` over a binary fluent, drop every
+    literal of ``a`` that mentions ``?s``.  If another action ``b`` contains all that is left (its
+    preconditions, adds and deletes, under a renaming of the parameters) and asks for exactly one
+    precondition more, a unary fluent ``U`` of ``?v`` that some action makes true, then ``b`` is
+    ``a`` without ``?s``: ``U(?v)`` is what lets ``?v`` do without ``?s``."""
+    made_true = {f[0] for a in task.actions for f in a.add_effects}
+    out: list[Substitute] = []
+    for a in task.actions:
+        types = dict(a.parameters)
+        for lit in a.preconditions:
+            f = lit.fact
+            if not lit.positive or len(f) != 3 or f[0] in static or f[1] == f[2] or f[0] == "=":
+                continue
+            for var_first in (True, False):
+                v, s = (f[1], f[2]) if var_first else (f[2], f[1])
+                if not (v.startswith("?") and s.startswith("?")):
+                    continue
+                pre = [x for x in a.preconditions if s not in x.fact[1:]]
+                add = [x for x in a.add_effects if s not in x[1:]]
+                dele = [x for x in a.del_effects if s not in x[1:]]
+                params = [p for p, _ in a.parameters if p != s]
+                for b in task.actions:
+                    if b is a:
+                        continue
+                    for sigma in _embeddings(pre, add, dele, params, types, b):
+                        mapped = {Literal(x.positive, (x.fact[0],) + tuple(sigma.get(t, t) for t in x.fact[1:]))
+                                  for x in pre}
+                        extra = [x for x in b.preconditions if x not in mapped]
+                        if (len(extra) == 1 and extra[0].positive and len(extra[0].fact) == 2
+                                and extra[0].fact[1] == sigma[v] and extra[0].fact[0] not in static
+                                and extra[0].fact[0] in made_true):
+                            sub = Substitute(a.name, b.name, f[0], var_first, extra[0].fact[0])
+                            if sub not in out:
+                                out.append(sub)
+    return out
+
+
 def _unary_of(task: Task, a: ActionSchema, var: str) -> set[str]:
     return {lit.fact[0] for lit in a.preconditions if len(lit.fact) == 2 and lit.fact[1] == var}
 
@@ -119,6 +239,41 @@ def _unlock_needs(task: Task, static: set[str], blocker: str) -> tuple[list[str]
     return sorted(binary), sorted(unary)
 
 
+def _with_supports(level: list[RelaxationRule], subs: list[Substitute], why: list[str],
+                   n: int) -> list[RelaxationRule]:
+    """One level's rules with its support rules first, and no rule retracting what a later one
+    selects on."""
+    supports: dict[str, RelaxationRule] = {}
+    removals = [r for r in level if r.delete_objects and r.pre_compute]
+    for sub in subs:
+        for r in removals:
+            (at, _), = r.pre_compute
+            if not sub.var_first and at == sub.link and r.add_effects == ((sub.support, (1,)),):
+                break  # the removal rule itself frees the place: nothing to add
+        else:
+            for precond in dict.fromkeys(r.precond for r in removals):
+                link = (sub.link, (0, 1) if sub.var_first else (1, 0))
+                rule = RelaxationRule(name="", precond=tuple((p, (1,)) for p, _ in precond) + (link,),
+                                      pre_compute=(), delete_objects=(), delete_effects=(),
+                                      add_effects=((sub.support, (0,)),))
+                if rule.content_key() not in supports:
+                    supports[rule.content_key()] = rule
+                    tied = f"{sub.link}(x0, x1)" if sub.var_first else f"{sub.link}(x1, x0)"
+                    why.append(f"{sub.instead} is {sub.action} without the object x1 of {tied}, given "
+                               f"{sub.support}(x0): a kept x0 tied to a removed {'/'.join(p for p, _ in precond)} "
+                               f"x1 gets {sub.support}(x0) -> level {n} support rule")
+    out = list(supports.values()) + level
+    for i, r in enumerate(out):
+        later = {p for r2 in out[i + 1:] for p, _ in r2.precond + r2.pre_compute}
+        kept = tuple((p, idx) for p, idx in r.delete_effects if p not in later)
+        if kept != r.delete_effects:
+            left = ", ".join(sorted({p for p, _ in r.delete_effects} & later))
+            via = "/".join(p for p, _ in r.pre_compute) or "/".join(p for p, _ in r.precond)
+            why.append(f"level {n}: the {via} rule leaves {left} in place for the later rules that select on it")
+            out[i] = RelaxationRule(r.name, r.precond, r.pre_compute, r.delete_objects, kept, r.add_effects)
+    return out
+
+
 def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
     """Rules for ``domain_file`` and, line by line, why each was made."""
     from up_llmflax.from_pddl import domain_task
@@ -149,9 +304,10 @@ def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
                               delete_effects=((b, (0,)),), add_effects=())
         levels[first][rule.content_key()] = rule
         why.append(f"{b}: some action requires it false (a blocker) -> the first level retracts it")
-    rel_levels = [lv for lv in (levels[0], levels[1]) if lv]
+    subs = _substitutes(task, static)
+    rel_levels = [_with_supports(list(levels[n].values()), subs, why, n) for n in (0, 1) if levels[n]]
     relaxation = tuple(tuple(RelaxationRule(f"rule{i}", r.precond, r.pre_compute, r.delete_objects,
-                                            r.delete_effects, r.add_effects) for i, r in enumerate(lv.values()))
+                                            r.delete_effects, r.add_effects) for i, r in enumerate(lv))
                        for lv in rel_levels)
     comp = []
     for p, types in sorted(task.predicates.items()):
