@@ -367,3 +367,36 @@ def test_plot_cli(tmp_path):
         results.append(r)
     out = subprocess.run([*tool, "results", tmp_path], capture_output=True, text=True, check=False)
     assert out.returncode == 0 and (tmp_path / "sr_heatmap.png").is_file()
+
+
+def test_sigterm_stops_the_run_kills_its_jobs_and_keeps_finished_rows(tmp_path, private_tempdir):
+    """A run stopped with SIGTERM (as a batch system does) exits 130, leaves no process or
+    temporary folder behind, and the next start runs what was left."""
+    import os
+    import signal
+    import time
+
+    probs = tmp_path / "problems"
+    probs.mkdir()
+    (probs / "problem_0.pddl").write_text((DATA / "maze3" / "problem.pddl").read_text())
+    hard = shared_path("benchmarks", "mazenamo", "dev_12x12_hard", "problem_0.pddl")
+    (probs / "problem_1.pddl").write_text(hard.read_text())  # plain FD needs far more than the test waits
+    out = tmp_path / "out"
+    cmd = [sys.executable, str(REPO / "tools" / "bench"), "--no-progress", "--domain", MAZE_DOMAIN, "--problems",
+           probs, "--configs", "pure-fd", "--timeout", "60", "--out", out]
+    proc = subprocess.Popen([str(c) for c in cmd], env={**os.environ, "TMPDIR": str(private_tempdir)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # wait for the first row, then a little into the second job
+        if (out / "rows.jsonl").is_file() and (out / "rows.jsonl").read_text().strip():
+            break
+        time.sleep(0.2)
+    time.sleep(4)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    rows = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
+    assert [(r["problem"], r["status"]) for r in rows] == [("problem_0", "solved")]
+    assert leftover_processes(private_tempdir) == []
+    assert list(private_tempdir.iterdir()) == []
