@@ -1,6 +1,9 @@
-"""Reproducible MazeNamo problem generator (``tools/gen_problems``).
+"""Reproducible problem generators for the three benchmark domains (``tools/gen_problems``).
 
-Writes problems in exactly the form of the shipped benchmarks (``benchmarks/mazenamo``):
+Each domain writes problems in exactly the form of its shipped benchmarks (``benchmarks/<domain>``);
+the forms and the proportions measured in the shipped files are described in
+:mod:`up_llmflax.generators.sokomindplus` and :mod:`up_llmflax.generators.difficultlogistics`,
+and for MazeNamo here:
 
 * a ``size`` x ``size`` grid of cells ``p0 .. p{size*size-1}``, row-major, row 0 at the top;
 * the outer ring of cells is wall, like the shipped files (a 10x10 problem has an 8x8 interior);
@@ -16,16 +19,35 @@ Writes problems in exactly the form of the shipped benchmarks (``benchmarks/maze
 
 Interior cells other than the robot's and the goal's are drawn independently: wall with
 probability ``walls`` (Flax's generator: 0.2), else heavy box with ``heavy`` (0.1), else light
-box with ``light`` (0.15), else empty.  Candidate ``k`` of a run is drawn from
-``random.Random(derive_seed(seed, k))``, so the same seed and parameters give byte-identical
-PDDL, and problem N of a run does not depend on ``--count``.
+box with ``light`` (0.15), else empty.
 
-A candidate is kept when the goal is not walled off (a cheap check: walls never move), plain
-Fast Downward (lama-first) solves it within the time limit, its plan validates on the full task
-and is at least ``min_plan_length`` steps long.  Its difficulty comes from FD's wall-clock time
-(:func:`classify`) with per-size thresholds (:func:`default_thresholds`).  **The label depends
-on the machine and its load**; the PDDL does not.  With ``difficulty`` set, candidates of other
-classes are skipped, so which candidates are kept can also depend on timing.
+Parameters per domain (CLI flags; ``--family`` picks the domain, default mazenamo; ``--domain FILE``
+overrides the shipped domain file):
+
+* ``mazenamo``: ``--size W`` (grid width incl. the wall border), ``--walls 0.2 --heavy 0.1
+  --light 0.15`` (per interior cell);
+* ``sokomindplus``: ``--size W`` (grid width; the shipped sets use 10, 15, 18, 20),
+  ``--walls 0.19`` (per cell), ``--boxes 0.06,0.2`` (box count drawn evenly between these
+  fractions of the cells), ``--goal-weights 0.6,0.4`` (weights of 1, 2, ... goal boxes);
+* ``difficultlogistics``: ``--cities 5`` and ``--locations 8,12 --packages 6,10`` (per city),
+  ``--max-height 3`` (stack height), ``--planes 2 --keys 2``, ``--lock-prob 0.5`` (per city),
+  ``--goals 3,5``, ``--cross-city 0.34`` (goal in another city), ``--goal-bottom 0.66`` (goal
+  package at the bottom of its stack), ``--extra-roads 2 --extra-road-prob 0.5`` (tries per
+  city to add a road beyond the spanning tree), ``--extra-air-prob 0.5``.  The defaults are
+  the shipped ``dev`` set; the ``train`` set is ``--cities 2 --locations 3,5 --packages 2,4
+  --max-height 2 --lock-prob 0.24 --goals 1,2 --goal-bottom 0.9``.
+
+Candidate ``k`` of a run is drawn from ``random.Random(derive_seed(seed, k, domain))``, so the
+same seed and parameters give byte-identical PDDL, and problem N of a run does not depend on
+``--count``.  A candidate is kept when a cheap check finds no certain dead end (MazeNamo: the
+goal is not walled off; SokomindPlus: every goal box and goal cell is in the robot's wall-free
+component and no goal box is stuck against two perpendicular walls), plain Fast Downward
+(lama-first) solves it within the time limit, its plan validates on the full task and is at
+least ``min_plan_length`` steps long.  Its difficulty comes from FD's wall-clock time
+(:func:`classify`) with per-domain, per-size thresholds (``default_thresholds`` of each domain;
+``--thresholds`` overrides).  **The thresholds and so the labels depend on the machine and its
+load**; the PDDL does not.  With ``difficulty`` set, candidates of other classes are skipped, so
+which candidates are kept can also depend on timing.
 """
 
 from __future__ import annotations
@@ -34,186 +56,81 @@ import argparse
 import hashlib
 import json
 import logging
-import random
 import sys
 import tempfile
 import time
-from collections import Counter, deque
+from collections import Counter
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
 
-from .errors import LLMFlaxError
+from .generators.common import (
+    DIFFICULTIES,
+    CandidateRejected,
+    GenerationError,
+    ProblemFamily,
+    classify,
+    derive_seed,
+)
+from .generators.difficultlogistics import DifficultLogisticsFamily, LogisticsParams
+from .generators.mazenamo import (
+    BASE_THRESHOLDS,
+    DIRECTIONS,
+    HEAVY,
+    LIGHT,
+    WALL,
+    Grid,
+    MazeNamoFamily,
+    default_thresholds,
+    goal_reachable,
+    grid_from_pddl,
+    grid_to_pddl,
+    interior,
+    random_grid,
+)
+from .generators.sokomindplus import SokomindPlusFamily
+
+__all__ = [
+    "BASE_THRESHOLDS",
+    "DIFFICULTIES",
+    "DIRECTIONS",
+    "DOMAINS",
+    "FORMAT_VERSION",
+    "HEAVY",
+    "LIGHT",
+    "WALL",
+    "CandidateRejected",
+    "DifficultLogisticsFamily",
+    "GenerationError",
+    "Grid",
+    "LogisticsParams",
+    "MazeNamoFamily",
+    "ProblemFamily",
+    "Result",
+    "SokomindPlusFamily",
+    "classify",
+    "default_domain",
+    "default_thresholds",
+    "derive_seed",
+    "family_from_args",
+    "generate",
+    "generate_family",
+    "goal_reachable",
+    "grid_from_pddl",
+    "grid_to_pddl",
+    "interior",
+    "main",
+    "random_grid",
+]
 
 log = logging.getLogger(__name__)
 
-WALL, HEAVY, LIGHT = "wall", "heavy", "light"
-DIRECTIONS = ("Up", "Down", "Left", "Right")
-DIFFICULTIES = ("easy", "medium", "hard", "expert")
-#: thresholds (seconds of plain FD) for 10x10: easy < 1.5, medium < 4, hard < 10, else expert
-BASE_THRESHOLDS = (1.5, 4.0, 10.0)
 FORMAT_VERSION = 1
-
-
-class GenerationError(LLMFlaxError):
-    """Bad parameters or a grid that cannot hold a robot and a goal."""
-
-
-@dataclass(frozen=True)
-class Grid:
-    size: int
-    cells: tuple[str | None, ...]  # per cell index: WALL, HEAVY, LIGHT or None (empty)
-    robot: int
-    goal: int
-    direction: str  # one of DIRECTIONS
-
-    def counts(self) -> dict[str, int]:
-        c = Counter(self.cells)
-        return {"pos": len(self.cells), "obstacle": sum(1 for x in self.cells if x is not None),
-                "walls": c[WALL], "heavy": c[HEAVY], "light": c[LIGHT],
-                "total": 1 + len(self.cells) + sum(1 for x in self.cells if x is not None)}
-
-
-def derive_seed(run_seed: int, index: int) -> int:
-    """The seed of candidate ``index`` of a run: stable across Python versions and platforms."""
-    digest = hashlib.sha256(f"mazenamo:{int(run_seed)}:{int(index)}".encode()).digest()
-    return int.from_bytes(digest[:8], "big")
-
-
-def _check_params(size: int, walls: float, heavy: float, light: float) -> None:
-    if size < 4:
-        raise GenerationError(f"size must be at least 4 (the border is wall), got {size}")
-    for name, v in (("walls", walls), ("heavy", heavy), ("light", light)):
-        if not 0.0 <= v <= 1.0:
-            raise GenerationError(f"{name} must be in [0, 1], got {v}")
-    if walls + heavy + light > 1.0 + 1e-9:
-        raise GenerationError(f"walls + heavy + light must be at most 1, got {walls + heavy + light:g}")
-
-
-def interior(size: int) -> list[int]:
-    return [r * size + c for r in range(1, size - 1) for c in range(1, size - 1)]
-
-
-def random_grid(size: int, seed: int, walls: float = 0.2, heavy: float = 0.1,
-                light: float = 0.15) -> Grid:
-    """One random grid; a pure function of its arguments."""
-    _check_params(size, walls, heavy, light)
-    rng = random.Random(seed)
-    inner = interior(size)
-    robot, goal = rng.sample(inner, 2)
-    direction = DIRECTIONS[rng.randrange(4)]
-    cells: list[str | None] = [WALL] * (size * size)
-    for i in inner:
-        u = rng.random()  # drawn for every interior cell, so the stream does not depend on r/g
-        if i in (robot, goal):
-            cells[i] = None
-        elif u < walls:
-            cells[i] = WALL
-        elif u < walls + heavy:
-            cells[i] = HEAVY
-        elif u < walls + heavy + light:
-            cells[i] = LIGHT
-        else:
-            cells[i] = None
-    return Grid(size, tuple(cells), robot, goal, direction)
-
-
-def grid_to_pddl(grid: Grid) -> str:
-    """The problem text, in the shipped benchmarks' exact layout (tabs, order, no final newline)."""
-    n, w = grid.size * grid.size, grid.size
-    objs = ["\t\tr - robot"]
-    for i, kind in enumerate(grid.cells):
-        objs.append(f"\t\tp{i} - pos")
-        if kind is not None:
-            objs.append(f"\t\to{i + 1} - obstacle")
-    init = [f"\t\t(rAt r p{grid.robot})", "\t\t(handempty)", f"\t\t(dirIs{grid.direction} r)"]
-    for i, kind in enumerate(grid.cells):
-        row, col = divmod(i, w)
-        if kind is None:
-            init.append(f"\t\t(posEmpty p{i})")
-        else:
-            o = f"o{i + 1}"
-            init.append(f"\t\t(oAt {o} p{i})")
-            if kind in (HEAVY, LIGHT):
-                init.append(f"\t\t({'isHeavy' if kind == HEAVY else 'isLight'} {o})")
-                init += [f"\t\t(isMoveable {o})", f"\t\t(onGround {o})", f"\t\t(clear {o})"]
-        if row < w - 1:
-            init.append(f"\t\t(upTo p{i} p{i + w})")
-        if row > 0:
-            init.append(f"\t\t(downTo p{i} p{i - w})")
-        if col < w - 1:
-            init.append(f"\t\t(leftTo p{i} p{i + 1})")
-        if col > 0:
-            init.append(f"\t\t(rightTo p{i} p{i - 1})")
-    assert len(grid.cells) == n
-    return ("(define (problem mazenamo_problem)\n    (:domain mazenamo)\n    (:objects\n"
-            + "\n".join(objs) + "\n    )\n    (:init\n" + "\n".join(init)
-            + f"\n    )\n    (:goal\n\t\t(rAt r p{grid.goal})\n    )\n    )")
-
-
-def grid_from_pddl(text: str) -> Grid:
-    """Read a grid back from a problem in the shipped form (for checks and statistics)."""
-    import re
-
-    n = len(re.findall(r"\bp\d+ - pos\b", text))
-    size = int(round(n ** 0.5))
-    if size * size != n:
-        raise GenerationError(f"{n} cells is not a square grid")
-    cells: list[str | None] = [None] * n
-    kinds = {o: HEAVY for o in re.findall(r"\(isHeavy (o\d+)\)", text)}
-    kinds.update({o: LIGHT for o in re.findall(r"\(isLight (o\d+)\)", text)})
-    for o, p in re.findall(r"\(oAt (o\d+) p(\d+)\)", text):
-        cells[int(p)] = kinds.get(o, WALL)
-    robot = int(re.search(r"\(rAt r p(\d+)\)", text).group(1))
-    goal = int(re.search(r"\(:goal\s*\(rAt r p(\d+)\)", text).group(1))
-    direction = re.search(r"\(dirIs(Up|Down|Left|Right) r\)", text).group(1)
-    return Grid(size, tuple(cells), robot, goal, direction)
-
-
-def goal_reachable(grid: Grid) -> bool:
-    """Whether the goal is connected to the robot through non-wall cells (necessary, not
-    sufficient: walls never move, boxes may or may not)."""
-    w, seen, todo = grid.size, {grid.robot}, deque([grid.robot])
-    while todo:
-        i = todo.popleft()
-        if i == grid.goal:
-            return True
-        row, col = divmod(i, w)
-        for j, ok in ((i - w, row > 0), (i + w, row < w - 1), (i - 1, col > 0), (i + 1, col < w - 1)):
-            if ok and j not in seen and grid.cells[j] != WALL:
-                seen.add(j)
-                todo.append(j)
-    return False
-
-
-def default_thresholds(size: int) -> tuple[float, float, float]:
-    """(easy, medium, hard) upper bounds in FD seconds for a ``size`` grid.
-
-    10x10: 1.5 / 4 / 10 s; other sizes scale with the cube of the interior width (12x12:
-    about 2.9 / 7.8 / 19.5 s, 15x15: 6.4 / 17 / 43 s), never below half the 10x10 values.
-    Measured on a 2-core machine: on another machine the labels shift, pass your own."""
-    scale = max(0.5, ((size - 2) / 8.0) ** 3)
-    return tuple(round(t * scale, 2) for t in BASE_THRESHOLDS)  # type: ignore[return-value]
-
-
-def classify(seconds: float, thresholds: Sequence[float]) -> str:
-    """easy / medium / hard / expert for a plain-FD time; pure."""
-    easy, medium, hard = thresholds
-    if not easy <= medium <= hard:
-        raise GenerationError(f"thresholds must be increasing, got {tuple(thresholds)}")
-    if seconds < easy:
-        return "easy"
-    if seconds < medium:
-        return "medium"
-    if seconds < hard:
-        return "hard"
-    return "expert"
+DOMAINS = ("mazenamo", "sokomindplus", "difficultlogistics")
 
 
 def default_domain() -> Path:
-    import domains
-
-    return Path(domains.__file__).parent / "mazenamo" / "domain.pddl"
+    return MazeNamoFamily(10).domain_file()
 
 
 @dataclass
@@ -245,28 +162,46 @@ def generate(out_dir: str | Path, size: int, count: int, seed: int = 0, *,
              min_plan_length: int = 10, thresholds: Sequence[float] | None = None,
              max_attempts: int | None = None, domain_file: str | Path | None = None,
              planner=None, validate: Callable[[Path, str, object], str] | None = None) -> Result:
-    """Draw candidates 0, 1, ... until ``count`` are kept or ``max_attempts`` are drawn; write
-    ``out_dir/problem_N.pddl`` and ``out_dir/index.json``.
+    """MazeNamo problems: :func:`generate_family` with a :class:`MazeNamoFamily`."""
+    return generate_family(MazeNamoFamily(size, walls, heavy, light), out_dir, count, seed,
+                           difficulty=difficulty, fd_time_limit=fd_time_limit,
+                           min_plan_length=min_plan_length, thresholds=thresholds,
+                           max_attempts=max_attempts, domain_file=domain_file, planner=planner,
+                           validate=validate)
+
+
+def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed: int = 0, *,
+                    difficulty: str | None = None, fd_time_limit: float | None = None,
+                    min_plan_length: int = 10, thresholds: Sequence[float] | None = None,
+                    max_attempts: int | None = None, domain_file: str | Path | None = None,
+                    planner=None, validate: Callable[[Path, str, object], str] | None = None) -> Result:
+    """Draw candidates 0, 1, ... of ``family`` until ``count`` are kept or ``max_attempts`` are
+    drawn; write ``out_dir/problem_N.pddl`` and ``out_dir/index.json``.
 
     ``planner`` (default ``FastDownward()``) needs ``plan(domain_text, problem_text, limit)``
     returning an outcome with ``status``, ``plan``, ``seconds``; ``validate`` defaults to
     :func:`up_llmflax.validate.check_plan` on the parsed problem (both are injectable for tests).
     """
-    _check_params(size, walls, heavy, light)
     if count < 1:
         raise GenerationError(f"count must be at least 1, got {count}")
     if difficulty is not None and difficulty not in DIFFICULTIES:
         raise GenerationError(f"difficulty must be one of {', '.join(DIFFICULTIES)}, got {difficulty!r}")
-    thresholds = tuple(float(t) for t in (thresholds or default_thresholds(size)))
+    if min_plan_length < 0:
+        raise GenerationError(f"min_plan_length must be at least 0, got {min_plan_length}")
+    thresholds = tuple(float(t) for t in (thresholds or family.default_thresholds()))
+    if len(thresholds) != 3:
+        raise GenerationError(f"thresholds must be three seconds EASY,MEDIUM,HARD, got {thresholds}")
     classify(0.0, thresholds)  # checks the order
     if fd_time_limit is None:
         fd_time_limit = max(30.0, 3 * thresholds[2])
+    if fd_time_limit <= 0:
+        raise GenerationError(f"fd_time_limit must be positive, got {fd_time_limit:g}")
     if difficulty == "expert" and fd_time_limit <= thresholds[2]:
         raise GenerationError(f"--difficulty expert needs --fd-time-limit above the hard threshold "
                               f"({thresholds[2]:g} s), got {fd_time_limit:g}")
     if max_attempts is None:
         max_attempts = 20 * count + 20 if difficulty else 5 * count + 20
-    domain_file = Path(domain_file) if domain_file else default_domain()
+    domain_file = Path(domain_file) if domain_file else family.domain_file()
     domain_text = domain_file.read_text()
     if planner is None:
         from .fast_downward import FastDownward
@@ -279,10 +214,11 @@ def generate(out_dir: str | Path, size: int, count: int, seed: int = 0, *,
     if stale:
         log.warning("%s already holds %d problem files; problem_N.pddl files are overwritten", out, len(stale))
 
-    params = {"size": size, "walls": walls, "heavy": heavy, "light": light,
-              "difficulty": difficulty, "fd_time_limit": fd_time_limit,
+    params = {**family.parameters(), "difficulty": difficulty, "fd_time_limit": fd_time_limit,
               "min_plan_length": min_plan_length, "thresholds": list(thresholds),
               "max_attempts": max_attempts, "planner": "fast-downward lama-first"}
+    # MazeNamo's index has no "domain" key (its format predates the other domains)
+    head = {} if family.name == "mazenamo" else {"domain": family.name}
     kept: list[dict] = []
     rejected: Counter = Counter()
     solved_by_class: Counter = Counter()
@@ -290,7 +226,7 @@ def generate(out_dir: str | Path, size: int, count: int, seed: int = 0, *,
     attempts = 0
 
     def write_index(final: bool) -> None:
-        index = {"generator": "up_llmflax.generate_problems", "format": FORMAT_VERSION,
+        index = {"generator": "up_llmflax.generate_problems", **head, "format": FORMAT_VERSION,
                  "seed": seed, "parameters": params, "complete": final and len(kept) == count,
                  "attempts": attempts, "rejected": dict(sorted(rejected.items())),
                  "solved_by_difficulty": {d: solved_by_class[d] for d in DIFFICULTIES},
@@ -302,13 +238,17 @@ def generate(out_dir: str | Path, size: int, count: int, seed: int = 0, *,
     while len(kept) < count and attempts < max_attempts:
         k = attempts
         attempts += 1
-        cand_seed = derive_seed(seed, k)
-        grid = random_grid(size, cand_seed, walls, heavy, light)
-        if not goal_reachable(grid):
-            rejected["goal walled off"] += 1
-            log.debug("candidate %d: goal walled off", k)
+        cand_seed = derive_seed(seed, k, family.name)
+        try:
+            instance = family.draw(cand_seed)
+            why = family.prefilter(instance)
+        except CandidateRejected as exc:
+            why = str(exc)
+        if why:
+            rejected[why] += 1
+            log.debug("candidate %d: %s", k, why)
             continue
-        text = grid_to_pddl(grid)
+        text = family.to_pddl(instance)
         outcome = planner.plan(domain_text, text, fd_time_limit)
         if outcome.status != "found":
             rejected[f"fd {outcome.status}"] += 1
@@ -335,8 +275,7 @@ def generate(out_dir: str | Path, size: int, count: int, seed: int = 0, *,
         (out / name).write_text(text)
         kept.append({"file": name, "candidate": k, "seed": cand_seed, "difficulty": label,
                      "fd_seconds": round(outcome.seconds, 3), "plan_length": len(plan),
-                     "robot": f"p{grid.robot}", "goal": f"p{grid.goal}",
-                     "objects": grid.counts(),
+                     **family.describe(instance),
                      "sha256": hashlib.sha256(text.encode()).hexdigest()})
         log.info("problem_%d <- candidate %d: %s, FD %.2fs, plan %d steps (%d/%d)",
                  n, k, label, outcome.seconds, len(plan), n + 1, count)
@@ -359,40 +298,109 @@ def generate(out_dir: str | Path, size: int, count: int, seed: int = 0, *,
                   time.monotonic() - start)
 
 
-def _floats3(text: str) -> tuple[float, float, float]:
+def _floats(count: int | None, what: str):
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            vals = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            vals = ()
+        if not vals or (count is not None and len(vals) != count):
+            raise argparse.ArgumentTypeError(f"give {what}")
+        return vals
+    return parse
+
+
+def _ints2(text: str) -> tuple[int, int]:
     try:
-        vals = tuple(float(x) for x in text.split(","))
+        a, b = (int(x) for x in text.split(","))
     except ValueError:
-        vals = ()
-    if len(vals) != 3:
-        raise argparse.ArgumentTypeError("give three comma-separated seconds: EASY,MEDIUM,HARD")
-    return vals  # type: ignore[return-value]
+        raise argparse.ArgumentTypeError("give two comma-separated integers MIN,MAX") from None
+    return a, b
+
+
+_floats3 = _floats(3, "three comma-separated seconds: EASY,MEDIUM,HARD")
+
+#: per-domain flags: dest -> the domains it applies to
+_DOMAIN_FLAGS = {
+    "size": ("mazenamo", "sokomindplus"), "walls": ("mazenamo", "sokomindplus"),
+    "heavy": ("mazenamo",), "light": ("mazenamo",),
+    "boxes": ("sokomindplus",), "goal_weights": ("sokomindplus",),
+    **{k: ("difficultlogistics",) for k in (
+        "cities", "locations", "packages", "max_height", "planes", "keys", "lock_prob", "goals",
+        "cross_city", "goal_bottom", "extra_roads", "extra_road_prob", "extra_air_prob")},
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="gen_problems",
-        description="Generate MazeNamo problems that plain Fast Downward solves, in the shipped "
-                    "benchmarks' PDDL form, with an index.json. Same seed and parameters give "
-                    "the same PDDL; difficulty labels come from FD's time on this machine.")
-    ap.add_argument("--size", type=int, required=True, help="grid width incl. the wall border (10 = 10x10)")
+        description="Generate MazeNamo, SokomindPlus or DifficultLogistics problems that plain "
+                    "Fast Downward solves, in the shipped benchmarks' PDDL form, with an "
+                    "index.json. Same seed and parameters give the same PDDL; difficulty labels "
+                    "come from FD's time on this machine.")
+    ap.add_argument("--family", default="mazenamo", metavar="|".join(DOMAINS),
+                    help="which benchmark domain's problems to generate (default mazenamo)")
     ap.add_argument("--count", type=int, default=5, help="problems to keep (default 5)")
     ap.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     ap.add_argument("-o", "--out", required=True, help="output folder")
     ap.add_argument("--difficulty", choices=DIFFICULTIES, help="keep only problems of this class")
     ap.add_argument("--fd-time-limit", type=float, help="seconds per FD call (default max(30, 3 x hard threshold))")
-    ap.add_argument("--walls", type=float, default=0.2, help="wall probability per interior cell (0.2)")
-    ap.add_argument("--heavy", type=float, default=0.1, help="heavy-box probability (0.1)")
-    ap.add_argument("--light", type=float, default=0.15, help="light-box probability (0.15)")
     ap.add_argument("--min-plan-length", type=int, default=10, help="shortest accepted FD plan (10)")
     ap.add_argument("--thresholds", type=_floats3, metavar="E,M,H",
-                    help="FD seconds bounding easy/medium/hard (default: per size, 10x10 1.5,4,10)")
+                    help="FD seconds bounding easy/medium/hard (default: per domain and size, "
+                         "e.g. MazeNamo 10x10 1.5,4,10; they depend on the machine)")
     ap.add_argument("--max-attempts", type=int,
                     help="candidates to draw at most (default 20*count+20 with --difficulty, else 5*count+20)")
-    ap.add_argument("--domain", help="domain file (default: the shipped domains/mazenamo/domain.pddl)")
+    ap.add_argument("--domain", dest="domain_file",
+                    help="domain file (default: the shipped domains/<family>/domain.pddl)")
     ap.add_argument("-v", "--verbose", action="store_true", help="log every candidate")
     ap.add_argument("-q", "--quiet", action="store_true", help="warnings only")
+    g = ap.add_argument_group("mazenamo and sokomindplus")
+    g.add_argument("--size", type=int, help="grid width (MazeNamo: incl. the wall border; 10 = 10x10)")
+    g.add_argument("--walls", type=float, help="wall probability per (interior) cell (mazenamo 0.2, sokomindplus 0.19)")
+    g = ap.add_argument_group("mazenamo")
+    g.add_argument("--heavy", type=float, help="heavy-box probability (0.1)")
+    g.add_argument("--light", type=float, help="light-box probability (0.15)")
+    g = ap.add_argument_group("sokomindplus")
+    g.add_argument("--boxes", type=_floats(2, "two comma-separated cell fractions MIN,MAX"),
+                   metavar="MIN,MAX", help="box count between these fractions of the cells (0.06,0.2)")
+    g.add_argument("--goal-weights", type=_floats(None, "comma-separated weights"), metavar="W1,W2,..",
+                   help="weights of 1, 2, ... goal boxes (0.6,0.4)")
+    g = ap.add_argument_group("difficultlogistics (defaults: the shipped dev set)")
+    g.add_argument("--cities", type=int, help="cities (5)")
+    g.add_argument("--locations", type=_ints2, metavar="MIN,MAX", help="locations per city (8,12)")
+    g.add_argument("--packages", type=_ints2, metavar="MIN,MAX", help="packages per city (6,10)")
+    g.add_argument("--max-height", type=int, help="highest initial stack (3)")
+    g.add_argument("--planes", type=int, help="airplanes (2)")
+    g.add_argument("--keys", type=int, help="key packages (2)")
+    g.add_argument("--lock-prob", type=float, help="probability that a city has a locked location (0.5)")
+    g.add_argument("--goals", type=_ints2, metavar="MIN,MAX", help="goal packages (3,5)")
+    g.add_argument("--cross-city", type=float, help="probability that a goal is in another city (0.34)")
+    g.add_argument("--goal-bottom", type=float, help="probability that a goal package is a stack's bottom (0.66)")
+    g.add_argument("--extra-roads", type=int, help="tries per city to add a road beyond the tree (2)")
+    g.add_argument("--extra-road-prob", type=float, help="success probability of each try (0.5)")
+    g.add_argument("--extra-air-prob", type=float, help="probability of each air link beyond a spanning tree (0.5)")
     return ap
+
+
+def family_from_args(args: argparse.Namespace) -> ProblemFamily:
+    """The problem family the CLI arguments describe; GenerationError for a bad combination."""
+    domain = args.family
+    if domain not in DOMAINS:
+        hint = " (a domain file goes to --domain)" if domain.endswith(".pddl") else ""
+        raise GenerationError(f"--family must be one of {', '.join(DOMAINS)}, got {domain!r}{hint}")
+    given = {k: getattr(args, k) for k in _DOMAIN_FLAGS if getattr(args, k) is not None}
+    for k in given:
+        if domain not in _DOMAIN_FLAGS[k]:
+            raise GenerationError(f"--{k.replace('_', '-')} does not apply to --family {domain} "
+                                  f"(only to {', '.join(_DOMAIN_FLAGS[k])})")
+    if domain == "difficultlogistics":
+        return DifficultLogisticsFamily(**given)
+    if "size" not in given:
+        raise GenerationError(f"--family {domain} needs --size")
+    if domain == "mazenamo":
+        return MazeNamoFamily(**given)
+    return SokomindPlusFamily(**given)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -401,11 +409,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:
-        res = generate(args.out, args.size, args.count, args.seed, walls=args.walls,
-                       heavy=args.heavy, light=args.light, difficulty=args.difficulty,
-                       fd_time_limit=args.fd_time_limit, min_plan_length=args.min_plan_length,
-                       thresholds=args.thresholds, max_attempts=args.max_attempts,
-                       domain_file=args.domain)
+        family = family_from_args(args)
+        res = generate_family(family, args.out, args.count, args.seed, difficulty=args.difficulty,
+                              fd_time_limit=args.fd_time_limit, min_plan_length=args.min_plan_length,
+                              thresholds=args.thresholds, max_attempts=args.max_attempts,
+                              domain_file=args.domain_file)
     except (GenerationError, OSError) as exc:
         log.error("%s", exc)
         return 1

@@ -1,0 +1,1 @@
+"""Per-domain random problem families for :mod:`up_llmflax.generate_problems`."""

@@ -1,0 +1,235 @@
+"""SokomindPlus problems in the shipped form (``benchmarks/sokomindplus``).
+
+The form, as read from all 450 shipped problems (``dev_15x15``, ``dev_18x18``, ``dev_20x20``,
+``train`` = 10x10):
+
+* a ``size`` x ``size`` grid of cells ``p0 .. p{size*size-1}``, row-major; there is **no** wall
+  border: the grid's edge is simply where adjacency stops, and walls are spread over all cells;
+* a **wall** is a cell with no fact at all: not ``posEmpty``, no box, no adjacency;
+* boxes ``b0 .. b{k-1}`` (all with ``isBox``; no shipped file has an object without it) on
+  distinct non-wall cells, numbered in random order, each as ``(oAt bK pI) (isBox bK)``;
+* ``(posEmpty pI)`` for every non-wall cell without a box, in cell order, the robot's included;
+* adjacency between every two orthogonally neighbouring non-wall cells, written per cell in
+  cell order, neighbours in the order up, down, left, right, each as the pair of facts seen from
+  the neighbour and from the cell (so every fact appears twice): for ``j`` above ``i``
+  ``(upTo pj pi) (downTo pi pj)``, below ``(downTo pj pi) (upTo pi pj)``, left
+  ``(leftTo pj pi) (rightTo pi pj)``, right ``(rightTo pj pi) (leftTo pi pj)``;
+* the robot ``r`` on a non-wall, box-free cell; the goal ``(and (oAt bX pY) ...)`` for one or two
+  distinct boxes, each to a distinct cell that is empty at the start and not the robot's.
+
+Proportions measured over the shipped files (mean fraction of all cells; 15x15 / 18x18 / 20x20 /
+10x10): walls 0.194 / 0.193 / 0.191 / 0.187 with a spread matching independent per-cell draws;
+box count between ``int(0.06 n)`` and ``int(0.2 n)`` (13..45, 19..64, 24..80, 6..20),
+spread evenly over that range; one goal in 61 / 60 / 62 / 72 % of the files, else two.
+
+The generator draws every cell as wall with probability ``walls`` (default 0.19: after the
+cheap dead-end filter below that leaves 0.187 walls on 10x10 and 0.189 on 15x15, against the
+shipped 0.187 and 0.194), then the number of goals from ``goal_weights`` (0.6, 0.4), the box
+count evenly in ``[int(boxes[0] n), int(boxes[1] n)]``, the robot and boxes on distinct free
+cells, the goal boxes among the boxes and their goal cells among the remaining empty cells.
+"""
+
+from __future__ import annotations
+
+import random
+import re
+from collections import deque
+from dataclasses import dataclass
+
+from .common import (
+    CandidateRejected,
+    GenerationError,
+    ProblemFamily,
+    check_probability,
+    scaled,
+)
+
+#: thresholds (seconds of plain FD) for 10x10; other sizes scale with the cube of the width
+BASE_THRESHOLDS = (1.0, 3.0, 10.0)
+
+
+@dataclass(frozen=True)
+class SokoGrid:
+    size: int
+    walls: tuple[int, ...]  # wall cells, ascending
+    boxes: tuple[int, ...]  # the cell of b0, b1, ...
+    robot: int
+    goals: tuple[tuple[int, int], ...]  # (box number, cell), in the goal's order
+
+    def counts(self) -> dict[str, int]:
+        n = self.size * self.size
+        return {"pos": n, "walls": len(self.walls), "boxes": len(self.boxes),
+                "empty": n - len(self.walls) - len(self.boxes), "goals": len(self.goals)}
+
+
+def _neighbours(i: int, w: int):
+    """(direction, j) for the up, down, left and right neighbours of ``i`` inside the grid."""
+    row, col = divmod(i, w)
+    if row > 0:
+        yield "up", i - w
+    if row < w - 1:
+        yield "down", i + w
+    if col > 0:
+        yield "left", i - 1
+    if col < w - 1:
+        yield "right", i + 1
+
+
+_OPPOSITE = {"up": "down", "down": "up", "left": "right", "right": "left"}
+
+
+def soko_to_pddl(grid: SokoGrid) -> str:
+    """The problem text in the shipped layout (2/8/10-space indents, no final newline)."""
+    n, w = grid.size * grid.size, grid.size
+    wall = set(grid.walls)
+    box_at = set(grid.boxes)
+    ind = "        "
+    objs = [f"{ind}r - robot"] + [f"{ind}b{k} - obj" for k in range(len(grid.boxes))]
+    objs += [f"{ind}p{i} - pos" for i in range(n)]
+    init = [f"{ind}(rAt r p{grid.robot})"]
+    for k, p in enumerate(grid.boxes):
+        init += [f"{ind}(oAt b{k} p{p})", f"{ind}(isBox b{k})"]
+    init += [f"{ind}(posEmpty p{i})" for i in range(n) if i not in wall and i not in box_at]
+    for i in range(n):
+        if i in wall:
+            continue
+        for d, j in _neighbours(i, w):
+            if j not in wall:
+                init += [f"{ind}({d}To p{j} p{i})", f"{ind}({_OPPOSITE[d]}To p{i} p{j})"]
+    goals = [f"          (oAt b{k} p{p})" for k, p in grid.goals]
+    return ("(define (problem sokomindplus_problem)\n  (:domain sokomindplus)\n  (:objects\n"
+            + "\n".join(objs) + "\n  )\n  (:init\n" + "\n".join(init)
+            + "\n  )\n  (:goal\n        (and\n" + "\n".join(goals) + "\n        )\n  )\n)")
+
+
+def soko_from_pddl(text: str) -> SokoGrid:
+    """Read a problem in the shipped form back (for checks and statistics)."""
+    n = len(re.findall(r"\bp\d+ - pos\b", text))
+    size = round(n ** 0.5)
+    if size * size != n:
+        raise GenerationError(f"{n} cells is not a square grid")
+    init, _, goal = text.partition("(:goal")
+    boxes = {int(k): int(p) for k, p in re.findall(r"\(oAt b(\d+) p(\d+)\)", init)}
+    if sorted(boxes) != list(range(len(boxes))):
+        raise GenerationError("boxes are not numbered b0 .. b{k-1}")
+    empty = {int(p) for p in re.findall(r"\(posEmpty p(\d+)\)", init)}
+    walls = tuple(i for i in range(n) if i not in empty and i not in boxes.values())
+    robot = int(re.search(r"\(rAt r p(\d+)\)", init).group(1))
+    goals = tuple((int(k), int(p)) for k, p in re.findall(r"\(oAt b(\d+) p(\d+)\)", goal))
+    return SokoGrid(size, walls, tuple(boxes[k] for k in range(len(boxes))), robot, goals)
+
+
+def box_range(size: int, boxes: tuple[float, float]) -> tuple[int, int]:
+    n = size * size
+    return int(boxes[0] * n), int(boxes[1] * n)
+
+
+def _check_params(size: int, walls: float, boxes, goal_weights) -> tuple[tuple[float, float], tuple[float, ...]]:
+    if size < 3:
+        raise GenerationError(f"size must be at least 3, got {size}")
+    check_probability("walls", walls, below_one=True)
+    try:
+        lo, hi = (float(x) for x in boxes)
+    except (TypeError, ValueError):
+        raise GenerationError(f"boxes must be a pair MIN,MAX of cell fractions, got {boxes!r}") from None
+    if not 0.0 <= lo <= hi <= 1.0:
+        raise GenerationError(f"boxes must satisfy 0 <= MIN <= MAX <= 1, got {lo:g},{hi:g}")
+    weights = tuple(float(x) for x in goal_weights)
+    if not weights or any(x < 0 for x in weights) or sum(weights) <= 0:
+        raise GenerationError(f"goal_weights must be non-negative with a positive sum, got {goal_weights!r}")
+    max_goals = max(g + 1 for g, x in enumerate(weights) if x > 0)
+    bmin, bmax = box_range(size, (lo, hi))
+    if bmax < max_goals:
+        raise GenerationError(f"boxes MAX {hi:g} gives at most {bmax} boxes on {size}x{size}, "
+                              f"fewer than the {max_goals} goal boxes goal_weights asks for")
+    free = size * size * (1.0 - walls)
+    need = max(bmin, max_goals) + 1 + max_goals
+    if free < need:
+        raise GenerationError(f"walls {walls:g} leaves about {free:.0f} free cells on {size}x{size}, "
+                              f"fewer than the {need} that boxes, robot and goal cells need")
+    return (lo, hi), weights
+
+
+def random_soko(size: int, seed: int, walls: float = 0.19, boxes: tuple[float, float] = (0.06, 0.2),
+                goal_weights: tuple[float, ...] = (0.6, 0.4)) -> SokoGrid:
+    """One random grid; a pure function of its arguments.  ``goal_weights[g]`` is the weight of
+    ``g + 1`` goal boxes.  Raises :class:`CandidateRejected` when the walls leave too few cells."""
+    boxes, goal_weights = _check_params(size, walls, boxes, goal_weights)
+    rng = random.Random(seed)
+    n = size * size
+    wall = [rng.random() < walls for _ in range(n)]
+    ngoals = rng.choices(range(1, len(goal_weights) + 1), weights=goal_weights)[0]
+    bmin, bmax = box_range(size, boxes)
+    k = rng.randint(max(bmin, ngoals), max(bmax, ngoals))
+    free = [i for i in range(n) if not wall[i]]
+    if len(free) < k + 1 + ngoals:
+        raise CandidateRejected("too few free cells")
+    placed = rng.sample(free, k + 1)
+    robot, box_cells = placed[0], tuple(placed[1:])
+    taken = set(placed)
+    empty = [i for i in free if i not in taken]
+    goal_boxes = rng.sample(range(k), ngoals)
+    goal_cells = rng.sample(empty, ngoals)
+    return SokoGrid(size, tuple(i for i in range(n) if wall[i]), box_cells, robot,
+                    tuple(zip(goal_boxes, goal_cells)))
+
+
+def unsolvable_reason(grid: SokoGrid) -> str:
+    """A cheap certain reason why the grid cannot be solved, or ''.
+
+    Walls never move: the robot, every goal box and its goal cell must be in one wall-free
+    component; and a goal box off its goal cell with walls (or the edge) on two perpendicular
+    sides can never be pushed."""
+    w, wall = grid.size, set(grid.walls)
+    seen, todo = {grid.robot}, deque([grid.robot])
+    while todo:
+        i = todo.popleft()
+        for _, j in _neighbours(i, w):
+            if j not in seen and j not in wall:
+                seen.add(j)
+                todo.append(j)
+    for k, cell in grid.goals:
+        if grid.boxes[k] not in seen or cell not in seen:
+            return "goal walled off"
+    for k, cell in grid.goals:
+        b = grid.boxes[k]
+        free = {d for d, j in _neighbours(b, w) if j not in wall}
+        if b != cell and not ({"up", "down"} <= free or {"left", "right"} <= free):
+            return "goal box stuck"
+    return ""
+
+
+def default_thresholds(size: int) -> tuple[float, float, float]:
+    """(easy, medium, hard) FD seconds: 10x10 1 / 3 / 10 s, scaled with (size/10)^3 (15x15
+    about 3.4 / 10 / 34 s), never below half the 10x10 values.  A first guess from a few FD runs
+    on a 2-core machine; the labels depend on the machine, pass your own."""
+    return scaled(BASE_THRESHOLDS, max(0.5, (size / 10.0) ** 3))
+
+
+class SokomindPlusFamily(ProblemFamily):
+    name = "sokomindplus"
+
+    def __init__(self, size: int, walls: float = 0.19, boxes: tuple[float, float] = (0.06, 0.2),
+                 goal_weights: tuple[float, ...] = (0.6, 0.4)):
+        self.boxes, self.goal_weights = _check_params(size, walls, boxes, goal_weights)
+        self.size, self.walls = size, walls
+
+    def parameters(self) -> dict:
+        return {"size": self.size, "walls": self.walls, "boxes": list(self.boxes),
+                "goal_weights": list(self.goal_weights)}
+
+    def draw(self, seed: int) -> SokoGrid:
+        return random_soko(self.size, seed, self.walls, self.boxes, self.goal_weights)
+
+    def prefilter(self, grid: SokoGrid) -> str:
+        return unsolvable_reason(grid)
+
+    def to_pddl(self, grid: SokoGrid) -> str:
+        return soko_to_pddl(grid)
+
+    def describe(self, grid: SokoGrid) -> dict:
+        return {"robot": f"p{grid.robot}", "goals": [f"b{k} p{p}" for k, p in grid.goals],
+                "objects": grid.counts()}
+
+    def default_thresholds(self) -> tuple[float, float, float]:
+        return default_thresholds(self.size)
