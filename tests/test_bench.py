@@ -65,11 +65,12 @@ def test_nothing_solved_has_no_mean_time():
     assert s.sr == 0.0 and s.mean_seconds is None and s.mean_length is None
 
 
-def test_stage_objects_average_the_last_attempt_of_each_stage():
+def test_stage_objects_are_the_mean_share_kept_by_the_last_attempt_of_each_stage():
     rows = [row("a", "m", True, step1_objects="12,40", step3_objects="20", total_objects="100"),
-            row("a", "m", True, problem="1", step1_objects="60", total_objects="100")]
+            row("a", "m", True, problem="1", step1_objects="60", total_objects="200")]
     (s,) = summarize(rows)
-    assert s.stages == {"step1": 50.0, "step3": 20.0} and s.total_objects == 100.0
+    # each problem against its own total: (40/100 + 60/200) / 2; step3 only where it ran
+    assert s.stages == {"step1": pytest.approx(0.35), "step3": pytest.approx(0.2)} and s.total_objects == 150.0
 
 
 def test_delta_sr_formatting():

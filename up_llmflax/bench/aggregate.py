@@ -40,7 +40,9 @@ class Summary:
     median_seconds: float | None
     mean_length: float | None
     statuses: dict[str, int] = field(default_factory=dict)
-    stages: dict[str, float] = field(default_factory=dict)  # mean objects of each stage's last attempt
+    #: per stage, the mean share of the problem's objects its last attempt kept (over the problems
+    #: that reached the stage, each against its own total)
+    stages: dict[str, float] = field(default_factory=dict)
     total_objects: float | None = None
     llm_share: float | None = None  # mean LLM seconds / timeout
     peak_rss_mb: float | None = None
@@ -84,7 +86,8 @@ def summarize(rows: Iterable[dict[str, Any]]) -> list[Summary]:
             statuses[str(r.get("status"))] = statuses.get(str(r.get("status")), 0) + 1
         stages = {}
         for k in STAGE_FIELDS:
-            vals = [_num(r.get(k)) for r in rs if _num(r.get(k)) is not None]
+            vals = [_num(r.get(k)) / _num(r.get("total_objects")) for r in rs
+                    if _num(r.get(k)) is not None and _num(r.get("total_objects"))]
             if vals:
                 stages[k.removesuffix("_objects")] = statistics.fmean(vals)
         llm = [(_num(r.get("llm_seconds")) or 0.0) / float(r["timeout"]) for r in rs if float(r["timeout"]) > 0]
@@ -177,12 +180,12 @@ def baselines_table(summaries: Sequence[Summary], order: Sequence[str] | None = 
 
 
 def detail_table(summaries: Sequence[Summary]) -> str:
-    lines = [("| Task | Config | SR (solved/n) | mean s (solved) | median s | Len | objects per stage (last attempt) "
+    lines = [("| Task | Config | SR (solved/n) | mean s (solved) | median s | Len | objects kept per stage (last attempt) "
               "| LLM share of T | peak MB | outcomes |"), "|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
-        stages = ", ".join(f"{k} {v:.0f}" for k, v in s.stages.items()) or "—"
+        stages = ", ".join(f"{k} {v:.0%}" for k, v in s.stages.items()) or "—"
         if s.total_objects is not None:
-            stages += f" (of {s.total_objects:.0f})"
+            stages += f" (of {s.total_objects:.0f} objects)"
         outcomes = ", ".join(f"{k} {v}" for k, v in sorted(s.statuses.items()))
         lines.append(f"| {s.label} | {s.config_label} | {s.sr:.2f} ({s.solved}/{s.n}) | {_f(s.mean_seconds, 2)} | "
                      f"{_f(s.median_seconds, 2)} | {_f(s.mean_length, 1)} | {stages} | "
