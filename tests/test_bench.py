@@ -230,8 +230,8 @@ def test_overrunning_run_is_killed_recorded_and_the_run_goes_on(tmp_path, privat
     hard = shared_path("benchmarks", "mazenamo", "dev_12x12_hard", "problem_0.pddl")
     suites = [Suite("h", "h", MAZE_DOMAIN, (hard,), 25.0), two_problem_suites(tmp_path)[1]]
     suites[1] = Suite("maze3", "maze3", MAZE_DOMAIN, suites[1].problems, 30.0)
-    results = Results(tmp_path / "out")
-    rows = run_all(make_jobs([resolve("pure-fd")], suites, "mazenamo"), results, grace=-17.0, progress=False)
+    with Results(tmp_path / "out") as results:
+        rows = run_all(make_jobs([resolve("pure-fd")], suites, "mazenamo"), results, grace=-17.0, progress=False)
     assert [r["status"] for r in rows] == [HARD_LIMIT, "solved"]
     assert rows[0]["solved"] is False and "hard limit of 8s" in rows[0]["error"]
     assert 7.9 < rows[0]["wall_seconds"] < 12
@@ -242,28 +242,39 @@ def test_overrunning_run_is_killed_recorded_and_the_run_goes_on(tmp_path, privat
 def test_resumption_skips_finished_runs_and_reruns_changed_or_cut_ones(tmp_path):
     suites = two_problem_suites(tmp_path)
     jobs = make_jobs([resolve("pure-fd")], suites, "mix")
-    results = Results(tmp_path / "out")
-    first = run_all(jobs, results, progress=False)
+    with Results(tmp_path / "out") as results:
+        first = run_all(jobs, results, progress=False)
+        # one writer per folder: a second run on it is refused while the first holds it
+        with pytest.raises(BenchError, match="another tools/bench run is writing"):
+            Results(tmp_path / "out")
     assert [r["status"] for r in first] == ["solved", "solved"]
-    again = run_all(jobs, Results(tmp_path / "out"), progress=False)
+    with Results(tmp_path / "out") as results:
+        again = run_all(jobs, results, progress=False)
     assert again == first  # nothing ran: the same rows come back
     assert len((tmp_path / "out" / "rows.jsonl").read_text().splitlines()) == 2
     # a line cut by a crash is set aside and its job runs again
     path = tmp_path / "out" / "rows.jsonl"
     lines = path.read_text().splitlines()
     path.write_text(lines[0] + "\n" + lines[1][:40] + "\n")
-    res = Results(tmp_path / "out")
-    assert len(res.rows) == 1 and (tmp_path / "out" / "rows.jsonl.unreadable").read_text().startswith(lines[1][:40])
-    rows = run_all(jobs, res, progress=False)
-    assert [r["problem"] for r in rows] == ["problem", "problem"] and len(res.rows) == 2
+    with Results(tmp_path / "out") as res:
+        assert len(res.rows) == 1
+        assert (tmp_path / "out" / "rows.jsonl.unreadable").read_text().startswith(lines[1][:40])
+        rows = run_all(jobs, res, progress=False)
+        assert [r["problem"] for r in rows] == ["problem", "problem"] and len(res.rows) == 2
+        # --rerun: jobs whose last row has a given status run again; the new row supersedes the old
+        res.append(dict(rows[0], status="error", solved=False))
+        assert jobs[0].key() not in res.done(["error"]) and jobs[0].key() in res.done()
+        rows = run_all(jobs, res, progress=False, rerun=["error"])
+        assert [r["status"] for r in rows] == ["solved", "solved"] and len(res.rows) == 4
     # a different configuration behind the same name (another fingerprint) is not taken for done
     other = ConfigSpec("pure-fd", "llmflax", "Pure FD", {"config": "pure", "planner": "lama-first"})
     assert all(j.key() not in res.done() for j in make_jobs([other], suites, "mix"))
 
 
 def test_two_local_workers(tmp_path):
-    rows = run_all(make_jobs([resolve("pure-fd")], two_problem_suites(tmp_path), "mix"), Results(tmp_path / "o"),
-                   workers=2, progress=False)
+    with Results(tmp_path / "o") as results:
+        rows = run_all(make_jobs([resolve("pure-fd")], two_problem_suites(tmp_path), "mix"), results, workers=2,
+                       progress=False)
     assert [r["suite"] for r in rows] == ["doors", "maze3"] and all(r["solved"] for r in rows)
 
 
@@ -271,9 +282,10 @@ def test_two_local_workers(tmp_path):
 def test_dask_local_cluster_runs_two_tiny_problems(tmp_path):
     import distributed  # the test extra brings Dask (and matplotlib, pymimir): nothing here is skipped
 
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
-        rows = run_all(make_jobs([resolve("pure-fd")], two_problem_suites(tmp_path), "mix"),
-                       Results(tmp_path / "o"), scheduler=cl.scheduler_address, progress=False)
+    with (distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl,
+          Results(tmp_path / "o") as results):
+        rows = run_all(make_jobs([resolve("pure-fd")], two_problem_suites(tmp_path), "mix"), results,
+                       scheduler=cl.scheduler_address, progress=False)
     assert [(r["suite"], r["status"], r["plan_valid"]) for r in rows] == [("doors", "solved", True),
                                                                         ("maze3", "solved", True)]
 
@@ -363,9 +375,8 @@ def test_plot_cli(tmp_path):
     out = subprocess.run([*tool, "trace", MAZE_DOMAIN, DATA / "maze3" / "problem.pddl", "--config", "mimir"],
                          capture_output=True, text=True, check=False)
     assert out.returncode == 1 and "runs mimir" in out.stderr
-    results = Results(tmp_path)
-    for r in [row("10x10_easy", "a", True, group="10x10", level="easy")]:
-        results.append(r)
+    with Results(tmp_path) as results:
+        results.append(row("10x10_easy", "a", True, group="10x10", level="easy"))
     out = subprocess.run([*tool, "results", tmp_path], capture_output=True, text=True, check=False)
     assert out.returncode == 0 and (tmp_path / "sr_heatmap.png").is_file()
 

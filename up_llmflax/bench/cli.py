@@ -66,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--out", type=Path, help="output folder (default bench-results/<preset or folder>)")
     run.add_argument("--report-only", action="store_true", help="no runs: rebuild tables (and plots) from --out")
+    run.add_argument("--rerun", default="", metavar="STATUS,...",
+                     help="run again the jobs whose last row has one of these statuses (e.g. error,hard-limit)")
     llm = ap.add_argument_group("LLM configurations")
     llm.add_argument("--llm-rules", help="rule artifact of llm-flax & co: a tag (paper-gemma3-12b) or a path")
     llm.add_argument("--llm-backend", default="llama-cpp", help="backend of recovery and the LLM scorer")
@@ -163,17 +165,20 @@ def _main(args, argv) -> int:
                             load_config_file(args.config_file) if args.config_file else {})
     specs = [resolve(n, options) for n in names]
     folder = args.out or REPO / "bench-results" / (args.preset or suites[0].name)
-    results = Results(folder)
     jobs = make_jobs(specs, suites, benchmark, args.seed)
     if args.report_only:
-        rows = results.latest([j.key() for j in jobs])
+        rows = Results(folder, writer=False).latest([j.key() for j in jobs])
         if not rows:
-            raise BenchError(f"{results.path}: no rows for these configurations and suites")
+            raise BenchError(f"{folder / 'rows.jsonl'}: no rows for these configurations and suites")
     else:
+        if args.grace < 0:
+            raise BenchError(f"--grace must be at least 0, got {args.grace:g}")
         log.info("%d runs (%d configurations × %d problems) into %s", len(jobs), len(specs),
                  sum(len(s.problems) for s in suites), folder)
-        rows = run_all(jobs, results, workers=args.workers, scheduler=args.scheduler, grace=args.grace,
-                       pin=args.pin, progress=not args.no_progress)
+        with Results(folder) as results:
+            rows = run_all(jobs, results, workers=args.workers, scheduler=args.scheduler, grace=args.grace,
+                           pin=args.pin, progress=not args.no_progress,
+                           rerun=[s for s in args.rerun.split(",") if s])
     text = _write_outputs(folder, rows, names, _header(args, argv, suites, names))
     print(text)
     if args.plot:
@@ -219,7 +224,7 @@ def plot_main(argv: Sequence[str] | None = None) -> int:
         from .plots import pipeline_trace, result_plots
 
         if args.what == "results":
-            results = Results(args.folder) if (args.folder / "rows.jsonl").is_file() else None
+            results = Results(args.folder, writer=False) if (args.folder / "rows.jsonl").is_file() else None
             if results is None or not results.latest():
                 raise BenchError(f"{args.folder}: no rows.jsonl with results in it")
             paths = result_plots(results.latest(), args.folder)

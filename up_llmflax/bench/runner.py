@@ -204,16 +204,46 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
 
 # ---------------------------------------------------------------------------------- results
 class Results:
-    """``rows.jsonl`` in an output folder: read back on start, appended to row by row."""
+    """``rows.jsonl`` in an output folder: read back on start, appended to row by row.
 
-    def __init__(self, folder: str | Path):
+    ``writer=True`` takes an exclusive lock on the folder (``.lock``) until :meth:`close`, so two
+    runs cannot write the same results file; a second one gets a :class:`BenchError`.
+    """
+
+    def __init__(self, folder: str | Path, writer: bool = True):
         self.folder = Path(folder)
-        self.folder.mkdir(parents=True, exist_ok=True)
         self.path = self.folder / "rows.jsonl"
         self.rows: list[dict[str, Any]] = []
         self._lock = threading.Lock()
+        self._lock_file = None
+        if writer:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self._take_lock()
         if self.path.exists():
             self._load()
+
+    def _take_lock(self) -> None:
+        import fcntl
+
+        f = open(self.folder / ".lock", "a")  # noqa: SIM115 - held open until close()
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            raise BenchError(f"{self.folder}: another tools/bench run is writing these results; "
+                             "wait for it or choose another --out") from None
+        self._lock_file = f
+
+    def close(self) -> None:
+        if self._lock_file is not None:
+            self._lock_file.close()  # closing releases the lock
+            self._lock_file = None
+
+    def __enter__(self) -> Results:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def _load(self) -> None:
         lines = self.path.read_text().splitlines()
@@ -228,7 +258,9 @@ class Results:
                 bad.append(n)
                 continue
             self.rows.append(row)
-        if bad:
+        if bad and self._lock_file is None:
+            log.warning("%s: %d unreadable line(s) (%s) left out", self.path, len(bad), ", ".join(map(str, bad[:5])))
+        elif bad:
             # a line cut by a crash is the job that was in flight: it runs again; the text is kept aside
             keep = self.folder / "rows.jsonl.unreadable"
             with open(keep, "a") as f:
@@ -238,8 +270,17 @@ class Results:
                         self.path, len(bad), ", ".join(map(str, bad[:5])), keep.name)
             self.path.write_text("".join(json.dumps(r) + "\n" for r in self.rows))
 
-    def done(self) -> set[tuple]:
-        return {row_key(r) for r in self.rows if r.get("status") != INTERRUPTED}
+    def done(self, rerun: Iterable[str] = ()) -> set[tuple]:
+        """Keys whose latest row counts as done: not interrupted, and not of a status in ``rerun``."""
+        skip = {INTERRUPTED, *rerun}
+        return {k for k, r in self._last().items() if r.get("status") not in skip}
+
+    def _last(self) -> dict[tuple, dict[str, Any]]:
+        last: dict[tuple, dict] = {}
+        for r in self.rows:
+            if r.get("status") != INTERRUPTED:
+                last[row_key(r)] = r
+        return last
 
     def append(self, row: dict[str, Any]) -> None:
         row = dict(row, finished=datetime.now(UTC).isoformat(timespec="seconds"))
@@ -252,10 +293,7 @@ class Results:
 
     def latest(self, keys: Iterable[tuple] | None = None) -> list[dict[str, Any]]:
         """One row per key (the last written), optionally only for ``keys``, in file order."""
-        last: dict[tuple, dict] = {}
-        for r in self.rows:
-            if r.get("status") != INTERRUPTED:
-                last[row_key(r)] = r
+        last = self._last()
         if keys is None:
             return list(last.values())
         return [last[k] for k in keys if k in last]
@@ -276,14 +314,17 @@ def _describe(row: dict[str, Any]) -> str:
 
 def run_all(jobs: Sequence[Job], results: Results, *, workers: int = 1, scheduler: Any = None,
             grace: float = DEFAULT_GRACE, pin: bool = False, progress: bool = True,
-            on_row: Callable[[dict], None] | None = None) -> list[dict[str, Any]]:
+            rerun: Iterable[str] = (), on_row: Callable[[dict], None] | None = None) -> list[dict[str, Any]]:
     """Run the jobs not yet in ``results``; returns the rows of all ``jobs`` (old and new).
+
+    ``rerun``: statuses (``error``, ``hard-limit``, ``timeout``, …) whose jobs run again; the new
+    row supersedes the old one, which stays in the file.
 
     ``scheduler``: a Dask scheduler address (``tcp://host:8786``) or a ``distributed`` cluster
     object; then Dask's workers run the jobs (each still in its own process, with the hard
     limit) and ``workers`` is ignored.
     """
-    done = results.done()
+    done = results.done(rerun)
     todo = [j for j in jobs if j.key() not in done]
     if len(todo) < len(jobs):
         log.info("resuming: %d of %d runs already in %s", len(jobs) - len(todo), len(jobs), results.path)
