@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from queue import Queue
-from typing import Any
+from typing import Any, Self
 
 from . import BenchError
 from .configs import ConfigSpec
@@ -239,7 +239,7 @@ class Results:
             self._lock_file.close()  # closing releases the lock
             self._lock_file = None
 
-    def __enter__(self) -> Results:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:
