@@ -90,7 +90,15 @@ def fd_processes() -> list:
     import psutil
 
     me = psutil.Process()
-    return [p for p in me.children(recursive=True) if p.is_running()]
+    out = []
+    for p in me.children(recursive=True):
+        try:  # only Fast Downward's (the driver, translate and search all run from its "downward" folder);
+            # helpers such as multiprocessing's resource tracker (left by Dask's LocalCluster) do not count
+            if p.is_running() and "downward" in " ".join(p.cmdline()):
+                out.append(p)
+        except (psutil.NoSuchProcess, psutil.ZombieProcess):
+            continue
+    return out
 
 
 def assert_artifact_plans(artifact: Path, timeout: float) -> None:

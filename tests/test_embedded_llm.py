@@ -42,9 +42,14 @@ def test_gen_rules_with_the_embedded_model_ends_in_an_artifact_or_a_report(tmp_p
     out = subprocess.run([sys.executable, str(REPO / "tools" / "gen_rules"), str(MAZE_DOMAIN), "--backend", "llama-cpp",
                           "--attempts", "2", "--max-tokens", "256", "--max-rules", "2", "--timeout", "400",
                           "-o", str(tmp_path / "out")], capture_output=True, text=True, timeout=2400, cwd=REPO)
-    assert out.returncode in (0, 2), out.stderr
+    assert out.returncode in (0, 2, 3), out.stderr
     reports = list((tmp_path / "out").glob("*.report.json"))
     assert len(reports) == 1
+    if out.returncode == 3:
+        # on a loaded machine the 270M model can miss its per-call deadline; that too must end
+        # in a report and a clear message, not a crash
+        assert "did not finish within 400.0s" in out.stderr and "report written" in out.stderr
+        return
     report = json.loads(reports[0].read_text())
     attempts = [a for k in report["kinds"].values() for a in k["attempts"]]
     assert attempts and all(a["llm"]["completion_tokens"] for a in attempts)

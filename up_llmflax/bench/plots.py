@@ -88,9 +88,10 @@ def sr_vs_difficulty(summaries: Sequence[Summary], path: Path, groups: Mapping[s
         if group:
             members.sort(key=lambda s: LEVELS.index(groups[s][1]) if groups[s][1] in LEVELS else 99)
         xs = list(range(len(members)))
-        for c in configs:
+        for k, c in enumerate(configs):  # a small sideways offset keeps equal values visible
             ys = [by[(s, c)].sr if (s, c) in by else math.nan for s in members]
-            ax.plot(xs, ys, marker="o", label=clabels[c])
+            shift = (k - (len(configs) - 1) / 2) * 0.04
+            ax.plot([x + shift for x in xs], ys, marker="o", label=clabels[c])
         ax.set_xticks(xs, [groups[s][1].capitalize() if group else s for s in members])
         ax.set_title(group or "suites")
         ax.set_ylim(-0.05, 1.05)
