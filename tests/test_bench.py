@@ -412,3 +412,14 @@ def test_sigterm_stops_the_run_kills_its_jobs_and_keeps_finished_rows(tmp_path, 
     assert [(r["problem"], r["status"]) for r in rows] == [("problem_0", "solved")]
     assert leftover_processes(private_tempdir) == []
     assert list(private_tempdir.iterdir()) == []
+
+
+def test_rows_record_the_code_version(tmp_path):
+    from up_llmflax.bench.runner import code_version
+
+    v = code_version()
+    assert v and v != "unknown"
+    suite = two_problem_suites(tmp_path)[0]
+    with Results(tmp_path / "o") as results:
+        (r,) = run_all(make_jobs([resolve("pure-fd")], [suite], "doors"), results, progress=False)
+    assert r["code_version"] == v

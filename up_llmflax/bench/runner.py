@@ -54,7 +54,8 @@ THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NU
 FIELDS = ["benchmark", "suite", "suite_label", "group", "level", "problem", "config", "config_label", "engine",
           "timeout", "seed", "status", "solved", "seconds", "wall_seconds", "plan_length", "plan_valid", "stage",
           "total_objects", "step1_objects", "step2_objects", "step3_objects", "fallback_objects", "ploi_objects",
-          "recovery_objects", "llm_seconds", "max_rss_mb", "engine_status", "error", "fingerprint", "finished"]
+          "recovery_objects", "llm_seconds", "max_rss_mb", "engine_status", "error", "fingerprint", "code_version",
+          "finished"]
 
 
 @dataclass(frozen=True)
@@ -300,6 +301,26 @@ class Results:
 
 
 # ---------------------------------------------------------------------------------- many jobs
+def code_version() -> str:
+    """The code the workers run: the git commit of the checkout (``+dirty`` with local edits), or
+    the installed package's version. The workers import the package afresh for every run, so
+    editing the checkout during a run changes what the later rows measured."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short=10", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        return head + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return "up-llmflax " + version("up-llmflax")
+        except PackageNotFoundError:
+            return "unknown"
+
+
 def _progress(total: int, enabled: bool):
     from tqdm import tqdm
 
@@ -329,8 +350,10 @@ def run_all(jobs: Sequence[Job], results: Results, *, workers: int = 1, schedule
     if len(todo) < len(jobs):
         log.info("resuming: %d of %d runs already in %s", len(jobs) - len(todo), len(jobs), results.path)
     bar = _progress(len(todo), progress)
+    version = code_version()
 
     def finished(row: dict[str, Any]) -> None:
+        row["code_version"] = version
         results.append(row)
         bar.set_postfix_str(_describe(row), refresh=False)
         bar.update(1)
