@@ -199,9 +199,8 @@ def report(rows: Sequence[dict[str, Any]], order: Sequence[str] | None = None, h
     summaries = summarize(rows)
     if order:
         rank = {c: i for i, c in enumerate(order)}
-        summaries.sort(key=lambda s: rank.get(s.config, len(rank)))
-        suites = list(dict.fromkeys(r["suite"] for r in rows))
-        summaries.sort(key=lambda s: suites.index(s.suite))
+        suites = {suite: i for i, suite in enumerate(dict.fromkeys(r["suite"] for r in rows))}
+        summaries.sort(key=lambda s: (suites[s.suite], rank.get(s.config, len(rank))))
     parts = [header] if header else []
     main = main_table(summaries, *pair)
     if main:

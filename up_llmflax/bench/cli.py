@@ -16,7 +16,6 @@ import argparse
 import csv
 import json
 import logging
-import os
 import platform
 import shlex
 import signal
@@ -35,7 +34,7 @@ from .configs import (
     load_config_file,
     resolve,
 )
-from .runner import DEFAULT_GRACE, FIELDS, Results, make_jobs, run_all
+from .runner import DEFAULT_GRACE, FIELDS, Results, make_jobs, run_all, usable_cpus
 from .suites import PRESETS, Suite, directory_suite, preset_suites
 
 log = logging.getLogger("llmflax.bench")
@@ -114,7 +113,7 @@ def _write_outputs(folder: Path, rows: list[dict], order: Sequence[str], header:
 
 
 def _header(args, argv: Sequence[str], suites: list[Suite], configs: Sequence[str]) -> str:
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cpus = len(usable_cpus())
     where = f"Dask cluster ({args.scheduler})" if args.scheduler else (
         f"{args.workers} worker(s){' pinned' if args.pin else ''} on {cpus} CPU(s)")
     timeouts = ", ".join(f"{s.label} {s.timeout:g} s" for s in suites)

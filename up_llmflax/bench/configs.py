@@ -80,6 +80,16 @@ LABELS = {"pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "llm-fl
           "flax-uniform": "Manual (no scorer)", "mimir": "Mimir"}
 NAMED = tuple(LABELS)
 
+#: the llmflax parameters of the configurations that take no options
+FIXED = {
+    "pure-fd": {"config": "pure"},
+    "ploi": {"config": "ploi", "scorer": "gnn"},
+    "flax-manual": {"config": "flax", "scorer": "gnn", "rules": "manual"},
+    "flax-analytic": {"config": "flax", "scorer": "gnn", "rules": "analytic"},
+    "flax-relaxed": {"config": "flax", "scorer": "relaxed", "rules": "manual"},
+    "flax-uniform": {"config": "flax", "scorer": "uniform", "rules": "manual"},
+}
+
 
 def _llm_rules(options: ConfigOptions, name: str) -> str:
     if not options.llm_rules:
@@ -102,19 +112,9 @@ def resolve(name: str, options: ConfigOptions = ConfigOptions()) -> ConfigSpec:
         if engine not in ENGINES:
             raise BenchError(f"configuration {name!r}: engine {engine!r} is not one of {', '.join(ENGINES)}")
         return ConfigSpec(name, engine, d.get("label", name), dict(d.get("params", {})), d.get("up_name", ""))
+    if name in FIXED:
+        return ConfigSpec(name, "llmflax", LABELS[name], dict(FIXED[name]))
     gnn = {"scorer": "gnn"}
-    if name == "pure-fd":
-        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "pure"})
-    if name == "ploi":
-        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "ploi", **gnn})
-    if name == "flax-manual":
-        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", **gnn, "rules": "manual"})
-    if name == "flax-analytic":
-        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", **gnn, "rules": "analytic"})
-    if name == "flax-relaxed":
-        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", "scorer": "relaxed", "rules": "manual"})
-    if name == "flax-uniform":
-        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", "scorer": "uniform", "rules": "manual"})
     if name == "llm-flax":
         return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", **gnn, "rules": _llm_rules(options, name)})
     if name == "llm-flax+recovery":

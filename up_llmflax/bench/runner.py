@@ -371,13 +371,19 @@ def run_all(jobs: Sequence[Job], results: Results, *, workers: int = 1, schedule
     return results.latest([j.key() for j in jobs])
 
 
+def usable_cpus() -> list[int]:
+    """The CPUs this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return sorted(os.sched_getaffinity(0))
+    return list(range(os.cpu_count() or 1))
+
+
 def _run_local(todo: Sequence[Job], workers: int, grace: float, pin: bool, finished) -> None:
     stop = threading.Event()
     slots: Queue[int] = Queue()
-    ncpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    if pin and workers > ncpu:
-        log.warning("%d workers on %d CPUs: pinned workers share CPUs and times grow", workers, ncpu)
-    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else list(range(ncpu))
+    cpus = usable_cpus()
+    if pin and workers > len(cpus):
+        log.warning("%d workers on %d CPUs: pinned workers share CPUs and times grow", workers, len(cpus))
     for i in range(workers):
         slots.put(i)
 

@@ -157,7 +157,7 @@ def run(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def _peak_rss_mb() -> float:
-    """Peak resident memory of this process and, separately counted, its largest child (FD)."""
+    """Peak resident memory in MB of this process or of its largest finished child (FD), whichever is larger."""
     me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     return round(max(me, kids) / 1024.0, 1)
