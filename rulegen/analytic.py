@@ -1,6 +1,6 @@
 """Rule synthesis from the domain's action schemas alone, with no model (``--backend analytic``).
 
-The analysis works on the lifted schemas (:func:`up_llmflax.from_pddl.domain_task`):
+The analysis works on the lifted schemas (:func:`up_llmflax.task.from_pddl.domain_task`):
 
 1. **Static and fluent predicates.** A predicate no action adds or deletes is *static*: it is a
    fixed property (``isLight``, ``OBJ``) or fixed structure (grid adjacency, roads).
@@ -67,14 +67,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from up_llmflax.rules import (
-    ComplementaryRule,
-    RelaxationRule,
-    RuleSet,
-    check_rules,
-    now_iso,
-)
+from up_llmflax.rules import ComplementaryRule, RelaxationRule, RuleSet, check_rules
+from up_llmflax.rules.artifact import now_iso
 from up_llmflax.task import ActionSchema, Literal, Task, predicates_fingerprint
+from up_llmflax.task.from_pddl import domain_task
+
+from .source import Generated
 
 
 @dataclass(frozen=True)
@@ -276,8 +274,6 @@ def _with_supports(level: list[RelaxationRule], subs: list[Substitute], why: lis
 
 def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
     """Rules for ``domain_file`` and, line by line, why each was made."""
-    from up_llmflax.from_pddl import domain_task
-
     task = domain_task(domain_file)
     static = static_predicates(task)
     why: list[str] = [f"static predicates: {', '.join(sorted(static)) or 'none'}"]
@@ -343,8 +339,6 @@ def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
 
 def critique(rules: RuleSet, domain_file: str | Path) -> list[str]:
     """What the analysis considers unsafe or pointless in ``rules``, one line per finding."""
-    from up_llmflax.from_pddl import domain_task
-
     task = domain_task(domain_file)
     static = static_predicates(task)
     added = {f[0] for a in task.actions for f in a.add_effects}
@@ -374,3 +368,11 @@ def critique(rules: RuleSet, domain_file: str | Path) -> list[str]:
         if all(c == m for c, m in r.pairs) and len(r.pairs) > 1:
             out.append(f"{where}: pointless: every pair brings the objects it starts from")
     return out
+
+
+def rule_source(domain_file: str | Path, progress=None) -> Generated:
+    """The ``analytic`` entry of :data:`rulegen.RULE_SOURCES`: :func:`synthesize`, no model."""
+    if progress is not None:
+        progress("analysing the action schemas ...")
+    rules, why = synthesize(domain_file)
+    return Generated(rules, tuple(why))

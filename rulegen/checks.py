@@ -24,10 +24,11 @@ import json
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from up_llmflax.rules import (ComplementaryRule, RelaxationRule, RuleIssue, RuleSet, parse_complementary_set,
-                              parse_relaxation_set, rule_issues, schema_errors)
+from up_llmflax.rules import ComplementaryRule, RelaxationRule, RuleSet
+from up_llmflax.rules.artifact import RuleIssue, parse_complementary_set, parse_relaxation_set, rule_issues, schema_errors
 
-from .extract import extract_json
+from up_llmflax.llm.extract import extract_json
+from up_llmflax.task import is_subtype
 
 KINDS = ("relaxation", "complementary")
 _WRAPPERS = {"relaxation": ("relaxation", "relaxation_rules", "rules"),
@@ -128,15 +129,8 @@ class Typing:
     signatures: Mapping[str, tuple[str, ...]]
     parents: Mapping[str, str]
 
-    def ancestors(self, t: str) -> set[str]:
-        out = {t}
-        while t in self.parents and self.parents[t] not in out:
-            t = self.parents[t]
-            out.add(t)
-        return out
-
     def compatible(self, a: str, b: str) -> bool:
-        return a in self.ancestors(b) or b in self.ancestors(a)
+        return is_subtype(a, b, self.parents) or is_subtype(b, a, self.parents)
 
 
 def _a(word: str) -> str:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import hashlib
 from typing import Mapping
 
-from .llm import Message
+from up_llmflax.llm import Message
 
 PROMPT_VERSION = 1
 

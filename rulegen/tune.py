@@ -1,8 +1,12 @@
-"""Rule tuning on sample problems (``tools/tune_rules``): ablate each rule, keep what pays.
+"""Rule tuning on sample problems (``llmflax rules tune``): ablate each rule, keep what pays.
 
-    tools/tune_rules RULES.json|TAG --domain domain.pddl PROBLEM_OR_DIR... [--timeout 30]
-                     [--config-scorer auto|gnn|uniform|relaxed] [--min-gain 0.05]
-                     [-o tuned.json] [--report report.md] [--confirm]
+    llmflax rules tune RULES.json|TAG --domain domain.pddl PROBLEM_OR_DIR... [--timeout 30]
+                       [--scorer auto|gnn|uniform|relaxed] [--min-gain 0.05]
+                       [-o tuned.json] [--report report.md] [--confirm]
+
+The analysis lives here (variants, the decision, the tuned artifact and its report); the planner
+that runs the variants is handed in by the caller (the command line builds an
+:class:`~up_llmflax.planner.LLMFlaxPlanner` per variant), so this module sits below the loop.
 
 Method.  The *baseline* is the full artifact; each other *variant* is the artifact without one
 rule (each relaxation rule of each level, each complementary rule).  Every variant runs on every
@@ -28,7 +32,6 @@ band below which a difference counts as a tie.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import re
 import statistics
@@ -37,18 +40,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from up_llmflax.rules import RuleSet, load_rules, now_iso, save_artifact
+from up_llmflax.errors import LLMFlaxError, TuneError
+from up_llmflax.results import PlanningResult, Status
+from up_llmflax.rules import RuleSet, load_rules
+from up_llmflax.rules.artifact import now_iso
+from up_llmflax.shipped import artifacts_for
+from up_llmflax.task import predicates_fingerprint
+from up_llmflax.task.from_pddl import domain_signature, domain_task
+from up_llmflax.task.validate import check_plan
 
-from .errors import RuleGenError
+from .analytic import static_predicates
 
 log = logging.getLogger("llmflax.tune_rules")
 
 BASELINE = "baseline"
-SCORERS = ("auto", "gnn", "uniform", "relaxed")
-
-
-class TuneError(RuleGenError):
-    """Bad input to rule tuning (rules, domain, problems) or nothing to measure."""
 
 
 # ----------------------------------------------------------------------------- variants
@@ -107,10 +112,6 @@ def variants(rules: RuleSet, groups: Sequence[Sequence[str]] = ()) -> list[Varia
 def structure_groups(rules: RuleSet, domain: str | Path) -> list[list[str]]:
     """Complementary rules over *static* binary predicates with the same argument types (grid
     directions, road kinds): candidates that are redundant with each other."""
-    from up_llmflax.from_pddl import domain_task
-
-    from .analytic import static_predicates
-
     task = domain_task(domain)
     static = static_predicates(task)
     by_sig: dict[tuple, list[str]] = {}
@@ -145,27 +146,10 @@ class Run:
                 "objects": dict(self.objects), "total_objects": self.total_objects}
 
 
-def objects_per_stage(metrics: Mapping[str, str]) -> dict[str, int]:
-    """``{"step1": 63, "step3": 47, ...}`` from ``PlanningResult.metrics()`` (last attempt per stage)."""
-    out = {}
-    for k, v in metrics.items():
-        if k.endswith("_objects") and k != "total_objects" and v:
-            out[k[:-len("_objects")]] = int(str(v).split(",")[-1])
-    return out
-
-
 def interleaved(names: Sequence[str], i: int) -> list[str]:
     """The variants' order on problem ``i``: rotated by one per problem."""
     k = i % len(names) if names else 0
     return list(names[k:]) + list(names[:k])
-
-
-def default_planner(scorer: str) -> Callable[[RuleSet], Any]:
-    def make(rules: RuleSet):
-        from up_llmflax.planner import LLMFlaxPlanner
-
-        return LLMFlaxPlanner(config="flax", rules=rules, scorer=scorer)
-    return make
 
 
 def measure(variant_list: Sequence[Variant], problems: Sequence[tuple[str, Any]], timeout: float,
@@ -173,25 +157,23 @@ def measure(variant_list: Sequence[Variant], problems: Sequence[tuple[str, Any]]
             clock: Callable[[], float] = time.monotonic) -> list[Run]:
     """Run every variant on every problem (``(name, Task)`` pairs), variants interleaved per problem.
 
-    ``make_planner(rules)`` returns an object with ``solve_task(task, timeout=...)`` (an
-    :class:`~up_llmflax.planner.LLMFlaxPlanner`, or a scripted stand-in in tests).
+    ``make_planner(rules)`` returns an object with ``solve_task(task, timeout=...)`` giving a
+    :class:`~up_llmflax.results.PlanningResult` (an :class:`~up_llmflax.planner.LLMFlaxPlanner`,
+    or a scripted stand-in in tests).
     """
-    from up_llmflax.loop import SOLVED
-    from up_llmflax.validate import check_plan
-
     planners = {v.name: make_planner(v.rules) for v in variant_list}
     by_name = {v.name: v for v in variant_list}
     runs = []
     for i, (pname, task) in enumerate(problems):
         for vname in interleaved(list(by_name), i):
             t0 = clock()
-            res = planners[vname].solve_task(task, timeout=timeout)
+            res: PlanningResult = planners[vname].solve_task(task, timeout=timeout)
             secs = clock() - t0
-            solved = res.status == SOLVED and res.plan is not None and check_plan(task, res.plan).valid
+            solved = res.status == Status.SOLVED and res.plan is not None and check_plan(task, res.plan).valid
             if res.plan is not None and not solved:
                 log.warning("%s on %s: returned a plan that does not validate; counted as unsolved", vname, pname)
-            run = Run(vname, pname, solved, secs, res.status, str(res.stage or ""),
-                      objects_per_stage(res.metrics()), res.total_objects)
+            run = Run(vname, pname, solved, secs, str(res.status), str(res.stage or ""), res.last_objects(),
+                      res.total_objects)
             runs.append(run)
             log.info("%s %s: %s in %.2fs (stage %s, objects %s)", pname, vname, run.status, secs, run.stage,
                      run.objects)
@@ -449,11 +431,6 @@ def sample_problems(specs: Sequence[str], domain: str | Path) -> list[Path]:
 
 def resolve_rules(spec: str, domain: str | Path) -> tuple[RuleSet, str]:
     """A rule file, or a shipped tag matched by the domain's predicate fingerprint; and its source label."""
-    from up_llmflax.errors import LLMFlaxError
-    from up_llmflax.from_pddl import domain_signature
-    from up_llmflax.shipped import artifacts_for
-    from up_llmflax.task import predicates_fingerprint
-
     try:
         name, sig = domain_signature(domain)
     except LLMFlaxError as exc:
@@ -495,13 +472,12 @@ class TuneOutcome:
 
 
 def tune(rules: RuleSet, problems: Sequence[tuple[str, Any]], *, timeout: float, scorer: str, min_gain: float,
-         source: str, min_seconds: float = 0.0, make_planner: Callable[[RuleSet], Any] | None = None,
+         source: str, make_planner: Callable[[RuleSet], Any], min_seconds: float = 0.0,
          confirm: bool = False, progress: Callable[[Run], None] | None = None,
          clock: Callable[[], float] = time.monotonic, groups: Sequence[Sequence[str]] = ()) -> TuneOutcome:
     """Measure, decide, build the tuned artifact and the report (``problems``: ``(name, Task)`` pairs)."""
     if not problems:
         raise TuneError("no sample problems")
-    make_planner = make_planner or default_planner(scorer)
     t0 = time.monotonic()
     vl = variants(rules, groups)
     runs = measure(vl, problems, timeout, make_planner, progress, clock)
@@ -531,66 +507,3 @@ def tune(rules: RuleSet, problems: Sequence[tuple[str, Any]], *, timeout: float,
     tuned = tuned_artifact(rules, decisions, tuning, source)
     report = report_markdown(tuning, decisions, runs, names, confirm_runs)
     return TuneOutcome(rules, tuned, decisions, runs, confirm_runs, tuning, report)
-
-
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="tune_rules", description="Tune a rule artifact on sample problems: ablate "
-                                 "each rule under the same budgets, drop rules that only cost time.",
-                                 epilog="example: tune_rules paper-gemma3-12b --domain domain.pddl dev/ -o tuned.json")
-    ap.add_argument("rules", help="rule artifact (.json) or a shipped tag such as paper-gemma3-12b")
-    ap.add_argument("problems", nargs="+", metavar="PROBLEM_OR_DIR", help="sample problem files or directories")
-    ap.add_argument("--domain", required=True, help="PDDL domain file")
-    ap.add_argument("--timeout", type=float, default=30.0, help="seconds per run (default 30)")
-    ap.add_argument("--config-scorer", choices=SCORERS, default="auto",
-                    help="object scorer of the flax planner (default auto: the shipped GNN if any)")
-    ap.add_argument("--min-gain", type=float, default=0.05,
-                    help="relative time saving needed to drop a rule; smaller differences are ties (default 0.05)")
-    ap.add_argument("--min-seconds", type=float, default=0.1,
-                    help="absolute noise floor: a mean time difference under this many seconds is a tie (default 0.1)")
-    ap.add_argument("-o", "--out", default="tuned.json", help="tuned artifact (default tuned.json)")
-    ap.add_argument("--report", help="Markdown report (default: the artifact's path with .report.md)")
-    ap.add_argument("--confirm", action="store_true", help="one more run of the tuned set against the original")
-    ap.add_argument("--group", action="append", default=[], metavar="P1,P2,...",
-                    help="also ablate these complementary rules together (repeatable); by default the rules over "
-                         "static binary predicates with the same argument types form groups (--no-auto-groups)")
-    ap.add_argument("--no-auto-groups", action="store_true", help="only the groups given with --group")
-    ap.add_argument("-v", "--verbose", action="count", default=0)
-    return ap
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    from up_llmflax.cli import setup_logging
-
-    setup_logging(args.verbose)
-    from up_llmflax.errors import LLMFlaxError
-    from up_llmflax.from_pddl import task_from_pddl
-
-    try:
-        if args.timeout <= 0 or not 0 <= args.min_gain < 1 or args.min_seconds < 0:
-            raise TuneError("--timeout must be positive, --min-gain in [0, 1) and --min-seconds non-negative")
-        rules, source = resolve_rules(args.rules, args.domain)
-        files = sample_problems(args.problems, args.domain)
-        problems = [(str(f), task_from_pddl(args.domain, f)) for f in files]
-        groups = [g.split(",") for g in args.group]
-        if not args.no_auto_groups:
-            groups += [g for g in structure_groups(rules, args.domain) if g not in groups]
-        n_var = 1 + sum(len(lv) for lv in rules.relaxation) + len(rules.complementary) + len(groups)
-        logging.getLogger("llmflax.tune_rules").warning(
-            "%d variants x %d problems, up to %.0fs each", n_var, len(problems), args.timeout)
-        outcome = tune(rules, problems, timeout=args.timeout, scorer=args.config_scorer, min_gain=args.min_gain,
-                       min_seconds=args.min_seconds, source=source, confirm=args.confirm, groups=groups,
-                       progress=lambda r: log.warning("%s %s: %s %.2fs", Path(r.problem).stem, r.variant,
-                                                      "solved" if r.solved else r.status, r.seconds))
-    except LLMFlaxError as exc:
-        log.error("%s", exc)
-        return 1
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save_artifact(outcome.tuned, out)
-    report = Path(args.report) if args.report else out.with_suffix(".report.md")
-    report.write_text(outcome.report)
-    dropped = [d.variant for d in outcome.decisions if d.action == "drop"]
-    print(outcome.report)
-    print(f"wrote {out} ({'dropped ' + ', '.join(dropped) if dropped else 'nothing dropped'}) and {report}")
-    return 0

@@ -1,56 +1,32 @@
-"""Object-importance scorers behind one small interface.
+"""Object-importance scorers (floor 2) behind one interface (:class:`Scorer`).
 
 A scorer maps every object of a task to a score in [0, 1]; Step 1 keeps the objects whose score
-reaches the current threshold.  Scorers are registered by name in :data:`SCORERS` (the CLI and
-the engine read their choices from it).  Heavy dependencies are imported lazily by the scorers
-that need them.
+reaches the current threshold.  :data:`SCORERS` is the registry (entry-point group
+``llmflax.scorers``; the CLI and the engine read their choices from it): ``uniform``, ``gnn``
+(a trained model), ``relaxed`` (training-free, from a delete-relaxed plan) and ``llm`` (zero-shot
+from a language model).  Heavy dependencies are imported by the scorers that need them.
 """
 
 from __future__ import annotations
 
-from typing import Callable, Mapping, Protocol, runtime_checkable
+from up_llmflax.errors import ScorerError
+from up_llmflax.registry import Registry
 
-from .base import ScorerError, UniformScorer
-
-
-@runtime_checkable
-class Scorer(Protocol):
-    name: str
-
-    def score(self, task) -> Mapping[str, float]:
-        """A score in [0, 1] for every object of ``task``."""
-
-
-def _gnn(**options) -> Scorer:
-    from .gnn import GNNScorer
-
-    if "model" not in options:
-        raise ScorerError("the gnn scorer needs a model file: scorer_model=PATH (or a model shipped for the domain)")
-    return GNNScorer.load(options["model"], options.get("fingerprint"))
-
-
-def _relaxed(**options) -> Scorer:
-    from .structural import RelaxedScorer
-
-    return RelaxedScorer(**options)
-
-
-def _llm(**options) -> Scorer:
-    from .llm import LLMScorer
-
-    return LLMScorer(**options)
-
+from .base import Scorer, Scores, UniformScorer
 
 #: name -> factory(**options) -> Scorer
-SCORERS: dict[str, Callable[..., Scorer]] = {"uniform": UniformScorer, "gnn": _gnn, "relaxed": _relaxed, "llm": _llm}
+SCORERS = Registry("scorers", {"uniform": UniformScorer, "gnn": "scorers.gnn:load_scorer",
+                               "relaxed": "scorers.structural:RelaxedScorer", "llm": "scorers.llm:LLMScorer"},
+                   what="scorer", error=ScorerError)
 
 
 def get_scorer(name: str, **options) -> Scorer:
+    """The scorer registered as ``name``, built with ``options``; a bad option is a :class:`ScorerError`."""
+    factory = SCORERS.get(name)
     try:
-        factory = SCORERS[name]
-    except KeyError:
-        raise ScorerError(f"unknown scorer '{name}'; choose one of: {', '.join(sorted(SCORERS))}") from None
-    return factory(**options)
+        return factory(**options)
+    except TypeError as exc:
+        raise ScorerError(f"scorer {name!r}: {exc}") from exc
 
 
-__all__ = ["Scorer", "SCORERS", "get_scorer", "ScorerError", "UniformScorer"]
+__all__ = ["SCORERS", "Scorer", "ScorerError", "Scores", "UniformScorer", "get_scorer"]

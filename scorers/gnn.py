@@ -17,14 +17,15 @@ from __future__ import annotations
 
 import json
 import logging
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
-from .base import ScorerError
+from up_llmflax.errors import ScorerError
+
+from .base import Scorer, Scores
 from .graph import Graph, GraphSchema, encode
 
 log = logging.getLogger(__name__)
@@ -113,19 +114,17 @@ def numpy_forward(w: Mapping[str, np.ndarray], steps: int, g: Graph) -> np.ndarr
     return 1.0 / (1.0 + np.exp(-logits))
 
 
-class GNNScorer:
-    """Scores objects with a trained model (numpy inference); caches scores per problem."""
+class GNNScorer(Scorer):
+    """Scores objects with a trained model (numpy inference)."""
 
     name = "gnn"
 
     def __init__(self, weights: Mapping[str, np.ndarray], schema: GraphSchema, meta: Mapping[str, Any],
                  path: Path | None = None, cache_size: int = 32):
+        super().__init__(cache_size)
         self.weights = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()}
         self.schema, self.meta, self.path = schema, dict(meta), path
         self.steps = int(self.meta["model"]["steps"])
-        self._cache: dict[int, dict[str, float]] = {}
-        self._cache_size = cache_size
-        self.last_seconds = 0.0
 
     @classmethod
     def from_network(cls, network, schema: GraphSchema, meta: Mapping[str, Any]) -> "GNNScorer":
@@ -133,7 +132,7 @@ class GNNScorer:
 
     # -------------------------------------------------------------- persistence
     @classmethod
-    def load(cls, path: str | Path, fingerprint: str | None = None) -> "GNNScorer":
+    def load(cls, path: str | Path, fingerprint: str | None = None, cache_size: int = 32) -> "GNNScorer":
         """Read a model file (``.npz``: weights plus a JSON header); check the domain fingerprint."""
         path = Path(path)
         try:
@@ -141,8 +140,10 @@ class GNNScorer:
                 arrays = {k: z[k] for k in z.files}
         except FileNotFoundError:
             raise ScorerError(f"{path}: no such GNN model file") from None
-        except (OSError, ValueError) as exc:
-            raise ScorerError(f"{path}: not a readable GNN model file ({exc})") from exc
+        except (OSError, ValueError, EOFError) as exc:
+            # numpy's own message suggests loading with allow_pickle, which a model file never needs
+            raise ScorerError(f"{path}: not a GNN model file: not a numpy .npz archive of weights (a file "
+                              "written by 'llmflax train-gnn' is)") from exc
         try:
             header = json.loads(bytes(arrays.pop("__header__")).decode())
         except (KeyError, ValueError) as exc:
@@ -156,7 +157,7 @@ class GNNScorer:
         if fingerprint is not None and meta["domain_fingerprint"] != fingerprint:
             raise ScorerError(f"{path}: the model was trained for domain '{meta.get('domain_name')}' with predicates "
                               f"{meta['domain_fingerprint']}, but this problem's domain gives {fingerprint}")
-        return cls(arrays, GraphSchema.from_json(meta["schema"]), meta, path)
+        return cls(arrays, GraphSchema.from_json(meta["schema"]), meta, path, cache_size)
 
     def save(self, path: str | Path) -> None:
         """Write the model and, beside it, ``<name>.meta.json`` (how shipped models are found)."""
@@ -168,20 +169,18 @@ class GNNScorer:
         meta_path.write_text(json.dumps({**self.meta, "model_file": path.name}, indent=1) + "\n")
 
     # -------------------------------------------------------------- scoring
-    def score(self, task) -> dict[str, float]:
-        key = hash((task.problem_name, task.init, tuple(task.goal)))
-        if key in self._cache:
-            return self._cache[key]
+    def _score(self, task, time_limit: float | None) -> Scores:
         fp = task.predicates_fingerprint()
         if self.meta.get("domain_fingerprint") != fp:
             raise ScorerError(f"{self.path or 'model'}: trained for domain '{self.meta.get('domain_name')}' "
                               f"({self.meta.get('domain_fingerprint')}), not for this problem's ({fp})")
-        t0 = time.perf_counter()
         g = encode(task, self.schema)
         probs = numpy_forward(self.weights, self.steps, g)
-        scores = {o: float(p) for o, p in zip(g.objects, probs)}
-        self.last_seconds = time.perf_counter() - t0
-        if len(self._cache) >= self._cache_size:
-            self._cache.pop(next(iter(self._cache)))
-        self._cache[key] = scores
-        return scores
+        return Scores({o: float(p) for o, p in zip(g.objects, probs)})
+
+
+def load_scorer(model: str | Path | None = None, fingerprint: str | None = None, cache_size: int = 32) -> GNNScorer:
+    """The ``gnn`` entry of the scorer registry: a model file, checked against the domain's fingerprint."""
+    if model is None:
+        raise ScorerError("the gnn scorer needs a model file: scorer_model=PATH (or a model shipped for the domain)")
+    return GNNScorer.load(model, fingerprint, cache_size)

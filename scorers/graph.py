@@ -27,7 +27,8 @@ from itertools import permutations
 
 import numpy as np
 
-ROOT = "object"
+from up_llmflax.task import ROOT_TYPE as ROOT
+from up_llmflax.task import type_ancestors
 
 
 @dataclass(frozen=True)
@@ -90,13 +91,9 @@ def encode(task, schema: GraphSchema) -> Graph:
 
     nodes = np.zeros((len(objects), schema.node_dim), dtype=np.float32)
     for o, i in index.items():
-        t = task.objects[o]
-        seen = 0
-        while t != ROOT and seen <= len(task.types):
+        for t in type_ancestors(task.objects[o], task.types):
             if t in t_idx:
                 nodes[i, t_idx[t]] = 1.0
-            t = task.types.get(t, ROOT)
-            seen += 1
     glob = np.zeros(2 * nz, dtype=np.float32)
     senders, receivers, edge_ch = [], [], []
 

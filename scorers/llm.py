@@ -18,20 +18,23 @@ prompt designs, so they can be compared:
   would leave Step 1's threshold decay nothing to decay through; this one has many levels.
 
 On any model failure every object gets 0.5 (the decay then still works, as with the uniform
-scorer), and the failure is recorded.  ``last`` holds the accounting of the latest call: mode,
-prompt size, latency, tokens, how many objects got scores, unknown/clipped/missing counts.
+scorer), and the failure is recorded.  The answer's ``info`` holds the accounting of the call:
+mode, prompt size, latency, tokens, how many objects got scores, unknown/clipped/missing counts.
 """
 
 from __future__ import annotations
 
-import hashlib
 import logging
-import threading
 import time
-from collections import OrderedDict, deque
-from typing import Any, Mapping
+from typing import Any
 
-from .base import ScorerError
+from up_llmflax.errors import LLMError, ScorerError
+from up_llmflax.llm import Message
+from up_llmflax.task import Task
+from up_llmflax.task.graph import bfs
+from up_llmflax.task.text import facts_about, facts_text, goal_text, names_from_answer, names_schema, objects_text
+
+from .base import Scorer, Scores
 
 log = logging.getLogger(__name__)
 
@@ -66,19 +69,13 @@ STATE (all facts, grouped by predicate{cut}):
 Answer with one JSON object: {{"ranking": ["<object name>", ...]}} with up to {k} names."""
 
 
-def problem_key(task) -> str:
-    h = hashlib.sha256()
-    for part in (sorted(task.objects.items()), sorted(task.init), [tuple(g) for g in task.goal]):
-        h.update(repr(part).encode())
-    return h.hexdigest()
-
-
-class LLMScorer:
+class LLMScorer(Scorer):
     name = "llm"
 
     def __init__(self, backend=None, *, mode: str = "ranked", fact_cap: int = 80, top_k: int = 40,
                  max_prompt_chars: int = 24000, missing_score: float = 0.1, failure_score: float = 0.5,
-                 timeout: float | None = None, cache_size: int = 64, **_ignored):
+                 timeout: float | None = None, cache_size: int = 64):
+        super().__init__(cache_size)
         if backend is None:
             raise ScorerError("the llm scorer needs an LLM: params={'scorer': 'llm', 'llm': {'backend': 'ollama', "
                               "'model': ...}} (or 'llama-cpp' for the embedded model)")
@@ -90,40 +87,20 @@ class LLMScorer:
         self.fact_cap, self.top_k, self.max_prompt_chars = int(fact_cap), int(top_k), int(max_prompt_chars)
         self.missing_score, self.failure_score = float(missing_score), float(failure_score)
         self.timeout = timeout
-        self._cache: OrderedDict[str, dict[str, float]] = OrderedDict()
-        self._cache_size = cache_size
-        self._lock = threading.Lock()
-        self.last: dict[str, Any] = {}
 
-    def train(self, *args, **kwargs) -> None:
-        """Nothing to train: the scorer is zero-shot."""
-
-    def score(self, task, time_limit: float | None = None) -> Mapping[str, float]:
-        key = problem_key(task)
-        with self._lock:
-            if key in self._cache:
-                self._cache.move_to_end(key)
-                self.last = {**self.last, "cached": True}
-                return dict(self._cache[key])
+    def _score(self, task: Task, time_limit: float | None) -> Scores:
         limit = min(x for x in (self.timeout, time_limit, self.backend.timeout) if x is not None)
         t0 = time.monotonic()
         scores, info = (self._paper if self.mode == "paper" else self._ranked)(task, limit)
-        info.update(mode=self.mode, seconds=round(time.monotonic() - t0, 3), cached=False, objects=len(task.objects))
-        self.last = info
-        log.info("llm scorer (%s): %s", self.mode, ", ".join(f"{k}={v}" for k, v in info.items() if k != "error")
-                 + (f"; failed: {info['error']}" if info.get("error") else ""))
-        if not info.get("error"):
-            with self._lock:
-                self._cache[key] = scores
-                while len(self._cache) > self._cache_size:
-                    self._cache.popitem(last=False)
-        return scores
+        seconds = time.monotonic() - t0
+        error = info.pop("error", None)
+        info.update(mode=self.mode, seconds=round(seconds, 3))
+        log.info("llm scorer (%s): %s", self.mode, ", ".join(f"{k}={v}" for k, v in info.items())
+                 + (f"; failed: {error}" if error else ""))
+        return Scores(scores, info, llm_seconds=seconds, error=error)
 
     # ------------------------------------------------------------------ the two designs
     def _call(self, prompt: str, schema: dict, limit: float, max_tokens: int):
-        from rulegen.errors import LLMError
-        from rulegen.llm import Message
-
         try:
             return self.backend.chat_json([Message("user", prompt)], schema=schema, timeout=limit,
                                           max_tokens=max_tokens) + (None,)
@@ -136,8 +113,6 @@ class LLMScorer:
         return dict.fromkeys(task.objects, self.failure_score), info
 
     def _paper(self, task, limit: float):
-        from up_llmflax.task_text import facts_text, goal_text, objects_text
-
         facts = sorted(task.init)[: self.fact_cap]
         text, written, _ = facts_text(facts)
         prompt = PAPER_PROMPT.format(goal=goal_text(task), objects=objects_text(task, task.objects), n=written,
@@ -172,8 +147,6 @@ class LLMScorer:
         return scores, info
 
     def _ranked(self, task, limit: float):
-        from up_llmflax.task_text import facts_about, facts_text, goal_text, names_from_answer, names_schema, objects_text
-
         goal_objs = task.goal_objects
         ordered = facts_about(task, goal_objs) + [f for f in sorted(task.init) if not set(f[1:]) & goal_objs]
         k = min(self.top_k, len(task.objects))
@@ -205,17 +178,8 @@ def rank_scores(task, ranked: list[str], top: float = 0.95, bottom: float = 0.55
         scores[name] = top - (top - bottom) * (r / (n - 1) if n > 1 else 0.0)
     for g in task.goal_objects:
         scores[g] = max(scores.get(g, 0.0), top)
-    from up_llmflax.loop import object_adjacency
-
-    adj = object_adjacency(task)
-    dist = {o: 0 for o in scores}
-    queue = deque(scores)
-    while queue:
-        o = queue.popleft()
-        for m in adj.get(o, ()):
-            if m not in dist:
-                dist[m] = dist[o] + 1
-                queue.append(m)
+    adj = task.adjacency()
+    dist = bfs(lambda o: adj.get(o, ()), list(scores))
     for o in task.objects:
         if o not in scores:
             d = dist.get(o)

@@ -60,16 +60,17 @@ import logging
 import math
 import threading
 import time
-from collections import deque
-from typing import Iterable, Mapping
+from typing import Iterable
 
-from .base import ScorerError
+from up_llmflax.errors import ScorerError
+from up_llmflax.task import EQUALITY, ROOT_TYPE, Task
+from up_llmflax.task.graph import bfs, object_graph
+
+from .base import Scorer, Scores
 
 log = logging.getLogger(__name__)
 
 NEG = "¬"  # predicate prefix of a "p is false" fact; never part of a canonical PDDL name
-EQUALITY = "="
-ROOT = "object"
 MAX_CORRIDOR_OBJECTS = 64  # corridors cost a BFS per goal object
 
 # join step kinds
@@ -292,7 +293,7 @@ class _Exploration:
             for ptype in s.param_types:
                 if ptype not in by_type:
                     by_type[ptype] = frozenset(o for o in objects if task.is_subtype(task.objects[o], ptype))
-                allowed.append(None if ptype == ROOT else by_type[ptype])
+                allowed.append(None if ptype == ROOT_TYPE else by_type[ptype])
             for pred, v in s.unary_filters:
                 members = frozenset(unary.get(pred, ()))
                 allowed[v] = members if allowed[v] is None else allowed[v] & members
@@ -514,42 +515,6 @@ def _goal_facts(task) -> list[tuple]:
     return facts
 
 
-def _object_graph(task) -> dict[str, list[str]]:
-    adj: dict[str, dict[str, None]] = {o: {} for o in sorted(task.objects)}
-    for f in sorted(task.init):
-        args = [a for a in dict.fromkeys(f[1:]) if a in adj]
-        if len(args) < 2:
-            continue
-        for a in args:
-            row = adj[a]
-            for o in args:
-                if o != a:
-                    row[o] = None
-    return {o: list(row) for o, row in adj.items()}
-
-
-def _bfs(adj: Mapping[str, list[str]], sources: Iterable[str], hubs: frozenset[str] = frozenset(),
-         allowed: frozenset[str] | None = None) -> dict[str, int]:
-    """Hop distances from ``sources``; hubs are reached but not expanded, nodes outside
-    ``allowed`` (when given) are not entered."""
-    dist: dict[str, int] = {}
-    queue = deque()
-    for s in sources:
-        if s in adj and s not in dist:
-            dist[s] = 0
-            queue.append(s)
-    while queue:
-        o = queue.popleft()
-        if o in hubs and dist[o] > 0:
-            continue
-        d = dist[o] + 1
-        for n in adj[o]:
-            if n not in dist and (allowed is None or n in allowed):
-                dist[n] = d
-                queue.append(n)
-    return dist
-
-
 def _corridor(task, adj, allowed: frozenset[str], hubs: frozenset[str]) -> dict[str, float]:
     """Detour of each object off the shortest connections between the objects of a goal literal:
     ``min over literals of (sum of distances to the literal's objects) - (its minimum)``, in the
@@ -564,7 +529,7 @@ def _corridor(task, adj, allowed: frozenset[str], hubs: frozenset[str]) -> dict[
             continue
         for a in objs:
             if a not in dist_from:
-                dist_from[a] = _bfs(adj, [a], hubs, allowed)
+                dist_from[a] = bfs(adj, [a], hubs, allowed)
         common = set(dist_from[objs[0]])
         for a in objs[1:]:
             common &= dist_from[a].keys()
@@ -578,21 +543,22 @@ def _corridor(task, adj, allowed: frozenset[str], hubs: frozenset[str]) -> dict[
     return out
 
 
-class RelaxedScorer:
+class RelaxedScorer(Scorer):
     """Scores objects by relaxed-plan membership and graph distance; no training (module docstring).
 
     ``gamma`` should be Step 1's decay factor: with the default 0.9 each distance level is one
     round of the threshold schedule.  ``action_costs`` is ``"effects"`` (an action costs the
     number of atoms it changes, so relaxed plans prefer walking round an obstacle to moving it) or
     ``"unit"``.  ``max_seconds`` bounds the relaxed exploration (beyond it the scorer uses a
-    partial relaxed plan and logs a warning).  ``last_seconds`` and ``last`` describe the
-    last scoring call.  Scores are cached per problem.
+    partial relaxed plan and logs a warning).  The answer's ``info`` describes the relaxed plan
+    and the exploration.
     """
 
     name = "relaxed"
 
     def __init__(self, gamma: float = 0.9, action_costs: str = "effects", max_seconds: float = 2.0,
-                 hub_factor: float = 8.0, hub_min_degree: int = 16, cache_size: int = 32, **_ignored):
+                 hub_factor: float = 8.0, hub_min_degree: int = 16, cache_size: int = 32):
+        super().__init__(cache_size)
         if not 0.0 < float(gamma) < 1.0:
             raise ScorerError(f"relaxed scorer: gamma must be in (0, 1), got {gamma}")
         if action_costs not in ("effects", "unit"):
@@ -603,38 +569,18 @@ class RelaxedScorer:
         self.action_costs = action_costs
         self.max_seconds = float(max_seconds)
         self.hub_factor, self.hub_min_degree = float(hub_factor), int(hub_min_degree)
-        self._cache: dict[int, dict[str, float]] = {}
-        self._cache_size = int(cache_size)
-        self.last_seconds = 0.0
-        self.last: dict[str, object] = {}
 
-    def score(self, task) -> dict[str, float]:
-        key = hash((task.domain_name, task.problem_name, task.init, tuple(task.goal),
-                    tuple(sorted(task.objects.items()))))
-        if key in self._cache:
-            return dict(self._cache[key])
-        t0 = time.perf_counter()
-        scores = self._score(task)
-        self.last_seconds = time.perf_counter() - t0
-        log.debug("relaxed scorer: %s: %s in %.3fs", task.problem_name, self.last, self.last_seconds)
-        if self._cache_size > 0:
-            if len(self._cache) >= self._cache_size:
-                self._cache.pop(next(iter(self._cache)))
-            self._cache[key] = scores
-        return dict(scores)
-
-    # ------------------------------------------------------------------ internals
-    def _score(self, task) -> dict[str, float]:
+    def _score(self, task: Task, time_limit: float | None) -> Scores:
         objects = sorted(task.objects)
         if not objects:
-            return {}
+            return Scores({})
         goal_objects = task.goal_objects & task.objects.keys()
         goal_facts = _goal_facts(task)
         if not goal_facts and not goal_objects:
-            self.last = {"core": 0, "relaxed_plan": 0, "note": "no goal"}
-            return dict.fromkeys(objects, 0.5)
+            return Scores(dict.fromkeys(objects, 0.5), {"core": 0, "relaxed_plan": 0, "note": "no goal"})
 
-        ex = _Exploration(task, self.max_seconds, self.action_costs)
+        limit = self.max_seconds if time_limit is None else max(0.05, min(self.max_seconds, time_limit))
+        ex = _Exploration(task, limit, self.action_costs)
         ex.run(goal_facts)
         plan = ex.relaxed_plan(goal_facts)
         rp_objects = {o for (_, binding) in plan for o in binding if o in task.objects}
@@ -650,15 +596,15 @@ class RelaxedScorer:
                     reach[o] = c
         horizon = max([ex.cost[f] for f in goal_facts if f in ex.cost] + list(reach.values()) + [1.0])
 
-        adj = _object_graph(task)
+        adj = object_graph(task)
         degrees = sorted(len(v) for v in adj.values())
         median = degrees[len(degrees) // 2]
         hub_limit = max(self.hub_min_degree, self.hub_factor * median)
         hubs = frozenset(o for o, row in adj.items() if len(row) > hub_limit)
-        ring = _bfs(adj, sorted(core), hubs) if core else {}
+        ring = bfs(adj, sorted(core), hubs) if core else {}
         active = frozenset(reach) | goal_objects
         detour = _corridor(task, adj, active, hubs)
-        dgoal = _bfs(adj, sorted(goal_objects or core), hubs)
+        dgoal = bfs(adj, sorted(goal_objects or core), hubs)
         dmax = max(dgoal.values(), default=0) + 1
 
         # distance level: 0 for the core; for the structure (objects in a static relation: cells,
@@ -691,10 +637,11 @@ class RelaxedScorer:
                 frac = band - lv if lv < math.inf else 0.0  # in [0, 1): nearer within the band first
                 x = band + 1.1 + 0.8 * (0.5 * t + 0.5 * (1.0 - frac))
             scores[o] = self.gamma ** x
-        self.last = {"core": len(core), "relaxed_plan": len(plan), "relaxed_plan_objects": len(rp_objects),
-                          "goal_reached": reached_goal, "complete": ex.complete, "supported_facts": len(ex.support),
-                          "facts": len(ex.cost), "levels": lmax, "hubs": len(hubs)}
-        return scores
+        info = {"core": len(core), "relaxed_plan": len(plan), "relaxed_plan_objects": len(rp_objects),
+                "goal_reached": reached_goal, "complete": ex.complete, "supported_facts": len(ex.support),
+                "facts": len(ex.cost), "levels": lmax, "hubs": len(hubs)}
+        log.debug("relaxed scorer: %s: %s", task.problem_name, info)
+        return Scores(scores, info)
 
 
 __all__ = ["RelaxedScorer"]

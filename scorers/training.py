@@ -22,9 +22,15 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from tqdm import tqdm
 
-from .base import ScorerError
-from .gnn import FORMAT_VERSION, GNNScorer, ModelConfig, _torch, build_network
+from up_llmflax.errors import ScorerError
+from up_llmflax.planners.fast_downward import FastDownward
+from up_llmflax.results import Status
+from up_llmflax.rules.artifact import now_iso
+from up_llmflax.task.from_pddl import task_from_pddl
+
+from .gnn import FORMAT_VERSION, GNNScorer, ModelConfig, _torch, build_network, graph_tensors
 from .graph import Graph, GraphSchema, encode
 
 log = logging.getLogger(__name__)
@@ -60,10 +66,6 @@ def _key(domain_text: str, problem_text: str) -> str:
 def solve_dataset(domain: Path, problems: Sequence[Path], *, time_limit: float = 60.0, workers: int = 2,
                   cache: Path | None = None, progress: bool = True) -> tuple[list[tuple[Path, list | None]], float]:
     """``[(problem, plan or None)]`` and the seconds spent solving (cached plans cost nothing)."""
-    from up_llmflax.fast_downward import FOUND, FastDownward
-    from up_llmflax.from_pddl import task_from_pddl
-    from up_llmflax.pddl_writer import domain_pddl, problem_pddl
-
     store: dict = {}
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
@@ -81,9 +83,9 @@ def solve_dataset(domain: Path, problems: Sequence[Path], *, time_limit: float =
         if key in store:
             return p, store[key]["plan"], False
         task = task_from_pddl(domain, p)
-        out = planner.plan(domain_pddl(task), problem_pddl(task), time_limit)
-        plan = [list(s) for s in out.plan] if out.status == FOUND else None
-        store[key] = {"problem": str(p), "plan": plan, "status": out.status, "seconds": round(out.seconds, 2)}
+        out = planner.solve(task, time_limit)
+        plan = [list(s) for s in out.plan] if out.status == Status.SOLVED else None
+        store[key] = {"problem": str(p), "plan": plan, "status": str(out.status), "seconds": round(out.seconds, 2)}
         return p, plan, True
 
     results = []
@@ -101,23 +103,10 @@ def solve_dataset(domain: Path, problems: Sequence[Path], *, time_limit: float =
 
 
 def _bar(total: int, desc: str, enabled: bool):
-    try:
-        from tqdm import tqdm
-
-        return tqdm(total=total, desc=desc, disable=not enabled, leave=False)
-    except ImportError:  # pragma: no cover
-        class _Null:
-            def update(self, n):
-                pass
-
-            def close(self):
-                pass
-        return _Null()
+    return tqdm(total=total, desc=desc, disable=not enabled, leave=False)
 
 
 def make_examples(domain: Path, solved: Sequence[tuple[Path, list | None]], schema: GraphSchema | None = None):
-    from up_llmflax.from_pddl import task_from_pddl
-
     examples, tasks = [], []
     for path, plan in solved:
         if plan is None:
@@ -172,6 +161,7 @@ def train(domain: Path, solved: Sequence[tuple[Path, list | None]], *, epochs: i
           lr: float = 1e-3, pos_weight: float = 10.0, val_fraction: float = 0.1, seed: int = 0,
           config: ModelConfig = ModelConfig(), progress: bool = True, report: TrainReport | None = None,
           data_description: str = "") -> tuple[GNNScorer, TrainReport]:
+    """Label, split, fit and describe: the scorer and its report (see the module docstring)."""
     torch = _torch()
     report = report or TrainReport()
     random.seed(seed)
@@ -184,6 +174,34 @@ def train(domain: Path, solved: Sequence[tuple[Path, list | None]], *, epochs: i
     val = [examples[i] for i in order[:n_val]]
     tr = [examples[i] for i in order[n_val:]] or val
     net = build_network(schema, config)
+    _fit(net, tr, val, epochs=epochs, batch_size=batch_size, lr=lr, pos_weight=pos_weight, seed=seed,
+         progress=progress, report=report)
+
+    def predict(g: Graph):
+        with torch.no_grad():
+            return torch.sigmoid(net(*graph_tensors(g))).numpy()
+
+    report.validation = recall_table(predict, val) if val else {}
+    task = tasks[0]
+    meta = {
+        "domain_name": task.domain_name, "domain_fingerprint": task.predicates_fingerprint(),
+        "schema": schema.to_json(), "model": config.to_json(), "format_version": FORMAT_VERSION,
+        "training": {"data": data_description, "problems_solved": report.solved or len(examples),
+                     "problems_skipped": report.skipped, "train_problems": len(tr), "val_problems": len(val),
+                     "val_problem_files": [Path(e.path).name for e in val], "seed": seed, "epochs": epochs,
+                     "batch_size": batch_size, "lr": lr, "pos_weight": pos_weight,
+                     "final_train_loss": report.epochs[-1]["train_loss"],
+                     "final_val_loss": report.epochs[-1]["val_loss"], "validation": report.validation,
+                     "train_seconds": round(report.train_seconds, 1), "created": now_iso()},
+    }
+    net.eval()
+    return GNNScorer.from_network(net, schema, meta), report
+
+
+def _fit(net, tr: list[Example], val: list[Example], *, epochs: int, batch_size: int, lr: float, pos_weight: float,
+         seed: int, progress: bool, report: TrainReport) -> None:
+    """Adam on BCE with a positive weight; the loss curve goes into ``report``."""
+    torch = _torch()
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     loss_fn = torch.nn.BCEWithLogitsLoss(pos_weight=torch.tensor(pos_weight))
     t0 = time.monotonic()
@@ -209,26 +227,3 @@ def train(domain: Path, solved: Sequence[tuple[Path, list | None]], *, epochs: i
     bar.close()
     report.train_seconds = time.monotonic() - t0
 
-    def predict(g: Graph):
-        from .gnn import graph_tensors
-
-        with torch.no_grad():
-            return torch.sigmoid(net(*graph_tensors(g))).numpy()
-
-    report.validation = recall_table(predict, val) if val else {}
-    task = tasks[0]
-    from up_llmflax.rules import now_iso
-
-    meta = {
-        "domain_name": task.domain_name, "domain_fingerprint": task.predicates_fingerprint(),
-        "schema": schema.to_json(), "model": config.to_json(), "format_version": FORMAT_VERSION,
-        "training": {"data": data_description, "problems_solved": report.solved or len(examples),
-                     "problems_skipped": report.skipped, "train_problems": len(tr), "val_problems": len(val),
-                     "val_problem_files": [Path(e.path).name for e in val], "seed": seed, "epochs": epochs,
-                     "batch_size": batch_size, "lr": lr, "pos_weight": pos_weight,
-                     "final_train_loss": report.epochs[-1]["train_loss"],
-                     "final_val_loss": report.epochs[-1]["val_loss"], "validation": report.validation,
-                     "train_seconds": round(report.train_seconds, 1), "created": now_iso()},
-    }
-    net.eval()
-    return GNNScorer.from_network(net, schema, meta), report

@@ -102,7 +102,7 @@ def fd_processes() -> list:
 
 
 def assert_artifact_plans(artifact: Path, timeout: float) -> None:
-    """A generated rule artifact passes ``validate-rules --domain`` and plans a shipped MazeNamo
+    """A generated rule artifact passes ``rules validate --domain`` and plans a shipped MazeNamo
     problem through the UP engine, with the plan checked by UP's validator."""
     import subprocess
     import sys
@@ -111,10 +111,29 @@ def assert_artifact_plans(artifact: Path, timeout: float) -> None:
 
     import up_llmflax  # noqa: F401
 
-    check = subprocess.run([sys.executable, "-m", "up_llmflax.cli", "validate-rules", "--domain", str(MAZE_DOMAIN),
+    check = subprocess.run([sys.executable, "-m", "up_llmflax.cli", "rules", "validate", "--domain", str(MAZE_DOMAIN),
                             str(artifact)], capture_output=True, text=True, cwd=REPO)
     assert check.returncode == 0, check.stdout + check.stderr
     problem = up_problem(MAZE_DOMAIN, REPO / "domains" / "mazenamo" / "problems" / "10x10_easy_problem_0.pddl")
     with OneshotPlanner(name="llmflax", params={"rules": str(artifact)}) as planner:
         result = planner.solve(problem, timeout=timeout)
     assert result.plan is not None and up_validate(problem, result.plan)
+
+
+@pytest.fixture
+def llm_server():
+    """``llm_server(api="ollama", script=[...], **options)``: a stand-in LLM server on loopback
+    (:class:`up_llmflax.bench.standin_llm.StandInLLM`), closed after the test."""
+    from up_llmflax.bench.standin_llm import StandInLLM
+
+    servers = []
+
+    def make(api: str = "ollama", script=None, **options):
+        server = StandInLLM(api, script, **options)
+        servers.append(server)
+        return server
+
+    yield make
+    for server in servers:
+        server.settle(2.0)
+        server.close()

@@ -10,7 +10,7 @@ import pytest
 from conftest import DATA, MAZE_DOMAIN, REPO, shared_path, up_problem, up_validate
 
 from rulegen.analytic import critique, static_predicates, synthesize
-from up_llmflax.from_pddl import domain_task
+from up_llmflax.task.from_pddl import domain_task
 from up_llmflax.rules import ComplementaryRule, RelaxationRule, RuleSet, load_rules
 
 TINY = """(define (domain crates)
@@ -78,10 +78,11 @@ STACKS_PROBLEM = """(define (problem tower) (:domain stacks)
 
 
 def test_support_rule_for_an_object_standing_on_a_removed_one(tmp_path):
-    from up_llmflax.fast_downward import FOUND, UNSOLVABLE, FastDownward
-    from up_llmflax.from_pddl import task_from_pddl
-    from up_llmflax.pddl_writer import domain_pddl, problem_pddl
-    from up_llmflax.rule_apply import apply_relaxation
+    from up_llmflax.planners.fast_downward import FastDownward
+    from up_llmflax.results import Status
+    from up_llmflax.task.from_pddl import task_from_pddl
+    from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
+    from up_llmflax.rules.apply import apply_relaxation
 
     dom, prob = tmp_path / "stacks.pddl", tmp_path / "tower.pddl"
     dom.write_text(STACKS)
@@ -106,12 +107,12 @@ def test_support_rule_for_an_object_standing_on_a_removed_one(tmp_path):
     # a lost both the box on it (b) and the box under it (c): it is now clear and on the floor
     assert {("top", "a"), ("on-floor", "a")} <= relaxed.task.init
     fd = FastDownward()
-    assert fd.plan(domain_pddl(relaxed.task), problem_pddl(relaxed.task), 20).status == FOUND
+    assert fd.plan(domain_pddl(relaxed.task), problem_pddl(relaxed.task), 20).status == Status.SOLVED
     # without the support rule, or with the at rule hiding b from the on rule, a is stuck
     hiding = dataclasses.replace(at_rule, delete_effects=at_rule.delete_effects + (("movable", (0,)),))
     for broken in (level[1:], (support, hiding, on_rule)):
         broken_task = apply_relaxation(task, broken).task
-        assert fd.plan(domain_pddl(broken_task), problem_pddl(broken_task), 20).status == UNSOLVABLE
+        assert fd.plan(domain_pddl(broken_task), problem_pddl(broken_task), 20).status == Status.UNSOLVABLE_PROVEN
 
 
 def test_mazenamo_recovers_the_hand_written_levels():
@@ -149,10 +150,11 @@ def test_difficultlogistics_recovers_the_hand_written_complementary_set():
 
 
 def test_difficultlogistics_relaxed_dev_task_is_solvable():
-    from up_llmflax.fast_downward import FOUND, FastDownward
-    from up_llmflax.from_pddl import task_from_pddl
-    from up_llmflax.pddl_writer import domain_pddl, problem_pddl
-    from up_llmflax.rule_apply import apply_relaxation
+    from up_llmflax.planners.fast_downward import FastDownward
+    from up_llmflax.results import Status
+    from up_llmflax.task.from_pddl import task_from_pddl
+    from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
+    from up_llmflax.rules.apply import apply_relaxation
 
     d = REPO / "domains" / "difficultlogistics"
     rules, _ = synthesize(d / "domain.pddl")
@@ -166,7 +168,7 @@ def test_difficultlogistics_relaxed_dev_task_is_solvable():
             assert (("on-ground", obj) in facts or any(f[0] == "on" and f[1] == obj for f in facts)
                     or any(f[0] == "in" and f[1] == obj for f in facts)), obj
     out = FastDownward().plan(domain_pddl(relaxed.task), problem_pddl(relaxed.task), 30)
-    assert out.status == FOUND, out.log_tail()
+    assert out.status == Status.SOLVED, out.log_tail()
 
 
 def test_sokomindplus_recovers_the_hand_written_rule_exactly():
@@ -197,11 +199,11 @@ def test_gen_rules_analytic_and_validate_explain(tmp_path):
                           "-o", str(out), "-q"], capture_output=True, text=True, cwd=REPO)
     assert run.returncode == 0, run.stderr
     assert "why: pickupfromgroundwhenup: takes" in run.stdout and "relaxation level 0 rule0" in run.stdout
-    check = subprocess.run([sys.executable, "-m", "up_llmflax.cli", "validate-rules", "--domain", str(MAZE_DOMAIN),
+    check = subprocess.run([sys.executable, "-m", "up_llmflax.cli", "rules", "validate", "--domain", str(MAZE_DOMAIN),
                             "--explain", str(out)], capture_output=True, text=True, cwd=REPO)
     assert check.returncode == 0 and "finds nothing unsafe or pointless" in check.stdout
     dl = REPO / "domains" / "difficultlogistics"
-    check = subprocess.run([sys.executable, "-m", "up_llmflax.cli", "validate-rules", "--domain", str(dl / "domain.pddl"),
+    check = subprocess.run([sys.executable, "-m", "up_llmflax.cli", "rules", "validate", "--domain", str(dl / "domain.pddl"),
                             "--explain", str(dl / "rules" / "manual.json")], capture_output=True, text=True, cwd=REPO)
     assert check.returncode == 0  # findings are notes, not failures
     assert "note relaxation[0].rule1: unsafe: removes objects without finding their place" in check.stdout

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from conftest import BENCH, DATA, MAZE_DOMAIN, REPO, shared_path
 
-from up_llmflax.bench import BenchError
+from up_llmflax.errors import BenchError
 from up_llmflax.bench.aggregate import (
     baselines_table,
     delta,
@@ -66,8 +66,8 @@ def test_nothing_solved_has_no_mean_time():
 
 
 def test_stage_objects_are_the_mean_share_kept_by_the_last_attempt_of_each_stage():
-    rows = [row("a", "m", True, step1_objects="12,40", step3_objects="20", total_objects="100"),
-            row("a", "m", True, problem="1", step1_objects="60", total_objects="200")]
+    rows = [row("a", "m", True, step1_objects=40, step3_objects=20, total_objects=100),
+            row("a", "m", True, problem="1", step1_objects=60, total_objects=200)]
     (s,) = summarize(rows)
     # each problem against its own total: (40/100 + 60/200) / 2; step3 only where it ran
     assert s.stages == {"step1": pytest.approx(0.35), "step3": pytest.approx(0.2)} and s.total_objects == 150.0
@@ -214,7 +214,7 @@ def test_run_job_solves_and_checks_the_plan_with_up(tmp_path, private_tempdir):
     r = run_job(job.to_json())
     assert r["status"] == "solved" and r["solved"] is True and r["plan_valid"] is True
     assert r["plan_length"] == 4 and 0 < r["seconds"] <= r["wall_seconds"]
-    assert r["config_label"] == "Pure FD" and r["total_objects"] == "8" and r["max_rss_mb"] > 10
+    assert r["config_label"] == "Pure FD" and r["total_objects"] == 8 and r["max_rss_mb"] > 10
     assert list(private_tempdir.iterdir()) == []
 
 
@@ -245,7 +245,7 @@ def test_resumption_skips_finished_runs_and_reruns_changed_or_cut_ones(tmp_path)
     with Results(tmp_path / "out") as results:
         first = run_all(jobs, results, progress=False)
         # one writer per folder: a second run on it is refused while the first holds it
-        with pytest.raises(BenchError, match="another tools/bench run is writing"):
+        with pytest.raises(BenchError, match="another llmflax bench run is writing"):
             Results(tmp_path / "out")
     assert [r["status"] for r in first] == ["solved", "solved"]
     with Results(tmp_path / "out") as results:
@@ -348,7 +348,7 @@ def test_result_plots_are_pngs(tmp_path):
 
 def test_maze_of_reads_the_grid_of_a_generated_problem():
     from up_llmflax.bench.plots import maze_of
-    from up_llmflax.from_pddl import task_from_pddl
+    from up_llmflax.task.from_pddl import task_from_pddl
 
     task = task_from_pddl(str(MAZE_DOMAIN), str(DATA / "maze3" / "problem.pddl"))
     maze = maze_of(task)

@@ -22,8 +22,8 @@ llama_cpp = pytest.importorskip("llama_cpp", reason="the llm-embedded extra is n
 
 
 def test_embedded_model_answers_json_and_honours_its_deadline():
-    from rulegen.errors import LLMTimeout
-    from rulegen.llm import Message, make_backend
+    from up_llmflax.errors import LLMTimeout
+    from up_llmflax.llm import Message, make_backend
 
     b = make_backend("llama-cpp", timeout=300, max_tokens=30)
     reply = b.chat([Message("user", 'Write a JSON object with the key "a" set to 1.')])
@@ -63,9 +63,9 @@ def test_gen_rules_with_the_embedded_model_ends_in_an_artifact_or_a_report(tmp_p
 def test_full_config_with_the_embedded_model_honours_the_timeout():
     import time as _time
 
-    from up_llmflax.from_pddl import task_from_pddl
+    from up_llmflax.task.from_pddl import task_from_pddl
     from up_llmflax.planner import LLMFlaxPlanner
-    from up_llmflax.validate import check_plan
+    from up_llmflax.task.validate import check_plan
 
     task = task_from_pddl(MAZE_DOMAIN, REPO / "domains" / "mazenamo" / "problems" / "10x10_easy_problem_0.pddl")
     planner = LLMFlaxPlanner(config="full", rules="paper-gemma3-12b", llm={"backend": "llama-cpp"})

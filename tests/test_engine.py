@@ -41,7 +41,7 @@ def test_fixtures_solve_with_valid_plans(config):
 
 def test_manual_rules_found_by_fingerprint_for_a_up_problem():
     p = up_problem(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
-    from up_llmflax.from_up import task_from_up
+    from up_llmflax.task.from_up import task_from_up
     from up_llmflax.planner import LLMFlaxPlanner
 
     task, _ = task_from_up(p)

@@ -7,10 +7,11 @@ import time
 import pytest
 
 from conftest import DATA, MAZE_DOMAIN, fd_processes, fd_temp_dirs, shared_path
-from up_llmflax import fast_downward as fd
+from up_llmflax.planners import fast_downward as fd
+from up_llmflax.results import Status
 from up_llmflax.errors import PlannerError
-from up_llmflax.from_pddl import task_from_pddl
-from up_llmflax.pddl_writer import domain_pddl, problem_pddl
+from up_llmflax.task.from_pddl import task_from_pddl
+from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
 
 
 def texts(domain, problem):
@@ -20,7 +21,7 @@ def texts(domain, problem):
 
 def test_found_plan_is_parsed():
     out = fd.FastDownward().plan(*texts(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl"), 20)
-    assert out.status == fd.FOUND and out.exit_code == 0
+    assert out.status == Status.SOLVED and out.exit_code == 0
     assert out.plan == (("move", "h", "a"), ("pick", "red", "a"), ("unlock", "red", "a", "b"), ("move", "a", "b"))
     assert "Solution found" in out.log
     assert fd_temp_dirs() == []
@@ -28,7 +29,7 @@ def test_found_plan_is_parsed():
 
 def test_unsolvable_is_proven():
     out = fd.FastDownward().plan(*texts(DATA / "unsolvable" / "domain.pddl", DATA / "unsolvable" / "problem.pddl"), 20)
-    assert out.status == fd.UNSOLVABLE and out.proven
+    assert out.status == Status.UNSOLVABLE_PROVEN and out.proven
 
 
 def test_timeout_kills_the_whole_process_group_and_cleans_up():
@@ -36,7 +37,7 @@ def test_timeout_kills_the_whole_process_group_and_cleans_up():
     t0 = time.monotonic()
     out = fd.FastDownward().plan(d, p, 1.0)
     elapsed = time.monotonic() - t0
-    assert out.status == fd.TIMEOUT and out.plan is None
+    assert out.status == Status.TIMEOUT and out.plan is None
     assert elapsed < 5.0  # generous: the limit is 1 s, killing is immediate
     assert fd_processes() == []
     assert fd_temp_dirs() == []
@@ -45,13 +46,13 @@ def test_timeout_kills_the_whole_process_group_and_cleans_up():
 def test_broken_pddl_is_an_error_with_the_log_kept():
     out = fd.FastDownward().plan("(define (domain x) (:predicates (p)) (:action a :parameters () :precondition (q) :effect (p)))",
                                  "(define (problem y) (:domain x) (:init) (:goal (p)))", 20)
-    assert out.status == fd.ERROR and out.exit_code not in (0, None)
+    assert out.status == Status.ERROR and out.exit_code not in (0, None)
     assert out.log_tail()
 
 
 def test_no_time_left_means_no_process():
     out = fd.FastDownward().plan("", "", 0.0)
-    assert out.status == fd.TIMEOUT and out.exit_code is None
+    assert out.status == Status.TIMEOUT and out.exit_code is None
 
 
 def test_alias_and_search_are_exclusive():
@@ -62,10 +63,10 @@ def test_alias_and_search_are_exclusive():
 def test_search_configuration_and_anytime_plans(tmp_path):
     d, p = texts(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
     out = fd.FastDownward(alias=None, search="astar(blind())").plan(d, p, 20)
-    assert out.status == fd.FOUND and len(out.plan) == 4
+    assert out.status == Status.SOLVED and len(out.plan) == 4
     out = fd.FastDownward(alias="lama").plan(d, p, 5)  # anytime: numbered plan files, or timeout
-    assert out.status in (fd.FOUND, fd.TIMEOUT)
-    if out.status == fd.FOUND:
+    assert out.status in (Status.SOLVED, Status.TIMEOUT)
+    if out.status == Status.SOLVED:
         assert len(out.plan) == 4
 
 

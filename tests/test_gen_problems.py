@@ -1,4 +1,4 @@
-"""tools/gen_problems and up_llmflax.generate_problems: form, determinism, filtering, CLI."""
+"""tools/gen_problems and up_llmflax.generators (MazeNamo): form, determinism, filtering, CLI."""
 
 from __future__ import annotations
 
@@ -11,9 +11,17 @@ from types import SimpleNamespace
 import pytest
 
 from conftest import MAZE_DOMAIN, REPO, shared_path
-from up_llmflax import generate_problems as gp
-from up_llmflax.from_pddl import task_from_pddl
-from up_llmflax.validate import check_plan
+from up_llmflax.errors import ProblemGenerationError
+from up_llmflax.generators import mazenamo as mz
+from up_llmflax.generators.common import DIFFICULTIES, classify, derive_seed
+from up_llmflax.generators.generate import generate_family
+
+
+def generate(out_dir, size, count, seed=0, *, walls=0.2, heavy=0.1, light=0.15, **kw):
+    """MazeNamo problems: the shared loop with a MazeNamoFamily."""
+    return generate_family(mz.MazeNamoFamily(size, walls, heavy, light), out_dir, count, seed, **kw)
+from up_llmflax.task.from_pddl import task_from_pddl
+from up_llmflax.task.validate import check_plan
 
 SHIPPED = [("dev_10x10_easy", "problem_0.pddl"), ("dev_12x12_hard", "problem_0.pddl"),
            ("train_8x8", "problem_3.pddl")]
@@ -22,12 +30,12 @@ SHIPPED = [("dev_10x10_easy", "problem_0.pddl"), ("dev_12x12_hard", "problem_0.p
 class FakePlanner:
     """Stands in for FastDownward: a fixed time and a plan of ``length`` dummy steps."""
 
-    def __init__(self, seconds=0.1, length=12, status="found"):
+    def __init__(self, seconds=0.1, length=12, status="solved"):
         self.seconds, self.length, self.status, self.calls = seconds, length, status, 0
 
     def plan(self, domain_text, problem_text, time_limit):
         self.calls += 1
-        steps = tuple(("turnleftwhenup", "r") for _ in range(self.length)) if self.status == "found" else None
+        steps = tuple(("turnleftwhenup", "r") for _ in range(self.length)) if self.status == "solved" else None
         return SimpleNamespace(status=self.status, plan=steps, seconds=self.seconds)
 
 
@@ -40,7 +48,7 @@ def no_check(domain_file, text, plan):
 @pytest.mark.parametrize("folder,name", SHIPPED)
 def test_writer_reproduces_shipped_problems_byte_for_byte(folder, name):
     text = shared_path("benchmarks", "mazenamo", folder, name).read_text()
-    assert gp.grid_to_pddl(gp.grid_from_pddl(text)) == text
+    assert mz.grid_to_pddl(mz.grid_from_pddl(text)) == text
 
 
 def _fact_predicates(task):
@@ -50,7 +58,7 @@ def _fact_predicates(task):
 def test_generated_problem_parses_with_the_shipped_predicates(tmp_path):
     shipped = task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_10x10_easy", "problem_0.pddl"))
     path = tmp_path / "p.pddl"
-    path.write_text(gp.grid_to_pddl(gp.random_grid(10, 3)))
+    path.write_text(mz.grid_to_pddl(mz.random_grid(10, 3)))
     task = task_from_pddl(MAZE_DOMAIN, path)
     assert _fact_predicates(task) == _fact_predicates(shipped)
     assert len([f for f in task.init if f[0].startswith("diris")]) == 1
@@ -62,20 +70,20 @@ def test_generated_problem_parses_with_the_shipped_predicates(tmp_path):
 # ------------------------------------------------------------------ determinism
 
 def test_same_seed_same_text_different_seed_different_text():
-    a = gp.grid_to_pddl(gp.random_grid(10, 42))
-    assert a == gp.grid_to_pddl(gp.random_grid(10, 42))
-    assert a != gp.grid_to_pddl(gp.random_grid(10, 43))
-    assert gp.derive_seed(0, 5) == gp.derive_seed(0, 5)
-    assert len({gp.derive_seed(0, k) for k in range(50)} | {gp.derive_seed(1, 0)}) == 51
+    a = mz.grid_to_pddl(mz.random_grid(10, 42))
+    assert a == mz.grid_to_pddl(mz.random_grid(10, 42))
+    assert a != mz.grid_to_pddl(mz.random_grid(10, 43))
+    assert derive_seed(0, 5) == derive_seed(0, 5)
+    assert len({derive_seed(0, k) for k in range(50)} | {derive_seed(1, 0)}) == 51
 
 
 def test_problem_n_does_not_depend_on_count(tmp_path):
-    gp.generate(tmp_path / "a", 8, 2, seed=7, planner=FakePlanner(), validate=no_check)
-    gp.generate(tmp_path / "b", 8, 4, seed=7, planner=FakePlanner(), validate=no_check)
+    generate(tmp_path / "a", 8, 2, seed=7, planner=FakePlanner(), validate=no_check)
+    generate(tmp_path / "b", 8, 4, seed=7, planner=FakePlanner(), validate=no_check)
     for n in range(2):
         assert (tmp_path / "a" / f"problem_{n}.pddl").read_bytes() == (tmp_path / "b" / f"problem_{n}.pddl").read_bytes()
     assert (tmp_path / "a" / "problem_0.pddl").read_bytes() != (tmp_path / "a" / "problem_1.pddl").read_bytes()
-    c = gp.generate(tmp_path / "c", 8, 2, seed=8, planner=FakePlanner(), validate=no_check)
+    c = generate(tmp_path / "c", 8, 2, seed=8, planner=FakePlanner(), validate=no_check)
     assert (tmp_path / "c" / "problem_0.pddl").read_bytes() != (tmp_path / "a" / "problem_0.pddl").read_bytes()
     assert c.attempts >= 2
 
@@ -83,42 +91,42 @@ def test_problem_n_does_not_depend_on_count(tmp_path):
 def test_proportions_roughly_respected():
     counts, cells = Counter(), 0
     for seed in range(40):
-        g = gp.random_grid(20, seed)
-        inner = gp.interior(20)
+        g = mz.random_grid(20, seed)
+        inner = mz.interior(20)
         ring = set(range(400)) - set(inner)
-        assert all(g.cells[i] == gp.WALL for i in ring)
+        assert all(g.cells[i] == mz.WALL for i in ring)
         assert g.robot != g.goal and g.cells[g.robot] is None and g.cells[g.goal] is None
         assert g.robot in inner and g.goal in inner
         counts.update(g.cells[i] for i in inner if i not in (g.robot, g.goal))
         cells += len(inner) - 2
-    assert abs(counts[gp.WALL] / cells - 0.20) < 0.02
-    assert abs(counts[gp.HEAVY] / cells - 0.10) < 0.02
-    assert abs(counts[gp.LIGHT] / cells - 0.15) < 0.02
-    g = gp.random_grid(12, 0, walls=0.0, heavy=0.0, light=1.0)
-    assert Counter(g.cells[i] for i in gp.interior(12))[gp.LIGHT] == 100 - 2
+    assert abs(counts[mz.WALL] / cells - 0.20) < 0.02
+    assert abs(counts[mz.HEAVY] / cells - 0.10) < 0.02
+    assert abs(counts[mz.LIGHT] / cells - 0.15) < 0.02
+    g = mz.random_grid(12, 0, walls=0.0, heavy=0.0, light=1.0)
+    assert Counter(g.cells[i] for i in mz.interior(12))[mz.LIGHT] == 100 - 2
 
 
 def test_bad_parameters_are_refused(tmp_path):
-    with pytest.raises(gp.GenerationError):
-        gp.random_grid(10, 0, walls=0.6, heavy=0.3, light=0.3)
-    with pytest.raises(gp.GenerationError):
-        gp.random_grid(3, 0)
-    with pytest.raises(gp.GenerationError):
-        gp.generate(tmp_path, 8, 1, difficulty="impossible", planner=FakePlanner())
+    with pytest.raises(ProblemGenerationError):
+        mz.random_grid(10, 0, walls=0.6, heavy=0.3, light=0.3)
+    with pytest.raises(ProblemGenerationError):
+        mz.random_grid(3, 0)
+    with pytest.raises(ProblemGenerationError):
+        generate(tmp_path, 8, 1, difficulty="impossible", planner=FakePlanner())
 
 
 def test_goal_walled_off_is_detected_without_planning(tmp_path):
-    empty = [None if i in gp.interior(8) else gp.WALL for i in range(64)]
-    g = gp.Grid(8, tuple(empty), robot=9, goal=36, direction="Up")
-    assert gp.goal_reachable(g)
+    empty = [None if i in mz.interior(8) else mz.WALL for i in range(64)]
+    g = mz.Grid(8, tuple(empty), robot=9, goal=36, direction="Up")
+    assert mz.goal_reachable(g)
     boxed = list(empty)
     for j in (28, 44, 35, 37):  # the goal's four neighbours
-        boxed[j] = gp.WALL
-    assert not gp.goal_reachable(gp.Grid(8, tuple(boxed), 9, 36, "Up"))
-    boxed[28] = gp.HEAVY  # a box may be pushed away: not walled off
-    assert gp.goal_reachable(gp.Grid(8, tuple(boxed), 9, 36, "Up"))
+        boxed[j] = mz.WALL
+    assert not mz.goal_reachable(mz.Grid(8, tuple(boxed), 9, 36, "Up"))
+    boxed[28] = mz.HEAVY  # a box may be pushed away: not walled off
+    assert mz.goal_reachable(mz.Grid(8, tuple(boxed), 9, 36, "Up"))
     planner = FakePlanner()
-    res = gp.generate(tmp_path, 8, 1, walls=1.0, heavy=0.0, light=0.0, max_attempts=5,
+    res = generate(tmp_path, 8, 1, walls=1.0, heavy=0.0, light=0.0, max_attempts=5,
                       planner=planner, validate=no_check)
     assert res.rejected["goal walled off"] >= 1  # walls everywhere: only adjacent goals are reachable
     assert planner.calls + res.rejected["goal walled off"] == res.attempts
@@ -128,22 +136,22 @@ def test_goal_walled_off_is_detected_without_planning(tmp_path):
 
 def test_classify_is_a_pure_function_of_the_time():
     t = (1.5, 4.0, 10.0)
-    assert [gp.classify(s, t) for s in (0.2, 1.49, 1.5, 3.9, 4.0, 9.99, 10.0, 120)] == \
+    assert [classify(s, t) for s in (0.2, 1.49, 1.5, 3.9, 4.0, 9.99, 10.0, 120)] == \
         ["easy", "easy", "medium", "medium", "hard", "hard", "expert", "expert"]
-    with pytest.raises(gp.GenerationError):
-        gp.classify(1.0, (4.0, 1.5, 10.0))
+    with pytest.raises(ProblemGenerationError):
+        classify(1.0, (4.0, 1.5, 10.0))
 
 
 def test_default_thresholds_scale_with_size():
-    assert gp.default_thresholds(10) == (1.5, 4.0, 10.0)
-    t8, t12, t15 = gp.default_thresholds(8), gp.default_thresholds(12), gp.default_thresholds(15)
+    assert mz.default_thresholds(10) == (1.5, 4.0, 10.0)
+    t8, t12, t15 = mz.default_thresholds(8), mz.default_thresholds(12), mz.default_thresholds(15)
     assert t8 < (1.5, 4.0, 10.0) < t12 < t15
-    assert gp.default_thresholds(5) == (0.75, 2.0, 5.0)  # floor at half the 10x10 values
+    assert mz.default_thresholds(5) == (0.75, 2.0, 5.0)  # floor at half the 10x10 values
 
 
 @pytest.mark.parametrize("seconds,label", [(0.5, "easy"), (2.0, "medium"), (5.0, "hard"), (20.0, "expert")])
 def test_injected_timings_label_the_problems(tmp_path, seconds, label):
-    res = gp.generate(tmp_path, 10, 2, seed=1, planner=FakePlanner(seconds=seconds), validate=no_check)
+    res = generate(tmp_path, 10, 2, seed=1, planner=FakePlanner(seconds=seconds), validate=no_check)
     assert [p["difficulty"] for p in res.kept] == [label, label]
     index = json.loads((tmp_path / "index.json").read_text())
     assert index["complete"] and [p["difficulty"] for p in index["problems"]] == [label, label]
@@ -152,8 +160,8 @@ def test_injected_timings_label_the_problems(tmp_path, seconds, label):
 
 def test_difficulty_bound_gives_up_with_a_clear_message(tmp_path, caplog):
     planner = FakePlanner(seconds=0.2)  # always "easy" on 10x10
-    with caplog.at_level("WARNING", logger="up_llmflax.generate_problems"):
-        res = gp.generate(tmp_path, 10, 3, seed=0, difficulty="hard", max_attempts=6,
+    with caplog.at_level("WARNING", logger="up_llmflax.generators.generate"):
+        res = generate(tmp_path, 10, 3, seed=0, difficulty="hard", max_attempts=6,
                           planner=planner, validate=no_check)
     assert res.bound_hit and res.kept == [] and res.attempts == 6
     assert "gave up after 6 attempts" in res.message and "kept 0 of 3 hard problems" in res.message
@@ -164,27 +172,27 @@ def test_difficulty_bound_gives_up_with_a_clear_message(tmp_path, caplog):
 
 
 def test_short_plans_unsolved_and_invalid_plans_are_rejected(tmp_path):
-    res = gp.generate(tmp_path / "a", 8, 1, max_attempts=3, planner=FakePlanner(length=3), validate=no_check)
+    res = generate(tmp_path / "a", 8, 1, max_attempts=3, planner=FakePlanner(length=3), validate=no_check)
     assert res.bound_hit and res.rejected["plan too short"] + res.rejected["goal walled off"] == 3
-    res = gp.generate(tmp_path / "b", 8, 1, max_attempts=2, planner=FakePlanner(status="unsolvable"))
+    res = generate(tmp_path / "b", 8, 1, max_attempts=2, planner=FakePlanner(status="unsolvable"))
     assert res.rejected["fd unsolvable"] + res.rejected["goal walled off"] == 2
-    res = gp.generate(tmp_path / "c", 8, 1, max_attempts=1, planner=FakePlanner(length=12))
+    res = generate(tmp_path / "c", 8, 1, max_attempts=1, planner=FakePlanner(length=12))
     assert res.rejected["invalid plan"] + res.rejected["goal walled off"] == 1  # the real check_plan
 
 
 # ------------------------------------------------------------------ real Fast Downward
 
 def test_small_generated_problem_is_solved_by_fd_and_validates(tmp_path):
-    res = gp.generate(tmp_path, 8, 1, seed=0, min_plan_length=5, fd_time_limit=30)
+    res = generate(tmp_path, 8, 1, seed=0, min_plan_length=5, fd_time_limit=30)
     assert not res.bound_hit
     entry = res.kept[0]
     path = tmp_path / entry["file"]
-    from up_llmflax.fast_downward import FastDownward
+    from up_llmflax.planners.fast_downward import FastDownward
 
     out = FastDownward().plan(MAZE_DOMAIN.read_text(), path.read_text(), 30)
-    assert out.status == "found"
+    assert out.status == "solved"
     assert check_plan(task_from_pddl(MAZE_DOMAIN, path), out.plan).valid
-    assert entry["plan_length"] >= 5 and entry["difficulty"] in gp.DIFFICULTIES
+    assert entry["plan_length"] >= 5 and entry["difficulty"] in DIFFICULTIES
 
 
 def test_cli_writes_problems_and_index(tmp_path):
@@ -200,8 +208,8 @@ def test_cli_writes_problems_and_index(tmp_path):
     assert index["parameters"]["walls"] == 0.2 and index["complete"]
     [p] = index["problems"]
     assert p["file"] == "problem_0.pddl" and p["plan_length"] >= 10 and p["objects"]["pos"] == 64
-    assert p["seed"] == gp.derive_seed(0, p["candidate"])
-    expected = gp.grid_to_pddl(gp.random_grid(8, p["seed"]))
+    assert p["seed"] == derive_seed(0, p["candidate"])
+    expected = mz.grid_to_pddl(mz.random_grid(8, p["seed"]))
     assert (out / "problem_0.pddl").read_text() == expected
 
 

@@ -11,11 +11,15 @@ from types import SimpleNamespace
 import pytest
 from conftest import REPO, shared_path
 
-from up_llmflax import generate_problems as gp
-from up_llmflax.from_pddl import task_from_pddl
+from up_llmflax.errors import ProblemGenerationError
+from up_llmflax.generators.common import DIFFICULTIES, derive_seed
+from up_llmflax.generators.difficultlogistics import DifficultLogisticsFamily
+from up_llmflax.generators.generate import generate_family
+from up_llmflax.generators.sokomindplus import SokomindPlusFamily
+from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.generators import difficultlogistics as dl
 from up_llmflax.generators import sokomindplus as sk
-from up_llmflax.validate import check_plan
+from up_llmflax.task.validate import check_plan
 
 SOKO_DOMAIN = REPO / "domains" / "sokomindplus" / "domain.pddl"
 DL_DOMAIN = REPO / "domains" / "difficultlogistics" / "domain.pddl"
@@ -27,12 +31,12 @@ DL_TRAIN = {"cities": 2, "locations": (3, 5), "packages": (2, 4), "max_height": 
 class FakePlanner:
     """Stands in for FastDownward: a fixed time and a plan of ``length`` dummy steps."""
 
-    def __init__(self, seconds=0.1, length=12, status="found"):
+    def __init__(self, seconds=0.1, length=12, status="solved"):
         self.seconds, self.length, self.status, self.calls = seconds, length, status, 0
 
     def plan(self, domain_text, problem_text, time_limit):
         self.calls += 1
-        steps = tuple(("noop",) for _ in range(self.length)) if self.status == "found" else None
+        steps = tuple(("noop",) for _ in range(self.length)) if self.status == "solved" else None
         return SimpleNamespace(status=self.status, plan=steps, seconds=self.seconds)
 
 
@@ -41,8 +45,8 @@ def no_check(domain_file, text, plan):
 
 
 FAMILIES = {
-    "sokomindplus": lambda: gp.SokomindPlusFamily(8),
-    "difficultlogistics": lambda: gp.DifficultLogisticsFamily(**DL_TRAIN),
+    "sokomindplus": lambda: SokomindPlusFamily(8),
+    "difficultlogistics": lambda: DifficultLogisticsFamily(**DL_TRAIN),
 }
 
 
@@ -76,7 +80,7 @@ def test_generated_problems_parse_with_tarski_and_up_like_the_shipped_ones(tmp_p
     dom = SOKO_DOMAIN if domain == "sokomindplus" else DL_DOMAIN
     shipped = task_from_pddl(dom, shared_path("benchmarks", domain, "train", "problem_1.pddl"))
     for seed in range(3):
-        inst = family.draw(gp.derive_seed(0, seed, domain))
+        inst = family.draw(derive_seed(0, seed, domain))
         path = tmp_path / f"{seed}.pddl"
         path.write_text(family.to_pddl(inst))
         task = task_from_pddl(dom, path)
@@ -102,16 +106,16 @@ def test_same_seed_same_text_and_problem_n_independent_of_count(tmp_path, domain
     a = fam.to_pddl(fam.draw(42))
     assert a == FAMILIES[domain]().to_pddl(FAMILIES[domain]().draw(42))
     assert a != fam.to_pddl(fam.draw(43))
-    assert gp.derive_seed(0, 1, domain) != gp.derive_seed(0, 1, "mazenamo")
-    gp.generate_family(fam, tmp_path / "a", 2, seed=7, planner=FakePlanner(), validate=no_check)
-    gp.generate_family(fam, tmp_path / "b", 4, seed=7, planner=FakePlanner(), validate=no_check)
+    assert derive_seed(0, 1, domain) != derive_seed(0, 1, "mazenamo")
+    generate_family(fam, tmp_path / "a", 2, seed=7, planner=FakePlanner(), validate=no_check)
+    generate_family(fam, tmp_path / "b", 4, seed=7, planner=FakePlanner(), validate=no_check)
     for n in range(2):
         assert (tmp_path / "a" / f"problem_{n}.pddl").read_bytes() == (tmp_path / "b" / f"problem_{n}.pddl").read_bytes()
     assert (tmp_path / "a" / "problem_0.pddl").read_bytes() != (tmp_path / "a" / "problem_1.pddl").read_bytes()
     index = json.loads((tmp_path / "a" / "index.json").read_text())
     assert index["domain"] == domain and index["complete"]
     for entry in index["problems"]:
-        assert entry["seed"] == gp.derive_seed(7, entry["candidate"], domain)
+        assert entry["seed"] == derive_seed(7, entry["candidate"], domain)
         assert (tmp_path / "a" / entry["file"]).read_text() == fam.to_pddl(fam.draw(entry["seed"]))
 
 
@@ -145,7 +149,7 @@ def test_soko_cheap_filter_finds_walled_off_goals_and_stuck_boxes(tmp_path):
     assert sk.unsolvable_reason(walled) == "goal walled off"
     stuck = sk.SokoGrid(5, (), (0,), 6, ((0, 14),))  # b0 in the corner p0
     assert sk.unsolvable_reason(stuck) == "goal box stuck"
-    res = gp.generate_family(gp.SokomindPlusFamily(6, walls=0.6, boxes=(0.06, 0.1), goal_weights=(1,)),
+    res = generate_family(SokomindPlusFamily(6, walls=0.6, boxes=(0.06, 0.1), goal_weights=(1,)),
                              tmp_path, 1,
                              max_attempts=10, planner=FakePlanner(), validate=no_check)
     cheap = sum(res.rejected[r] for r in ("goal walled off", "goal box stuck", "too few free cells"))
@@ -184,22 +188,22 @@ def test_logistics_invariants_and_proportions():
 
 def test_bad_parameters_name_the_parameter(tmp_path):
     cases = [
-        (lambda: gp.SokomindPlusFamily(8, walls=1.0), "walls"),
-        (lambda: gp.SokomindPlusFamily(8, boxes=(0.3, 0.1)), "boxes"),
-        (lambda: gp.SokomindPlusFamily(4, boxes=(0.0, 0.05)), "boxes MAX"),
-        (lambda: gp.SokomindPlusFamily(10, walls=0.95), "walls 0.95 leaves about 5"),
-        (lambda: gp.SokomindPlusFamily(8, goal_weights=(0, 0)), "goal_weights"),
-        (lambda: gp.DifficultLogisticsFamily(cities=0), "cities"),
-        (lambda: gp.DifficultLogisticsFamily(locations=(5, 3)), "locations"),
-        (lambda: gp.DifficultLogisticsFamily(cities=1, packages=(2, 2), goals=(1, 3)), "goals MAX 3"),
-        (lambda: gp.DifficultLogisticsFamily(cities=1, packages=(1, 1), goals=(1, 1), keys=2), "keys"),
-        (lambda: gp.DifficultLogisticsFamily(lock_prob=1.5), "lock_prob"),
+        (lambda: SokomindPlusFamily(8, walls=1.0), "walls"),
+        (lambda: SokomindPlusFamily(8, boxes=(0.3, 0.1)), "boxes"),
+        (lambda: SokomindPlusFamily(4, boxes=(0.0, 0.05)), "boxes MAX"),
+        (lambda: SokomindPlusFamily(10, walls=0.95), "walls 0.95 leaves about 5"),
+        (lambda: SokomindPlusFamily(8, goal_weights=(0, 0)), "goal_weights"),
+        (lambda: DifficultLogisticsFamily(cities=0), "cities"),
+        (lambda: DifficultLogisticsFamily(locations=(5, 3)), "locations"),
+        (lambda: DifficultLogisticsFamily(cities=1, packages=(2, 2), goals=(1, 3)), "goals MAX 3"),
+        (lambda: DifficultLogisticsFamily(cities=1, packages=(1, 1), goals=(1, 1), keys=2), "keys"),
+        (lambda: DifficultLogisticsFamily(lock_prob=1.5), "lock_prob"),
     ]
     for make, word in cases:
-        with pytest.raises(gp.GenerationError, match=word):
+        with pytest.raises(ProblemGenerationError, match=word):
             make()
-    with pytest.raises(gp.GenerationError, match="thresholds"):
-        gp.generate_family(gp.SokomindPlusFamily(8), tmp_path, 1, thresholds=(3, 2, 1), planner=FakePlanner())
+    with pytest.raises(ProblemGenerationError, match="thresholds"):
+        generate_family(SokomindPlusFamily(8), tmp_path, 1, thresholds=(3, 2, 1), planner=FakePlanner())
 
 
 # ------------------------------------------------------------------ difficulty
@@ -213,7 +217,7 @@ def test_default_thresholds_scale_with_size():
 @pytest.mark.parametrize("domain", sorted(FAMILIES))
 @pytest.mark.parametrize("seconds,label", [(0.5, "easy"), (2.0, "medium"), (5.0, "hard"), (20.0, "expert")])
 def test_injected_timings_label_the_problems(tmp_path, domain, seconds, label):
-    res = gp.generate_family(FAMILIES[domain](), tmp_path, 2, seed=1, thresholds=(1, 3, 10),
+    res = generate_family(FAMILIES[domain](), tmp_path, 2, seed=1, thresholds=(1, 3, 10),
                              planner=FakePlanner(seconds=seconds), validate=no_check)
     assert [p["difficulty"] for p in res.kept] == [label, label]
     index = json.loads((tmp_path / "index.json").read_text())
@@ -222,35 +226,35 @@ def test_injected_timings_label_the_problems(tmp_path, domain, seconds, label):
 
 def test_difficulty_filter_and_rejections(tmp_path):
     fam = FAMILIES["difficultlogistics"]()
-    res = gp.generate_family(fam, tmp_path / "a", 2, difficulty="hard", max_attempts=5,
+    res = generate_family(fam, tmp_path / "a", 2, difficulty="hard", max_attempts=5,
                              planner=FakePlanner(seconds=0.1), validate=no_check)
     assert res.bound_hit and res.rejected["difficulty easy"] == 5 and "kept 0 of 2 hard" in res.message
-    res = gp.generate_family(fam, tmp_path / "b", 1, max_attempts=2, planner=FakePlanner(length=3),
+    res = generate_family(fam, tmp_path / "b", 1, max_attempts=2, planner=FakePlanner(length=3),
                              validate=no_check)
     assert res.rejected["plan too short"] == 2
-    res = gp.generate_family(fam, tmp_path / "c", 1, max_attempts=1, planner=FakePlanner(length=12))
+    res = generate_family(fam, tmp_path / "c", 1, max_attempts=1, planner=FakePlanner(length=12))
     assert res.rejected["invalid plan"] == 1  # the real check_plan refuses the dummy steps
 
 
 # ------------------------------------------------------------------ real Fast Downward
 
 @pytest.mark.parametrize("domain,family,dom", [
-    ("sokomindplus", lambda: gp.SokomindPlusFamily(6), SOKO_DOMAIN),
-    ("difficultlogistics", lambda: gp.DifficultLogisticsFamily(**{**DL_TRAIN, "locations": (3, 4),
+    ("sokomindplus", lambda: SokomindPlusFamily(6), SOKO_DOMAIN),
+    ("difficultlogistics", lambda: DifficultLogisticsFamily(**{**DL_TRAIN, "locations": (3, 4),
                                                                   "packages": (2, 3)}), DL_DOMAIN),
 ])
 def test_small_generation_with_fd_keeps_valid_plans(tmp_path, domain, family, dom):
-    from up_llmflax.fast_downward import FastDownward
+    from up_llmflax.planners.fast_downward import FastDownward
 
-    res = gp.generate_family(family(), tmp_path, 1, seed=0, min_plan_length=5, fd_time_limit=20,
+    res = generate_family(family(), tmp_path, 1, seed=0, min_plan_length=5, fd_time_limit=20,
                              max_attempts=10)
     assert not res.bound_hit, res.message
     [entry] = res.kept
     path = tmp_path / entry["file"]
     out = FastDownward().plan(dom.read_text(), path.read_text(), 20)
-    assert out.status == "found" and len(out.plan) >= 5
+    assert out.status == "solved" and len(out.plan) >= 5
     assert check_plan(task_from_pddl(dom, path), out.plan).valid
-    assert entry["difficulty"] in gp.DIFFICULTIES and entry["plan_length"] >= 5
+    assert entry["difficulty"] in DIFFICULTIES and entry["plan_length"] >= 5
 
 
 def test_cli_sokomindplus_writes_problems_and_index(tmp_path):

@@ -1,5 +1,5 @@
 """``tools/gen_rules`` from the shell against a loopback fake Ollama: the artifact it writes passes
-``validate-rules`` and plans through the UP engine; failures give exit codes and advice."""
+``rules validate`` and plans through the UP engine; failures give exit codes and advice."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import subprocess
 import sys
 
 from conftest import MAZE_DOMAIN, REPO, assert_artifact_plans
-from fake_llm import FakeLLM
 from test_rulegen import GOOD_COMP, GOOD_RELAX, MANUAL_RULE, stringify
 from test_llm_backends import closed_port_url
 
@@ -20,8 +19,8 @@ def gen(*args):
                           timeout=120)
 
 
-def test_gen_rules_writes_an_artifact_the_engine_plans_with(httpserver, tmp_path):
-    fake = FakeLLM(httpserver, "ollama").by_kind([GOOD_RELAX], [GOOD_COMP])
+def test_gen_rules_writes_an_artifact_the_engine_plans_with(llm_server, tmp_path):
+    fake = llm_server("ollama").by_kind([GOOD_RELAX], [GOOD_COMP])
     out = gen(MAZE_DOMAIN, "--url", fake.url, "-o", tmp_path)
     assert out.returncode == 0, out.stderr
     artifact = tmp_path / "llm-gemma3-12b.json"
@@ -33,8 +32,8 @@ def test_gen_rules_writes_an_artifact_the_engine_plans_with(httpserver, tmp_path
     assert_artifact_plans(artifact, timeout=20)
 
 
-def test_gen_rules_to_a_named_file(httpserver, tmp_path):
-    fake = FakeLLM(httpserver, "ollama").by_kind([GOOD_RELAX], [GOOD_COMP])
+def test_gen_rules_to_a_named_file(llm_server, tmp_path):
+    fake = llm_server("ollama").by_kind([GOOD_RELAX], [GOOD_COMP])
     target = tmp_path / "sub" / "mine.json"
     out = gen(MAZE_DOMAIN, "--url", fake.url, "-o", target, "-q")
     assert out.returncode == 0, out.stderr
@@ -50,15 +49,15 @@ def test_no_server_says_what_to_run_instead(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_missing_model_says_how_to_pull_it(httpserver, tmp_path):
-    fake = FakeLLM(httpserver, "ollama", models=("llama3.1:8b",))
+def test_missing_model_says_how_to_pull_it(llm_server, tmp_path):
+    fake = llm_server("ollama", models=("llama3.1:8b",))
     out = gen(MAZE_DOMAIN, "--url", fake.url, "--model", "qwen2.5:14b", "-o", tmp_path)
     assert out.returncode == 3 and "ollama pull qwen2.5:14b" in out.stderr and "llama3.1:8b" in out.stderr
 
 
-def test_never_valid_exits_2_with_a_report_and_no_artifact(httpserver, tmp_path):
+def test_never_valid_exits_2_with_a_report_and_no_artifact(llm_server, tmp_path):
     bad = json.dumps({"rule0": stringify(MANUAL_RULE)})
-    fake = FakeLLM(httpserver, "ollama").by_kind([bad] * 2, [GOOD_COMP])
+    fake = llm_server("ollama").by_kind([bad] * 2, [GOOD_COMP])
     out = gen(MAZE_DOMAIN, "--url", fake.url, "-o", tmp_path, "--attempts", "2")
     assert out.returncode == 2, out.stderr
     assert "no answer without format errors in 2 attempt" in out.stderr and "is a string" in out.stderr

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import DATA, MAZE_DOMAIN, shared_path, up_problem, up_validate
-from scorers.base import ScorerError
+from up_llmflax.errors import ScorerError
 from scorers.gnn import GNNScorer, ModelConfig, numpy_forward
 from scorers.graph import GraphSchema, encode
 from scorers.training import solve_dataset, train
@@ -52,7 +52,7 @@ def test_schema_and_exact_features_of_a_tiny_task():
 def test_encoding_works_on_all_three_domains():
     for dom, prob in [("mazenamo", "train_8x8/problem_0.pddl"), ("difficultlogistics", "dev/problem_0.pddl"),
                       ("sokomindplus", "dev_15x15/problem_0.pddl")]:
-        from up_llmflax.from_pddl import task_from_pddl
+        from up_llmflax.task.from_pddl import task_from_pddl
 
         t = task_from_pddl(shared_path("benchmarks", dom, "domain.pddl"), shared_path("benchmarks", dom, prob))
         g = encode(t, GraphSchema.from_task(t))
@@ -72,11 +72,11 @@ def trained(tmp_path_factory):
 def test_training_lowers_the_loss_and_ranks_plan_objects_first(trained):
     scorer, report, solved, _ = trained
     assert report.epochs[-1]["train_loss"] < 0.8 * report.epochs[0]["train_loss"]
-    from up_llmflax.from_pddl import task_from_pddl
+    from up_llmflax.task.from_pddl import task_from_pddl
 
     path, plan = solved[0]
     task = task_from_pddl(MAZE_DOMAIN, path)
-    scores = scorer.score(task)
+    scores = scorer.score(task).values
     used = {a for step in plan for a in step[1:]}
     pos = np.mean([scores[o] for o in used])
     neg = np.mean([scores[o] for o in task.objects if o not in used])
@@ -96,7 +96,7 @@ def test_numpy_inference_matches_torch_and_save_load_round_trips(trained, tmp_pa
     import torch
 
     from scorers.gnn import build_network, graph_tensors
-    from up_llmflax.from_pddl import task_from_pddl
+    from up_llmflax.task.from_pddl import task_from_pddl
 
     scorer, _, solved, _ = trained
     net = build_network(scorer.schema, ModelConfig(**scorer.meta["model"]))
@@ -108,7 +108,7 @@ def test_numpy_inference_matches_torch_and_save_load_round_trips(trained, tmp_pa
     assert np.allclose(numpy_forward(scorer.weights, scorer.steps, g), ref, atol=1e-5)
     scorer.save(tmp_path / "m.npz")
     back = GNNScorer.load(tmp_path / "m.npz", task.predicates_fingerprint())
-    assert back.score(task) == scorer.score(task)
+    assert back.score(task).values == scorer.score(task).values
     meta = json.loads((tmp_path / "m.meta.json").read_text())
     assert meta["model_file"] == "m.npz" and meta["training"]["seed"] == 0 and meta["domain_fingerprint"]
 
@@ -118,7 +118,7 @@ def test_domain_mismatch_and_bad_files_are_errors(trained, tmp_path):
     scorer.save(tmp_path / "m.npz")
     with pytest.raises(ScorerError, match="trained for domain 'mazenamo'"):
         GNNScorer.load(tmp_path / "m.npz", "sha256:" + "1" * 32)
-    from up_llmflax.from_pddl import task_from_pddl
+    from up_llmflax.task.from_pddl import task_from_pddl
 
     other = task_from_pddl(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
     with pytest.raises(ScorerError, match="not for this problem's"):
@@ -146,7 +146,7 @@ def test_flax_with_gnn_solves_an_8x8_problem_through_the_engine(trained, tmp_pat
 
 def test_gnn_without_a_model_for_the_domain_is_a_clear_error():
     from up_llmflax.errors import ConfigError
-    from up_llmflax.from_pddl import task_from_pddl
+    from up_llmflax.task.from_pddl import task_from_pddl
     from up_llmflax.planner import LLMFlaxPlanner
 
     t = task_from_pddl(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")

@@ -1,4 +1,4 @@
-"""LLM backends against a real HTTP server on loopback (pytest-httpserver): success, accounting,
+"""LLM backends against a real HTTP server on loopback (pytest-llm_server): success, accounting,
 and every failure a user meets — down, 5xx, 404 model, hang, trickle, stream, non-JSON,
 truncation — each a clear error within the time limit, never a hang."""
 
@@ -10,11 +10,11 @@ import time
 
 import pytest
 
-from fake_llm import FakeLLM, Fault
-from rulegen.errors import (LLMContextOverflow, LLMError, LLMModelNotFound, LLMResponseError, LLMServerError,
-                            LLMTimeout, LLMUnavailable, RuleGenError)
-from rulegen.llm import Message, make_backend
-from rulegen.llm.ollama import ollama_url
+from up_llmflax.bench.standin_llm import Fault
+from up_llmflax.errors import (LLMContextOverflow, LLMError, LLMModelNotFound, LLMResponseError, LLMServerError,
+                            LLMTimeout, LLMUnavailable, RuleGenError, ConfigError, LLMFlaxError)
+from up_llmflax.llm import Message, make_backend
+from up_llmflax.llm.ollama import ollama_url
 
 MSGS = [Message("system", "answer in JSON"), Message("user", "give {}")]
 
@@ -28,8 +28,8 @@ def closed_port_url() -> str:
 
 
 # ----------------------------------------------------------------------------- Ollama
-def test_ollama_chat_sends_native_request_and_records_accounting(httpserver):
-    fake = FakeLLM(httpserver, "ollama", ['{"a": 1}'])
+def test_ollama_chat_sends_native_request_and_records_accounting(llm_server):
+    fake = llm_server("ollama", ['{"a": 1}'])
     b = make_backend("ollama", model="gemma3:12b", url=fake.url, temperature=0.0, seed=7, num_ctx=4096)
     schema = {"type": "object"}
     reply = b.chat(MSGS, schema=schema)
@@ -42,21 +42,21 @@ def test_ollama_chat_sends_native_request_and_records_accounting(httpserver):
     assert b.calls[-1]["ok"] is True
 
 
-def test_ollama_without_schema_asks_for_json(httpserver):
-    fake = FakeLLM(httpserver, "ollama", ['{}'])
+def test_ollama_without_schema_asks_for_json(llm_server):
+    fake = llm_server("ollama", ['{}'])
     make_backend("ollama", model="gemma3:12b", url=fake.url).chat(MSGS)
     assert fake.requests[0]["format"] == "json"
 
 
-def test_ollama_health_check_and_missing_model(httpserver):
-    fake = FakeLLM(httpserver, "ollama", [], models=("qwen2.5:14b",))
+def test_ollama_health_check_and_missing_model(llm_server):
+    fake = llm_server("ollama", [], models=("qwen2.5:14b",))
     assert "qwen2.5:14b" in make_backend("ollama", model="qwen2.5:14b", url=fake.url).check()
     with pytest.raises(LLMModelNotFound, match=r"ollama pull gemma3:12b"):
         make_backend("ollama", model="gemma3:12b", url=fake.url).check()
 
 
-def test_ollama_404_for_missing_model_names_it_and_the_fix(httpserver):
-    fake = FakeLLM(httpserver, "ollama", ['{}'], models=("other",))
+def test_ollama_404_for_missing_model_names_it_and_the_fix(llm_server):
+    fake = llm_server("ollama", ['{}'], models=("other",))
     with pytest.raises(LLMModelNotFound) as err:
         make_backend("ollama", model="gemma3:12b", url=fake.url).chat(MSGS)
     assert "model 'gemma3:12b' not found" in str(err.value) and "ollama pull gemma3:12b" in str(err.value)
@@ -72,33 +72,33 @@ def test_ollama_host_normalisation(monkeypatch):
     assert ollama_url("https://llm.example.org/") == "https://llm.example.org:443"
 
 
-def test_ollama_truncated_prompt_is_detected(httpserver):
+def test_ollama_truncated_prompt_is_detected(llm_server):
     # Ollama keeps about half the window of an over-long prompt and reports the kept count
     # (here the server runs a 4096-token window although 8192 was asked for)
-    fake = FakeLLM(httpserver, "ollama", ['{}'], prompt_eval_count=lambda body: 4096 // 2 + 2)
+    fake = llm_server("ollama", ['{}'], prompt_eval_count=lambda body: 4096 // 2 + 2)
     b = make_backend("ollama", model="gemma3:12b", url=fake.url, num_ctx=8192, max_tokens=64)
     long = [Message("user", "(define (domain d) " + "xy " * 8000 + ")")]
     with pytest.raises(LLMContextOverflow, match="truncated the prompt"):
         b.chat(long)
 
 
-def test_server_refusing_an_overlong_prompt_is_a_context_error(httpserver):
+def test_server_refusing_an_overlong_prompt_is_a_context_error(llm_server):
     body = json.dumps({"error": "the input length exceeds the context length (4096)"})
-    fake = FakeLLM(httpserver, "ollama", [Fault(400, body=body)])
+    fake = llm_server("ollama", [Fault(400, body=body)])
     with pytest.raises(LLMContextOverflow, match="exceeds the context length"):
         make_backend("ollama", model="gemma3:12b", url=fake.url).chat(MSGS)
 
 
-def test_prompt_that_cannot_fit_is_refused_before_sending(httpserver):
-    fake = FakeLLM(httpserver, "ollama", ['{}'])
+def test_prompt_that_cannot_fit_is_refused_before_sending(llm_server):
+    fake = llm_server("ollama", ['{}'])
     b = make_backend("ollama", model="gemma3:12b", url=fake.url, num_ctx=1024, max_tokens=256)
     with pytest.raises(LLMContextOverflow, match="num_ctx=1024"):
         b.chat([Message("user", "word " * 4000)])
     assert fake.requests == []
 
 
-def test_prompt_caching_is_not_mistaken_for_truncation(httpserver):
-    fake = FakeLLM(httpserver, "ollama", ['{}'], prompt_eval_count=lambda body: 3)
+def test_prompt_caching_is_not_mistaken_for_truncation(llm_server):
+    fake = llm_server("ollama", ['{}'], prompt_eval_count=lambda body: 3)
     b = make_backend("ollama", model="gemma3:12b", url=fake.url, num_ctx=8192)
     assert b.chat([Message("user", "y " * 3000)]).prompt_tokens == 3
 
@@ -116,32 +116,32 @@ def test_server_down_is_unavailable_after_bounded_retries(api):
 
 
 @pytest.mark.parametrize("api", ["ollama", "openai"])
-def test_5xx_is_retried_then_succeeds(httpserver, api):
+def test_5xx_is_retried_then_succeeds(llm_server, api):
     err = json.dumps({"error": "loading model"})
-    fake = FakeLLM(httpserver, api, [Fault(503, body=err), Fault(502, body=err), '{"ok": true}'], models=("m",))
+    fake = llm_server(api, [Fault(503, body=err), Fault(502, body=err), '{"ok": true}'], models=("m",))
     reply = make_backend(api, model="m", url=fake.url, retries=2, backoff=0.01).chat(MSGS)
     assert reply.text == '{"ok": true}' and reply.http_attempts == 3
 
 
 @pytest.mark.parametrize("api", ["ollama", "openai"])
-def test_persistent_5xx_carries_the_server_message(httpserver, api):
+def test_persistent_5xx_carries_the_server_message(llm_server, api):
     body = json.dumps({"error": {"message": "CUDA out of memory"}} if api == "openai" else {"error": "CUDA out of memory"})
-    fake = FakeLLM(httpserver, api, [Fault(500, body=body)] * 3, models=("m",))
+    fake = llm_server(api, [Fault(500, body=body)] * 3, models=("m",))
     with pytest.raises(LLMServerError, match="HTTP 500: CUDA out of memory") as err:
         make_backend(api, model="m", url=fake.url, retries=2, backoff=0.01).chat(MSGS)
     assert len(fake.requests) == 3 and err.value.status == 500
 
 
-def test_4xx_is_not_retried(httpserver):
-    fake = FakeLLM(httpserver, "ollama", [Fault(400, body=json.dumps({"error": "invalid format schema"}))])
+def test_4xx_is_not_retried(llm_server):
+    fake = llm_server("ollama", [Fault(400, body=json.dumps({"error": "invalid format schema"}))])
     with pytest.raises(LLMServerError, match="HTTP 400: invalid format schema"):
         make_backend("ollama", model="gemma3:12b", url=fake.url, retries=3, backoff=0.01).chat(MSGS)
     assert len(fake.requests) == 1
 
 
 @pytest.mark.parametrize("api", ["ollama", "openai"])
-def test_hanging_server_times_out_without_retry(httpserver, api):
-    fake = FakeLLM(httpserver, api, [Fault(delay=2.0, body="{}")], models=("m",))
+def test_hanging_server_times_out_without_retry(llm_server, api):
+    fake = llm_server(api, [Fault(delay=2.0, body="{}")], models=("m",))
     t0 = time.monotonic()
     with pytest.raises(LLMTimeout, match="within 0.5s"):
         make_backend(api, model="m", url=fake.url, timeout=0.5, retries=3).chat(MSGS)
@@ -150,9 +150,9 @@ def test_hanging_server_times_out_without_retry(httpserver, api):
     assert len(fake.requests) == 1
 
 
-def test_trickling_server_is_cut_at_the_deadline(httpserver):
+def test_trickling_server_is_cut_at_the_deadline(llm_server):
     body = json.dumps({"message": {"role": "assistant", "content": "{}"}, "done": True})
-    fake = FakeLLM(httpserver, "ollama", [Fault(body=body, trickle=0.1)])
+    fake = llm_server("ollama", [Fault(body=body, trickle=0.1)])
     t0 = time.monotonic()
     with pytest.raises(LLMTimeout, match="still sending"):
         make_backend("ollama", model="gemma3:12b", url=fake.url, timeout=1.0).chat(MSGS)
@@ -160,8 +160,8 @@ def test_trickling_server_is_cut_at_the_deadline(httpserver):
     fake.settle()
 
 
-def test_call_timeout_is_capped_by_the_callers_limit(httpserver):
-    fake = FakeLLM(httpserver, "ollama", [Fault(delay=1.5, body="{}")])
+def test_call_timeout_is_capped_by_the_callers_limit(llm_server):
+    fake = llm_server("ollama", [Fault(delay=1.5, body="{}")])
     t0 = time.monotonic()
     with pytest.raises(LLMTimeout):
         make_backend("ollama", model="gemma3:12b", url=fake.url, timeout=60).chat(MSGS, timeout=0.3)
@@ -177,22 +177,22 @@ def test_call_timeout_is_capped_by_the_callers_limit(httpserver):
     ("application/json", "", "empty answer"),
     ("application/json", '{"done": true}', "no message.content"),
 ])
-def test_malformed_replies_are_clear_errors(httpserver, ctype, body, match):
-    fake = FakeLLM(httpserver, "ollama", [Fault(body=body, content_type=ctype)])
+def test_malformed_replies_are_clear_errors(llm_server, ctype, body, match):
+    fake = llm_server("ollama", [Fault(body=body, content_type=ctype)])
     with pytest.raises(LLMResponseError, match=match):
         make_backend("ollama", model="gemma3:12b", url=fake.url).chat(MSGS)
 
 
-def test_empty_model_answer_is_an_error(httpserver):
-    fake = FakeLLM(httpserver, "ollama", ["   "])
+def test_empty_model_answer_is_an_error(llm_server):
+    fake = llm_server("ollama", ["   "])
     with pytest.raises(LLMResponseError, match="empty answer"):
         make_backend("ollama", model="gemma3:12b", url=fake.url).chat(MSGS)
 
 
 # ----------------------------------------------------------------------------- OpenAI-compatible
-def test_openai_chat_with_schema_key_and_usage(httpserver, monkeypatch):
+def test_openai_chat_with_schema_key_and_usage(llm_server, monkeypatch):
     monkeypatch.setenv("MY_KEY", "sk-test")
-    fake = FakeLLM(httpserver, "openai", ['{"x": 1}'], models=("qwen",))
+    fake = llm_server("openai", ['{"x": 1}'], models=("qwen",))
     b = make_backend("openai", model="qwen", url=fake.url, api_key_env="MY_KEY", max_tokens=99)
     reply = b.chat(MSGS, schema={"type": "object"})
     body = fake.requests[0]
@@ -203,15 +203,15 @@ def test_openai_chat_with_schema_key_and_usage(httpserver, monkeypatch):
     assert b.url.endswith("/v1")
 
 
-def test_openai_without_model_uses_the_only_served_one(httpserver):
-    fake = FakeLLM(httpserver, "openai", ['{}'], models=("only-one",))
+def test_openai_without_model_uses_the_only_served_one(llm_server):
+    fake = llm_server("openai", ['{}'], models=("only-one",))
     b = make_backend("openai", url=fake.url + "/v1")
     b.chat(MSGS)
     assert fake.requests[0]["model"] == "only-one" and b.model == "only-one"
 
 
-def test_openai_missing_model(httpserver):
-    fake = FakeLLM(httpserver, "openai", ['{}'], models=("a", "b"))
+def test_openai_missing_model(llm_server):
+    fake = llm_server("openai", ['{}'], models=("a", "b"))
     with pytest.raises(LLMModelNotFound, match="served: a, b"):
         make_backend("openai", model="c", url=fake.url).check()
     with pytest.raises(LLMModelNotFound, match="does not exist"):
@@ -219,10 +219,11 @@ def test_openai_missing_model(httpserver):
 
 
 def test_unknown_backend_and_bad_option():
-    with pytest.raises(RuleGenError, match="choose one of: ollama, openai, llama-cpp"):
+    with pytest.raises(ConfigError, match="choose one of: ollama, openai, llama-cpp"):
         make_backend("gpt5")
-    with pytest.raises(RuleGenError, match="bad option"):
+    with pytest.raises(ConfigError, match="bad option"):
         make_backend("ollama", colour="red")
-    with pytest.raises(RuleGenError):
+    with pytest.raises(ConfigError):
         make_backend("ollama", timeout=0)
-    assert issubclass(LLMError, RuleGenError)
+    # raised at planning time too (Stages 2 and 3): under the one root, not under rule generation's
+    assert issubclass(LLMError, LLMFlaxError) and not issubclass(LLMError, RuleGenError)

@@ -10,13 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import DATA, MAZE_DOMAIN, shared_path
-from fake_llm import FakeLLM, Fault
-from rulegen.llm import make_backend
+from up_llmflax.bench.standin_llm import Fault
+from up_llmflax.llm import make_backend
 from scorers import get_scorer
 from scorers.llm import rank_scores
-from up_llmflax.from_pddl import task_from_pddl
+from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.planner import LLMFlaxPlanner
-from up_llmflax.validate import check_plan
+from up_llmflax.task.validate import check_plan
 
 
 @pytest.fixture
@@ -28,48 +28,52 @@ def scorer(url, **kw):
     return get_scorer("llm", backend=make_backend("ollama", model="gemma3:12b", url=url, backoff=0.01), **kw)
 
 
-def test_paper_mode_validates_the_answer(httpserver, maze3):
+def test_paper_mode_validates_the_answer(llm_server, maze3):
     answer = {"r": 1, "p0": 0.9, "o1": 1.7, "ghost": 0.5, "p3": "high", "p6": -2}
-    fake = FakeLLM(httpserver, "ollama", [json.dumps(answer)])
+    fake = llm_server("ollama", [json.dumps(answer)])
     s = scorer(fake.url, mode="paper", fact_cap=10)
-    scores = s.score(maze3)
+    out = s.score(maze3)
+    scores, info = out.values, out.info
     assert set(scores) == set(maze3.objects) and all(0.0 <= v <= 1.0 for v in scores.values())
     assert scores["o1"] == 1.0 and scores["p6"] == 0.0 and scores["p0"] == 0.9 and scores["p1"] == 0.1
-    assert s.last["unknown"] == 2 and s.last["clipped"] == 2 and s.last["missing"] == len(maze3.objects) - 4
-    assert s.last["facts_shown"] == 10 and s.last["facts_total"] == len(maze3.init)
+    assert info["unknown"] == 2 and info["clipped"] == 2 and info["missing"] == len(maze3.objects) - 4
+    assert info["facts_shown"] == 10 and info["facts_total"] == len(maze3.init)
     assert "first 10 facts" in fake.requests[0]["messages"][0]["content"]
 
 
-def test_ranked_mode_gives_a_smooth_distribution(httpserver, maze3):
-    fake = FakeLLM(httpserver, "ollama", [json.dumps({"ranking": ["o1", "p3", "zzz", "p6"]})])
+def test_ranked_mode_gives_a_smooth_distribution(llm_server, maze3):
+    fake = llm_server("ollama", [json.dumps({"ranking": ["o1", "p3", "zzz", "p6"]})])
     s = scorer(fake.url)
-    scores = s.score(maze3)
+    out = s.score(maze3)
+    scores, info = out.values, out.info
     assert scores["r"] == scores["p0"] == 0.95  # goal objects at the top
     assert 0.95 == scores["o1"] > scores["p3"] > scores["p6"] >= 0.55
-    assert all(0.0 < v <= 1.0 for v in scores.values()) and s.last["unknown"] == 1 and s.last["scored"] == 3
+    assert all(0.0 < v <= 1.0 for v in scores.values()) and info["unknown"] == 1 and info["scored"] == 3
     assert len(set(scores.values())) >= 4  # not a binary top-K
-    assert s.last["facts_shown"] == s.last["facts_total"] == len(maze3.init)
+    assert info["facts_shown"] == info["facts_total"] == len(maze3.init)
     enum = fake.requests[0]["format"]["properties"]["ranking"]["items"]["enum"]
     assert set(enum) == set(maze3.objects)
 
 
-def test_one_call_per_problem_and_train_is_a_no_op(httpserver, maze3):
-    fake = FakeLLM(httpserver, "ollama", [json.dumps({"ranking": ["o1"]})])
+def test_one_call_per_problem_and_train_is_a_no_op(llm_server, maze3):
+    fake = llm_server("ollama", [json.dumps({"ranking": ["o1"]})])
     s = scorer(fake.url)
     first = s.score(maze3)
-    assert s.score(maze3) == first and len(fake.requests) == 1 and s.last["cached"] is True
+    again = s.score(maze3)
+    assert again.values == first.values and len(fake.requests) == 1 and again.cached and not first.cached
     assert s.train() is None
 
 
 @pytest.mark.parametrize("script", [[Fault(500, body='{"error": "boom"}')] * 3, ["I rank o1 first."],
                                     [Fault(delay=2.0, body="{}")]])
-def test_any_failure_gives_everyone_half(httpserver, maze3, script):
-    fake = FakeLLM(httpserver, "ollama", script)
+def test_any_failure_gives_everyone_half(llm_server, maze3, script):
+    fake = llm_server("ollama", script)
     s = scorer(fake.url)
-    scores = s.score(maze3, time_limit=0.5)
+    out = s.score(maze3, time_limit=0.5)
     fake.settle()
-    assert set(scores.values()) == {0.5} and set(scores) == set(maze3.objects) and s.last["error"]
-    assert s.last["seconds"] < 1.5
+    scores = out.values
+    assert set(scores.values()) == {0.5} and set(scores) == set(maze3.objects) and out.error
+    assert out.info["seconds"] < 1.5
 
 
 MAZE3 = task_from_pddl(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
@@ -88,26 +92,25 @@ def test_rank_scores_property(data):
     assert all(v <= 0.5 for v in unranked)
 
 
-def test_ranked_prompt_fits_every_fact_of_a_15x15_problem_where_the_paper_shows_80(httpserver):
+def test_ranked_prompt_fits_every_fact_of_a_15x15_problem_where_the_paper_shows_80(llm_server):
     task = task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_15x15_hard", "problem_0.pddl"))
-    fake = FakeLLM(httpserver, "ollama", [json.dumps({"ranking": []}), json.dumps({})])
+    fake = llm_server("ollama", [json.dumps({"ranking": []}), json.dumps({})])
     ranked, paper = scorer(fake.url), scorer(fake.url, mode="paper")
-    ranked.score(task)
-    paper.score(task)
+    r, p = ranked.score(task).info, paper.score(task).info
     assert len(task.objects) > 240
-    assert ranked.last["facts_shown"] == ranked.last["facts_total"] == len(task.init)
-    assert ranked.last["prompt_chars"] <= 24000
-    assert paper.last["facts_shown"] == 80
+    assert r["facts_shown"] == r["facts_total"] == len(task.init)
+    assert r["prompt_chars"] <= 24000
+    assert p["facts_shown"] == 80
 
 
-def test_full_config_uses_llm_scorer_recovery_and_rules(httpserver, maze3):
+def test_full_config_uses_llm_scorer_recovery_and_rules(llm_server, maze3):
     def answer(body):
         prompt = body["messages"][0]["content"]
         if "Rank the" in prompt:
             return json.dumps({"ranking": ["p6", "p3", "o1"]})
         return json.dumps({"objects": ["o1"]})
 
-    fake = FakeLLM(httpserver, "ollama", [answer] * 4)
+    fake = llm_server("ollama", [answer] * 4)
     planner = LLMFlaxPlanner(config="full", rules="manual", llm={"backend": "ollama", "url": fake.url,
                                                                   "model": "gemma3:12b"})
     res = planner.solve_task(maze3, timeout=40)
@@ -117,7 +120,7 @@ def test_full_config_uses_llm_scorer_recovery_and_rules(httpserver, maze3):
 
 
 def test_llm_scorer_needs_a_backend():
-    from scorers.base import ScorerError
+    from up_llmflax.errors import ScorerError
 
     with pytest.raises(ScorerError, match="needs an LLM"):
         get_scorer("llm")
@@ -125,11 +128,11 @@ def test_llm_scorer_needs_a_backend():
         get_scorer("llm", backend=object(), mode="vibes")
 
 
-def test_scoring_shows_in_the_trace_with_its_latency(httpserver, maze3):
-    fake = FakeLLM(httpserver, "ollama", [json.dumps({"ranking": ["p6", "p3", "o1"]})])
+def test_scoring_shows_in_the_trace_with_its_latency(llm_server, maze3):
+    fake = llm_server("ollama", [json.dumps({"ranking": ["p6", "p3", "o1"]})])
     planner = LLMFlaxPlanner(rules="manual", scorer="llm", llm={"backend": "ollama", "url": fake.url,
                                                                  "model": "gemma3:12b"})
     res = planner.solve_task(maze3, timeout=20)
     first = res.attempts[0]
-    assert first.stage == "scoring" and first.status == "ok" and "mode=ranked" in first.detail
-    assert "scoring_seconds" in res.metrics() and res.plan is not None
+    assert first.stage == "scoring" and first.status == "scored" and "mode=ranked" in first.detail
+    assert "scoring_seconds" in res.to_up_metrics() and res.plan is not None

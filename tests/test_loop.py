@@ -3,40 +3,40 @@ and end to end with real Fast Downward on the fixtures."""
 
 from __future__ import annotations
 
-import re
-
 import pytest
 
 from conftest import FakeClock, DATA, MAZE_DOMAIN, REPO
-from up_llmflax import fast_downward as fd
-from up_llmflax.from_pddl import task_from_pddl
-from up_llmflax.loop import (SOLVED, TIMEOUT, UNSOLVABLE_INCOMPLETE, UNSOLVABLE_PROVEN, Budget, decay_sets,
-                             run_loop)
+from up_llmflax.loop import Budget, decay_sets, run_loop
+from up_llmflax.planners import PlanOutcome, SubtaskPlanner
+from up_llmflax.planners import fast_downward as fd
+from up_llmflax.results import Status
+from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.rules import load_rules
-from up_llmflax.validate import check_plan
+from up_llmflax.task.validate import check_plan
 
 MAZE_RULES = REPO / "domains" / "mazenamo" / "rules" / "manual.json"
 
 
-class ScriptedPlanner:
+class ScriptedPlanner(SubtaskPlanner):
     """Answers from a script keyed by the number of objects; advances the fake clock."""
+
+    name = "scripted"
 
     def __init__(self, clock, script, plan=None, cost=0.5):
         self.clock, self.script, self.plan_steps, self.cost = clock, script, plan, cost
         self.calls: list[tuple[int, float, float]] = []  # (objects, start, time_limit)
 
-    def plan(self, domain_text, problem_text, time_limit):
-        objs = re.search(r"\(:objects (.*)\)", problem_text).group(1).split()
-        n = len([o for i, o in enumerate(objs) if o != "-" and (i == 0 or objs[i - 1] != "-")])
+    def solve(self, task, time_limit):
+        n = len([o for o in task.objects if o not in task.constants])
         self.calls.append((n, self.clock.now, time_limit))
         status = self.script(n)
-        if status == fd.TIMEOUT:
+        if status == Status.TIMEOUT:
             self.clock.now += time_limit
-            return fd.FDOutcome(fd.TIMEOUT, None, time_limit, None, "")
+            return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "")
         self.clock.now += self.cost
-        if status == fd.FOUND:
-            return fd.FDOutcome(fd.FOUND, self.plan_steps, self.cost, 0, "")
-        return fd.FDOutcome(status, None, self.cost, 12 if status == fd.UNSOLVABLE else 1, "")
+        if status == Status.SOLVED:
+            return PlanOutcome(Status.SOLVED, self.plan_steps, self.cost, 0, "")
+        return PlanOutcome(status, None, self.cost, 12 if status == Status.UNSOLVABLE_INCOMPLETE else 1, "")
 
 
 @pytest.fixture
@@ -60,12 +60,13 @@ def test_decay_sets_grow_and_end_with_everything(maze3):
 def test_step1_is_capped_at_a_sixth_then_step2_and_step3_follow(maze3):
     clock = FakeClock()
     n_all = len(maze3.objects)
-    planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE if n < 4 else fd.TIMEOUT if n == n_all else fd.FOUND,
+    planner = ScriptedPlanner(clock, lambda n: (Status.UNSOLVABLE_INCOMPLETE if n < 4 else Status.TIMEOUT if n == n_all
+                                                else Status.SOLVED),
                               plan=known_plan())
     scores = dict.fromkeys(maze3.objects, 0.5)
     res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
                    timeout=12.0, clock=clock)
-    assert res.status == SOLVED and res.stage in ("step2", "step3")
+    assert res.status == Status.SOLVED and res.stage in ("step2", "step3")
     first = planner.calls[0]
     assert first[2] <= 12.0 / 6 + 1e-9
     stages = [a.stage for a in res.attempts]
@@ -78,11 +79,11 @@ def test_fallback_grows_the_set_down_to_the_full_task(maze3):
     clock = FakeClock()
     n_all = len(maze3.objects)
     # only the full task is solvable
-    planner = ScriptedPlanner(clock, lambda n: fd.FOUND if n == n_all else fd.UNSOLVABLE, plan=known_plan())
+    planner = ScriptedPlanner(clock, lambda n: Status.SOLVED if n == n_all else Status.UNSOLVABLE_INCOMPLETE, plan=known_plan())
     scores = {o: (0.9 if o in ("p3", "p6") else 0.05) for o in maze3.objects}
     res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
                    timeout=30.0, clock=clock)
-    assert res.status == SOLVED and res.stage == "fallback"
+    assert res.status == Status.SOLVED and res.stage == "fallback"
     stages = [a.stage for a in res.attempts]
     assert stages[:4] == ["step1", "step2", "step2", "step3"] and set(stages[4:]) == {"fallback"}
     sizes = [n for n, _, _ in planner.calls]
@@ -94,46 +95,44 @@ def test_fallback_grows_the_set_down_to_the_full_task(maze3):
 def test_flax_step1_may_try_the_full_task_when_asked(maze3):
     clock = FakeClock()
     n_all = len(maze3.objects)
-    planner = ScriptedPlanner(clock, lambda n: fd.FOUND if n == n_all else fd.UNSOLVABLE, plan=known_plan())
+    planner = ScriptedPlanner(clock, lambda n: Status.SOLVED if n == n_all else Status.UNSOLVABLE_INCOMPLETE, plan=known_plan())
     res = run_loop(maze3, config="flax", scores=dict.fromkeys(maze3.objects, 0.5), rules=load_rules(MAZE_RULES),
                    planner=planner, timeout=30.0, clock=clock, budget=Budget(step1_full_task=True))
-    assert res.status == SOLVED and res.stage == "step1"
+    assert res.status == Status.SOLVED and res.stage == "step1"
 
 
 def test_neighbours_are_objects_sharing_a_fact(maze3):
-    from up_llmflax.loop import neighbours
-
-    assert neighbours(maze3, frozenset({"p6"})) == {"p3", "r"}
-    assert neighbours(maze3, frozenset({"p3"})) == {"p0", "p4", "p6", "o1"}
+    assert maze3.neighbours(frozenset({"p6"})) == {"p3", "r"}
+    assert maze3.neighbours(frozenset({"p3"})) == {"p0", "p4", "p6", "o1"}
 
 
 def test_an_invalid_plan_is_never_returned(maze3):
     clock = FakeClock()
-    planner = ScriptedPlanner(clock, lambda n: fd.FOUND, plan=(("moveforwardwhenup", "r", "p6", "p3"),))
+    planner = ScriptedPlanner(clock, lambda n: Status.SOLVED, plan=(("moveforwardwhenup", "r", "p6", "p3"),))
     res = run_loop(maze3, config="flax", scores=dict.fromkeys(maze3.objects, 0.5),
                    rules=load_rules(MAZE_RULES), planner=planner, timeout=10.0, clock=clock)
-    assert res.plan is None and res.status != SOLVED
-    assert any(a.status == "invalid" for a in res.attempts)
+    assert res.plan is None and res.status != Status.SOLVED
+    assert any(a.status == Status.INVALID_PLAN for a in res.attempts)
 
 
 def test_pruned_unsolvable_is_not_a_proof(maze3):
     clock = FakeClock()
     n_all = len(maze3.objects)
-    planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE if n < n_all else fd.TIMEOUT)
+    planner = ScriptedPlanner(clock, lambda n: Status.UNSOLVABLE_INCOMPLETE if n < n_all else Status.TIMEOUT)
     res = run_loop(maze3, config="ploi", scores=dict.fromkeys(maze3.objects, 0.5), planner=planner,
                    timeout=10.0, clock=clock)
-    assert res.status == TIMEOUT
+    assert res.status == Status.TIMEOUT
 
 
 def test_full_task_proof_is_reported_and_pruned_failures_are_incomplete():
     task = task_from_pddl(DATA / "unsolvable" / "domain.pddl", DATA / "unsolvable" / "problem.pddl")
     for config in ("pure", "ploi", "flax"):
         res = run_loop(task, config=config, timeout=30.0)
-        assert res.status == UNSOLVABLE_PROVEN, (config, res.trace())
+        assert res.status == Status.UNSOLVABLE_PROVEN, (config, res.trace())
     clock = FakeClock()
-    planner = ScriptedPlanner(clock, lambda n: fd.UNSOLVABLE)  # exit code 12: not proven
+    planner = ScriptedPlanner(clock, lambda n: Status.UNSOLVABLE_INCOMPLETE)  # exit code 12: not proven
     res = run_loop(task, config="flax", planner=planner, timeout=30.0, clock=clock)
-    assert res.status == UNSOLVABLE_INCOMPLETE
+    assert res.status == Status.UNSOLVABLE_INCOMPLETE
 
 
 @pytest.mark.parametrize("config", ["pure", "ploi", "flax"])
@@ -143,9 +142,9 @@ def test_real_fast_downward_on_fixtures(config):
         task = task_from_pddl(domain, problem)
         rules = load_rules(MAZE_RULES) if domain == MAZE_DOMAIN else None
         res = run_loop(task, config=config, timeout=30.0, **({"rules": rules} if rules else {}))
-        assert res.status == SOLVED, res.trace()
+        assert res.status == Status.SOLVED, res.trace()
         assert check_plan(task, res.plan).valid
-        assert res.metrics()["status"] == SOLVED and res.attempts
+        assert res.to_up_metrics()["status"] == Status.SOLVED and res.attempts
 
 
 def test_budget_parameters_are_checked():
@@ -161,7 +160,8 @@ def test_step3_tries_goal_plus_rough_objects_before_the_larger_set(maze3):
     clock = FakeClock()
     n_all = len(maze3.objects)
     rough = (("moveforwardwhenup", "r", "p6", "p3"), ("moveforwardwhenup", "r", "p3", "p0"))  # invalid: o1 on p3
-    planner = ScriptedPlanner(clock, lambda n: fd.FOUND if n == n_all - 1 else fd.UNSOLVABLE, plan=rough)
+    planner = ScriptedPlanner(clock, lambda n: Status.SOLVED if n == n_all - 1 else Status.UNSOLVABLE_INCOMPLETE,
+                              plan=rough)
     scores = {o: (0.9 if o in ("p4", "p5", "p2") else 0.05) for o in maze3.objects}
     res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
                    timeout=30.0, clock=clock)

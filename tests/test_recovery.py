@@ -5,22 +5,23 @@ end through the planner with a fake Ollama server on loopback and real Fast Down
 from __future__ import annotations
 
 import json
-import re
 
 import pytest
 
 from conftest import FakeClock, DATA, MAZE_DOMAIN, REPO
-from fake_llm import FakeLLM, Fault
-from rulegen.errors import LLMTimeout
-from rulegen.llm import LLMReply
-from up_llmflax import fast_downward as fd
+from up_llmflax.bench.standin_llm import Fault
+from up_llmflax.errors import LLMTimeout
+from up_llmflax.llm import LLMReply
+from up_llmflax.planners import fast_downward as fd
 from up_llmflax.errors import ConfigError
-from up_llmflax.from_pddl import task_from_pddl
-from up_llmflax.loop import SOLVED, Budget, configuration, run_loop
+from up_llmflax.task.from_pddl import task_from_pddl
+from up_llmflax.loop import Budget, configuration, run_loop
+from up_llmflax.planners import PlanOutcome
+from up_llmflax.results import Status
 from up_llmflax.planner import LLMFlaxPlanner
 from up_llmflax.recovery import Recovery, RecoveryPolicy
 from up_llmflax.rules import load_rules
-from up_llmflax.validate import check_plan
+from up_llmflax.task.validate import check_plan
 
 RULES = load_rules(REPO / "domains" / "mazenamo" / "rules" / "manual.json")
 NEEDED = {"r", "o1", "p6", "p3", "p0"}  # the objects of tests/data/maze3/plan.txt
@@ -34,18 +35,20 @@ class ByObjects:
     """A scripted Fast Downward: times out on sets without o1 (as FD does on a pruned task it
     cannot finish), finds the known plan when every needed object is there."""
 
+    name = "scripted"
+
     def __init__(self, clock, everything):
         self.clock, self.everything = clock, everything
         self.calls: list[tuple[frozenset, float, float]] = []
 
-    def plan(self, domain_text, problem_text, time_limit):
-        objs = set(re.search(r"\(:objects (.*)\)", problem_text).group(1).split()) - {"-", "robot", "pos", "obstacle"}
+    def solve(self, task, time_limit):
+        objs = set(task.objects) - task.constants
         self.calls.append((frozenset(objs), self.clock.now, time_limit))
         if NEEDED <= objs and objs != self.everything:
             self.clock.now += 0.5
-            return fd.FDOutcome(fd.FOUND, known_plan(), 0.5, 0, "")
+            return PlanOutcome(Status.SOLVED, known_plan(), 0.5, 0, "")
         self.clock.now += time_limit
-        return fd.FDOutcome(fd.TIMEOUT, None, time_limit, None, "")
+        return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "")
 
 
 class FakeModel:
@@ -105,7 +108,7 @@ def test_gate_skips_the_call_when_the_budget_is_tight(maze3):
 def test_helpful_answer_gives_a_validated_plan_from_the_recovery_replan(maze3):
     model = FakeModel(FakeClock(), 2.0, {"objects": ["o1", "ghost", "p0"]})  # ghost: unknown; p0: already kept
     res, planner = run(maze3, 40.0, model)
-    assert res.status == SOLVED and res.stage == "recovery"
+    assert res.status == Status.SOLVED and res.stage == "recovery"
     assert check_plan(maze3, res.plan).valid
     advised = next(a for a in res.attempts if a.stage == "recovery" and a.status == "advised")
     assert "1 object(s) proposed, 2 unknown or not excluded dropped" in advised.detail and "o1" in advised.detail
@@ -185,27 +188,29 @@ def test_policy_and_parameters_are_checked():
 class FirstCallTimesOut:
     """Real Fast Downward, except that the first call (Step 1's) reports a timeout at once."""
 
+    name = "fast-downward"
+
     def __init__(self):
         self.real, self.calls = fd.FastDownward(), 0
 
-    def plan(self, domain_text, problem_text, time_limit):
+    def solve(self, task, time_limit):
         self.calls += 1
         if self.calls == 1:
-            return fd.FDOutcome(fd.TIMEOUT, None, 0.0, None, "")
-        return self.real.plan(domain_text, problem_text, time_limit)
+            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "")
+        return self.real.solve(task, time_limit)
 
 
 def planner_with(fake_url, **params):
     p = LLMFlaxPlanner(config="flax", rules="manual", scorer="uniform", recovery=True,
                        llm={"backend": "ollama", "model": "gemma3:12b", "url": fake_url, "backoff": 0.01}, **params)
-    p.fd = FirstCallTimesOut()
+    p.subtask_planner = FirstCallTimesOut()
     return p
 
 
-def test_recovery_over_http_with_real_fast_downward(httpserver, maze3):
-    fake = FakeLLM(httpserver, "ollama", [json.dumps({"objects": ["o1", "p3", "p6"]})])
+def test_recovery_over_http_with_real_fast_downward(llm_server, maze3):
+    fake = llm_server("ollama", [json.dumps({"objects": ["o1", "p3", "p6"]})])
     res = planner_with(fake.url).solve_task(maze3, timeout=40)
-    assert res.status == SOLVED and res.stage == "recovery" and check_plan(maze3, res.plan).valid
+    assert res.status == Status.SOLVED and res.stage == "recovery" and check_plan(maze3, res.plan).valid
     body = fake.requests[0]
     assert body["format"]["properties"]["objects"]["items"]["enum"]  # names constrained to the candidates
 
@@ -213,13 +218,13 @@ def test_recovery_over_http_with_real_fast_downward(httpserver, maze3):
 @pytest.mark.parametrize("fault,status", [(Fault(delay=3.0, body="{}"), "llm-failed"),
                                           (Fault(200, body="<html>oops</html>", content_type="text/html"), "llm-failed"),
                                           ("I think the box.", "llm-failed")])
-def test_slow_or_broken_server_over_http_falls_through_and_still_solves(httpserver, maze3, fault, status):
-    fake = FakeLLM(httpserver, "ollama", [fault])
+def test_slow_or_broken_server_over_http_falls_through_and_still_solves(llm_server, maze3, fault, status):
+    fake = llm_server("ollama", [fault])
     res = planner_with(fake.url, recovery_t_llm=1.0).solve_task(maze3, timeout=40)
     fake.settle()
     rec = next(a for a in res.attempts if a.stage == "recovery")
     assert rec.status == status and rec.seconds < 2.5
-    assert res.status == SOLVED and res.stage != "recovery" and check_plan(maze3, res.plan).valid
+    assert res.status == Status.SOLVED and res.stage != "recovery" and check_plan(maze3, res.plan).valid
 
 
 def test_server_down_falls_through(maze3):
@@ -228,7 +233,7 @@ def test_server_down_falls_through(maze3):
     res = planner_with(closed_port_url()).solve_task(maze3, timeout=40)
     rec = next(a for a in res.attempts if a.stage == "recovery")
     assert rec.status == "llm-failed" and "cannot connect" in rec.detail
-    assert res.status == SOLVED
+    assert res.status == Status.SOLVED
 
 
 def test_bad_llm_backend_is_a_config_error():

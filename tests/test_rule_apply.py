@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from hypothesis import given, settings, strategies as st
 
-from up_llmflax.rule_apply import apply_relaxation, complementary_expand
-from up_llmflax.rules import parse_complementary_set, parse_relaxation_set
+from up_llmflax.rules.apply import apply_relaxation, complementary_expand
+from up_llmflax.rules.artifact import parse_complementary_set, parse_relaxation_set
 from up_llmflax.task import Literal, Task
 
 LIGHT_RULE = {"rule0": {"pre_compute": {"oat": [0, 1]}, "precond": {"islight": [0]}, "delete_objects": [0],

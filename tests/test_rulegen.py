@@ -10,14 +10,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import MAZE_DOMAIN
-from fake_llm import FakeLLM, Fault
+from up_llmflax.bench.standin_llm import Fault
 from rulegen import GenerationFailed, generate_rules
 from rulegen.checks import check_answer, post_process
-from rulegen.errors import LLMServerError
-from rulegen.extract import extract_json
-from rulegen.llm import make_backend
+from up_llmflax.errors import LLMServerError
+from up_llmflax.llm.extract import extract_json
+from up_llmflax.llm import make_backend
 from rulegen.prompts import answer_schema, build_messages, prompt_id
-from up_llmflax.from_pddl import domain_signature
+from up_llmflax.task.from_pddl import domain_signature
 from up_llmflax.rules import load_rules, save_artifact
 
 _, SIG = domain_signature(MAZE_DOMAIN)
@@ -157,8 +157,8 @@ def test_domain_schema_allows_only_domain_predicates_with_their_arity():
 
 # ----------------------------------------------------------------------------- the loop, scripted
 @pytest.mark.parametrize("api", ["ollama", "openai"])
-def test_correct_first_answer_gives_a_loadable_artifact(httpserver, tmp_path, api):
-    fake = FakeLLM(httpserver, api, models=("gemma3:12b",)).by_kind([GOOD_RELAX], [GOOD_COMP])
+def test_correct_first_answer_gives_a_loadable_artifact(llm_server, tmp_path, api):
+    fake = llm_server(api, models=("gemma3:12b",)).by_kind([GOOD_RELAX], [GOOD_COMP])
     backend = make_backend(api, model="gemma3:12b", url=fake.url)
     report = generate_rules(MAZE_DOMAIN, backend)
     assert len(fake.requests) == 2
@@ -179,8 +179,8 @@ def test_correct_first_answer_gives_a_loadable_artifact(httpserver, tmp_path, ap
     assert "rule0" in sent["required"]
 
 
-def test_papers_failure_sequence_is_fixed_on_attempt_2(httpserver):
-    fake = FakeLLM(httpserver, "ollama").by_kind([PAPER_ATTEMPT_1, PAPER_ATTEMPT_2], [GOOD_COMP])
+def test_papers_failure_sequence_is_fixed_on_attempt_2(llm_server):
+    fake = llm_server("ollama").by_kind([PAPER_ATTEMPT_1, PAPER_ATTEMPT_2], [GOOD_COMP])
     report = generate_rules(MAZE_DOMAIN, make_backend("ollama", model="gemma3:12b", url=fake.url),
                             retry_on_typos=False)
     rows = [(r["stage"], r["format_ok"], r["rules"], r["typos"], r["duplicates"])
@@ -197,9 +197,9 @@ def test_papers_failure_sequence_is_fixed_on_attempt_2(httpserver):
     assert "| relaxation | Attempt 1 (raw) | no | 8 | 1 | 6 |" in report.quality_table()
 
 
-def test_typos_are_sent_back_by_default(httpserver):
+def test_typos_are_sent_back_by_default(llm_server):
     fixed = json.dumps({"rule0": MANUAL_RULE, "rule1": {**TYPO_RULE, "precond": {"ismoveable": [0]}}})
-    fake = FakeLLM(httpserver, "ollama").by_kind([PAPER_ATTEMPT_1, PAPER_ATTEMPT_2, fixed], [GOOD_COMP])
+    fake = llm_server("ollama").by_kind([PAPER_ATTEMPT_1, PAPER_ATTEMPT_2, fixed], [GOOD_COMP])
     report = generate_rules(MAZE_DOMAIN, make_backend("ollama", model="gemma3:12b", url=fake.url))
     rel = report.kinds["relaxation"]
     assert len(rel.attempts) == 3 and rel.accepted == 3
@@ -209,9 +209,9 @@ def test_typos_are_sent_back_by_default(httpserver):
     assert len(report.rules.relaxation[0]) == 2
 
 
-def test_never_fixed_within_k_fails_with_the_report(httpserver, tmp_path):
+def test_never_fixed_within_k_fails_with_the_report(llm_server, tmp_path):
     bad = json.dumps({"rule0": stringify(MANUAL_RULE)})
-    fake = FakeLLM(httpserver, "ollama").by_kind([bad, bad, bad], [GOOD_COMP])
+    fake = llm_server("ollama").by_kind([bad, bad, bad], [GOOD_COMP])
     with pytest.raises(GenerationFailed, match="no answer without format errors in 3 attempt") as err:
         generate_rules(MAZE_DOMAIN, make_backend("ollama", model="gemma3:12b", url=fake.url))
     rep = err.value.report
@@ -219,33 +219,33 @@ def test_never_fixed_within_k_fails_with_the_report(httpserver, tmp_path):
     assert rep.kinds["complementary"].failure is None and rep.rules is None  # both types were tried
 
 
-def test_salvage_keeps_the_valid_rules(httpserver):
+def test_salvage_keeps_the_valid_rules(llm_server):
     mixed = json.dumps({"rule0": MANUAL_RULE, "rule1": stringify(MANUAL_RULE) | {"precond": {"isheavy": ["0"]}}})
-    fake = FakeLLM(httpserver, "ollama").by_kind([mixed] * 2, [GOOD_COMP])
+    fake = llm_server("ollama").by_kind([mixed] * 2, [GOOD_COMP])
     report = generate_rules(MAZE_DOMAIN, make_backend("ollama", model="gemma3:12b", url=fake.url), attempts=2,
                             salvage=True)
     assert [s for s, _ in report.kinds["relaxation"].steps][-1] == "after dropping malformed rules"
     assert len(report.rules.relaxation[0]) == 1
 
 
-def test_garbage_answers_get_feedback_then_fail(httpserver):
-    fake = FakeLLM(httpserver, "ollama").by_kind(["I am a large language model.", "{'rule0': 1}"], [GOOD_COMP])
+def test_garbage_answers_get_feedback_then_fail(llm_server):
+    fake = llm_server("ollama").by_kind(["I am a large language model.", "{'rule0': 1}"], [GOOD_COMP])
     with pytest.raises(GenerationFailed) as err:
         generate_rules(MAZE_DOMAIN, make_backend("ollama", model="gemma3:12b", url=fake.url), attempts=2)
     attempts = err.value.report.kinds["relaxation"].attempts
     assert "no JSON object" in attempts[0].issues[0] and "does not parse" in attempts[1].issues[0]
 
 
-def test_server_error_mid_generation_is_reported(httpserver):
-    fake = FakeLLM(httpserver, "ollama", [Fault(500, body=json.dumps({"error": "out of memory"}))] * 3)
+def test_server_error_mid_generation_is_reported(llm_server):
+    fake = llm_server("ollama", [Fault(500, body=json.dumps({"error": "out of memory"}))] * 3)
     with pytest.raises(GenerationFailed, match="could not be asked.*out of memory") as err:
         generate_rules(MAZE_DOMAIN, make_backend("ollama", model="gemma3:12b", url=fake.url, backoff=0.01))
     assert isinstance(err.value.__cause__, LLMServerError)
     assert err.value.report.kinds["relaxation"].failure
 
 
-def test_unconstrained_mode_sends_plain_json_format(httpserver):
-    fake = FakeLLM(httpserver, "ollama").by_kind([GOOD_RELAX], [GOOD_COMP])
+def test_unconstrained_mode_sends_plain_json_format(llm_server):
+    fake = llm_server("ollama").by_kind([GOOD_RELAX], [GOOD_COMP])
     generate_rules(MAZE_DOMAIN, make_backend("ollama", model="gemma3:12b", url=fake.url), constrained=False)
     sent = json.dumps(fake.requests[0]["format"])
     # the generic schema: literal keys are free (not the domain's predicates)
@@ -254,7 +254,7 @@ def test_unconstrained_mode_sends_plain_json_format(httpserver):
 
 def test_variable_used_for_two_types_is_a_format_error():
     from rulegen.checks import Typing
-    from up_llmflax.from_pddl import domain_declarations
+    from up_llmflax.task.from_pddl import domain_declarations
 
     _, sig, parents = domain_declarations(MAZE_DOMAIN)
     bad = {"precond": {"onground": [0], "posempty": [0]}, "delete_objects": [0], "delete_effects": {},

@@ -16,9 +16,9 @@ import pytest
 
 import scorers
 from conftest import DATA, MAZE_DOMAIN, REPO, shared_path
-from scorers.base import ScorerError
+from up_llmflax.errors import ScorerError
 from scorers.structural import RelaxedScorer
-from up_llmflax.from_pddl import task_from_pddl
+from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.task import Literal
 
 
@@ -56,9 +56,11 @@ def check_range(task, scores):
     assert all(isinstance(v, float) and 0.0 <= v <= 1.0 for v in scores.values())
 
 
-def test_registered_with_the_other_scorers_and_ignores_planner_options():
-    s = scorers.get_scorer("relaxed", seed=3)
+def test_registered_with_the_other_scorers_and_refuses_unknown_options():
+    s = scorers.get_scorer("relaxed", gamma=0.8)
     assert isinstance(s, RelaxedScorer) and s.name == "relaxed" and isinstance(s, scorers.Scorer)
+    with pytest.raises(ScorerError, match="seed"):
+        scorers.get_scorer("relaxed", seed=3)
     assert "relaxed" in scorers.SCORERS
     with pytest.raises(ScorerError, match="gamma"):
         RelaxedScorer(gamma=1.5)
@@ -74,7 +76,7 @@ def test_the_planner_builds_it_by_name():
 
 def test_maze3_goal_objects_first_then_the_blocking_box_then_the_rest():
     t = maze3()
-    s = RelaxedScorer().score(t)
+    s = RelaxedScorer().score(t).values
     check_range(t, s)
     assert s["r"] == s["p0"] == 1.0 == max(s.values())
     # o1 blocks p3, the only way up; o2 (heavy, on p4) is off the path
@@ -85,7 +87,7 @@ def test_maze3_goal_objects_first_then_the_blocking_box_then_the_rest():
 
 def test_a_box_on_the_only_path_beats_a_box_far_away(tmp_path):
     t = corridor_task(tmp_path)
-    s = RelaxedScorer().score(t)
+    s = RelaxedScorer().score(t).values
     check_range(t, s)
     assert s["r"] == s["c6"] == 1.0
     assert s["block"] >= 0.81 and all(s[f"c{i}"] >= 0.81 for i in range(7))
@@ -101,13 +103,14 @@ def test_negative_preconditions_equality_constants_and_negative_goals():
     lead nowhere, the master key is a constant far away."""
     t = doors()
     scorer = RelaxedScorer()
-    s = scorer.score(t)
+    out = scorer.score(t)
+    s = out.values
     check_range(t, s)
     assert s["a"] == s["b"] == 1.0
     assert s["red"] >= 0.81 and s["h"] >= 0.81
     assert s["red"] > s["blue"] and s["red"] > s["master"]
     assert min(s["h"], s["red"]) > max(s["c"], s["d"], s["blue"], s["master"])
-    assert scorer.last["goal_reached"] is True
+    assert out.info["goal_reached"] is True
 
 
 def test_scores_are_smooth_not_binary_and_rank_goal_objects_highest_on_all_three_domains():
@@ -115,9 +118,10 @@ def test_scores_are_smooth_not_binary_and_rank_goal_objects_highest_on_all_three
                       ("sokomindplus", "dev_15x15/problem_0.pddl")]:
         t = task_from_pddl(shared_path("benchmarks", dom, "domain.pddl"), shared_path("benchmarks", dom, prob))
         scorer = RelaxedScorer()
-        s = scorer.score(t)
+        out = scorer.score(t)
+        s = out.values
         check_range(t, s)
-        assert scorer.last["goal_reached"], (dom, scorer.last_info)
+        assert out.info["goal_reached"], (dom, out.info)
         top = max(v for o, v in s.items() if o not in t.goal_objects)
         assert all(s[o] == 1.0 > top for o in t.goal_objects), dom
         assert len({round(v, 9) for v in s.values()}) >= 20, dom
@@ -129,19 +133,21 @@ def test_scores_are_smooth_not_binary_and_rank_goal_objects_highest_on_all_three
 
 def test_deterministic_and_cached():
     t = maze3()
-    a, b = RelaxedScorer().score(t), RelaxedScorer().score(t)
+    a, b = RelaxedScorer().score(t).values, RelaxedScorer().score(t).values
     assert a == b and list(a) == list(b)
     s = RelaxedScorer()
     first = s.score(t)
-    first["r"] = -1.0  # callers cannot spoil the cache
-    assert s.score(t)["r"] == 1.0
+    with pytest.raises(TypeError):
+        first.values["r"] = -1.0  # callers cannot spoil the cache
+    again = s.score(t)
+    assert again.cached and again.values["r"] == 1.0
 
 
 def test_the_same_scores_whatever_the_hash_seed():
     """Set iteration order changes with PYTHONHASHSEED; the scores must not."""
-    code = ("import json, sys; sys.path.insert(0, {repo!r}); from up_llmflax.from_pddl import task_from_pddl; "
+    code = ("import json, sys; sys.path.insert(0, {repo!r}); from up_llmflax.task.from_pddl import task_from_pddl; "
             "from scorers.structural import RelaxedScorer; "
-            "t = task_from_pddl({d!r}, {p!r}); print(json.dumps(RelaxedScorer().score(t), sort_keys=True))")
+            "t = task_from_pddl({d!r}, {p!r}); print(json.dumps(dict(RelaxedScorer().score(t).values), sort_keys=True))")
     outs = []
     for seed in ("1", "2"):
         env = {**os.environ, "PYTHONHASHSEED": seed}
@@ -149,30 +155,31 @@ def test_the_same_scores_whatever_the_hash_seed():
         out = subprocess.run([sys.executable, "-c", cmd], env=env, capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
         outs.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    assert outs[0] == outs[1] == RelaxedScorer().score(doors())
+    assert outs[0] == outs[1] == RelaxedScorer().score(doors()).values
 
 
 def test_no_goal_gives_every_object_the_same_score():
-    t = replace(maze3(), goal=(), _cache={})
-    s = RelaxedScorer().score(t)
+    t = replace(maze3(), goal=(), _memo={})
+    s = RelaxedScorer().score(t).values
     check_range(t, s)
     assert len(set(s.values())) == 1
 
 
 def test_an_unreachable_goal_still_scores_every_object():
     # upTo is static and (upTo p0 p8) is false: no plan, relaxed or not
-    t = replace(maze3(), goal=(Literal(True, ("upto", "p0", "p8")),), _cache={})
+    t = replace(maze3(), goal=(Literal(True, ("upto", "p0", "p8")),), _memo={})
     scorer = RelaxedScorer()
-    s = scorer.score(t)
+    out = scorer.score(t)
+    s = out.values
     check_range(t, s)
-    assert scorer.last["goal_reached"] is False
+    assert out.info["goal_reached"] is False
     assert s["p0"] == s["p8"] == 1.0 == max(s.values())
     assert len(set(s.values())) > 2
 
 
 def test_a_task_without_actions_or_facts():
-    t = replace(maze3(), actions=(), init=frozenset(), _cache={})
-    s = RelaxedScorer().score(t)
+    t = replace(maze3(), actions=(), init=frozenset(), _memo={})
+    s = RelaxedScorer().score(t).values
     check_range(t, s)
     assert s["r"] == s["p0"] == 1.0 > max(v for o, v in s.items() if o not in ("r", "p0"))
 
@@ -181,9 +188,10 @@ def test_a_cut_short_exploration_warns_and_still_scores_everything(caplog):
     t = task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_15x15_hard", "problem_0.pddl"))
     scorer = RelaxedScorer(max_seconds=1e-9)
     with caplog.at_level(logging.WARNING, logger="scorers.structural"):
-        s = scorer.score(t)
+        out = scorer.score(t)
+        s = out.values
     check_range(t, s)
-    assert scorer.last["complete"] is False and "stopped after" in caplog.text
+    assert out.info["complete"] is False and "stopped after" in caplog.text
     assert all(s[o] == 1.0 for o in t.goal_objects)
 
 
@@ -201,7 +209,7 @@ def test_scoring_a_15x15_maze_is_fast():
 def test_flax_with_the_relaxed_scorer_solves_a_mazenamo_dev_problem():
     """About a second (Step 1 solves it); 30 s is for correctness on a busy machine, not speed."""
     from up_llmflax.planner import LLMFlaxPlanner
-    from up_llmflax.validate import check_plan
+    from up_llmflax.task.validate import check_plan
 
     t = task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_10x10_medium", "problem_0.pddl"))
     res = LLMFlaxPlanner(config="flax", scorer="relaxed", rules="manual").solve_task(t, timeout=30)

@@ -7,9 +7,9 @@ import string
 from hypothesis import given, settings, strategies as st
 
 from conftest import DATA, MAZE_DOMAIN, shared_path, up_problem
-from up_llmflax.from_pddl import task_from_pddl
-from up_llmflax.from_up import task_from_up
-from up_llmflax.pddl_writer import domain_pddl, problem_pddl
+from up_llmflax.task.from_pddl import task_from_pddl
+from up_llmflax.task.from_up import task_from_up
+from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
 from up_llmflax.task import NameTable, canonical_name, predicates_fingerprint
 
 

@@ -10,12 +10,12 @@ import sys
 import pytest
 
 from conftest import FakeClock, DATA, MAZE_DOMAIN, REPO
-from rulegen.errors import RuleGenError
+from up_llmflax.errors import RuleGenError
 from rulegen.tune import (BASELINE, Run, TuneError, Variant, apply_decisions, decide, interleaved,
-                          objects_per_stage, resolve_rules, sample_problems, tune, variants)
-from up_llmflax import fast_downward as fd
-from up_llmflax.from_pddl import task_from_pddl
-from up_llmflax.loop import SOLVED, TIMEOUT, Attempt, PlanningResult
+                          resolve_rules, sample_problems, tune, variants)
+from up_llmflax.planners import fast_downward as fd
+from up_llmflax.task.from_pddl import task_from_pddl
+from up_llmflax.results import Attempt, PlanningResult, Status
 from up_llmflax.rules import load_rules, save_artifact
 
 PAPER_GEMMA = REPO / "domains" / "mazenamo" / "rules" / "paper-gemma3-12b.json"
@@ -32,7 +32,7 @@ def runs_for(table: dict[str, list[tuple[bool, float, int | None]]]) -> list[Run
     out = []
     for v, cells in table.items():
         for i, (ok, secs, step3) in enumerate(cells):
-            out.append(Run(v, f"p{i}", ok, secs, SOLVED if ok else TIMEOUT, "step3",
+            out.append(Run(v, f"p{i}", ok, secs, Status.SOLVED if ok else Status.TIMEOUT, "step3",
                            {"step3": step3} if step3 is not None else {}))
     return out
 
@@ -52,8 +52,10 @@ def test_variants_remove_one_rule_each(rules):
 
 
 def test_objects_per_stage_takes_the_last_attempt():
-    assert objects_per_stage({"step1_objects": "12,40", "step3_objects": "47", "total_objects": "236",
-                              "status": "solved"}) == {"step1": 40, "step3": 47}
+    res = PlanningResult(Status.SOLVED, None, "step3", (Attempt("step1", 12, Status.UNSOLVABLE_INCOMPLETE, 0.1),
+                                                       Attempt("step1", 40, Status.TIMEOUT, 1.0),
+                                                       Attempt("step3", 47, Status.SOLVED, 0.2)), 1.3, 236)
+    assert res.last_objects() == {"step1": 40, "step3": 47}
 
 
 def test_time_only_rule_dropped_sr_rule_kept_ties_kept(rules):
@@ -123,11 +125,13 @@ class ScriptedFlax:
         preds = {r.predicate for r in self.rules.complementary}
         if "oat" not in preds:  # the rule that matters: without it the problem is not solved
             self.clock.now += timeout
-            return PlanningResult(TIMEOUT, None, None, (Attempt("step3", 5, "timeout", timeout),), timeout, 20)
+            return PlanningResult(Status.TIMEOUT, None, None, (Attempt("step3", 5, Status.TIMEOUT, timeout),), timeout,
+                                  20)
         secs = 1.0 + 2.0 * ("upto" in preds)  # upto only costs time
         self.clock.now += secs
-        return PlanningResult(SOLVED, self.plan, "step3", (Attempt("step1", 3, "unsolvable", 0.1),
-                                                           Attempt("step3", 12, "found", secs)), secs, 20)
+        return PlanningResult(Status.SOLVED, self.plan, "step3",
+                              (Attempt("step1", 3, Status.UNSOLVABLE_INCOMPLETE, 0.1),
+                               Attempt("step3", 12, Status.SOLVED, secs)), secs, 20)
 
 
 def test_tune_end_to_end_with_a_scripted_planner(rules, tmp_path):

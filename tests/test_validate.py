@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from conftest import DATA, MAZE_DOMAIN, up_problem, up_validate
-from up_llmflax.fast_downward import parse_plan
-from up_llmflax.from_pddl import task_from_pddl
-from up_llmflax.from_up import task_from_up
-from up_llmflax.validate import check_plan
+from up_llmflax.planners.fast_downward import parse_plan
+from up_llmflax.task.from_pddl import task_from_pddl
+from up_llmflax.task.from_up import task_from_up
+from up_llmflax.task.validate import check_plan
 
 FIXTURES = [(MAZE_DOMAIN, DATA / "maze3"), (DATA / "doors" / "domain.pddl", DATA / "doors")]
 

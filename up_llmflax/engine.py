@@ -17,15 +17,13 @@ import unified_planning as up
 from unified_planning.engines import Credits, Engine
 from unified_planning.engines.mixins.oneshot_planner import OneshotPlannerMixin
 from unified_planning.engines.results import LogLevel, LogMessage, PlanGenerationResult
-from unified_planning.engines.results import PlanGenerationResultStatus as Status
+from unified_planning.engines.results import PlanGenerationResultStatus as UPStatus
 from unified_planning.model import ProblemKind
 
-from scorers.base import ScorerError
-
-from . import loop
-from .errors import ConfigError, LLMFlaxError, RuleError, UnsupportedProblemError
-from .from_up import task_from_up
+from .errors import ConfigError, LLMFlaxError, RuleError, ScorerError, UnsupportedProblemError
 from .planner import LLMFlaxPlanner
+from .results import PlanningResult, Status
+from .task.from_up import task_from_up
 
 log = logging.getLogger(__name__)
 
@@ -42,15 +40,16 @@ credits = Credits(
 )
 
 _STATUS = {
-    loop.SOLVED: Status.SOLVED_SATISFICING,
-    loop.UNSOLVABLE_PROVEN: Status.UNSOLVABLE_PROVEN,
-    loop.UNSOLVABLE_INCOMPLETE: Status.UNSOLVABLE_INCOMPLETELY,
-    loop.TIMEOUT: Status.TIMEOUT,
-    loop.ERROR: Status.INTERNAL_ERROR,
+    Status.SOLVED: UPStatus.SOLVED_SATISFICING,
+    Status.UNSOLVABLE_PROVEN: UPStatus.UNSOLVABLE_PROVEN,
+    Status.UNSOLVABLE_INCOMPLETE: UPStatus.UNSOLVABLE_INCOMPLETELY,
+    Status.TIMEOUT: UPStatus.TIMEOUT,
+    Status.MEMOUT: UPStatus.MEMOUT,
+    Status.ERROR: UPStatus.INTERNAL_ERROR,
 }
 
 
-def result_status(result: loop.PlanningResult) -> Status:
+def result_status(result: PlanningResult) -> UPStatus:
     """The one place where loop outcomes become UP statuses."""
     return _STATUS[result.status]
 
@@ -105,27 +104,27 @@ class LLMFlaxEngine(Engine, OneshotPlannerMixin):
         kind = problem.kind
         if not self.supports(kind):
             extra = [f"{feature}" for feature in kind.features if feature not in _supported_kind().features]
-            return self._fail(Status.UNSUPPORTED_PROBLEM,
+            return self._fail(UPStatus.UNSUPPORTED_PROBLEM,
                               f"unsupported problem features: {', '.join(sorted(extra))}")
         try:
             task, mapping = task_from_up(problem)
             result = self._planner.solve_task(task, timeout, start)
         except UnsupportedProblemError as exc:
-            return self._fail(Status.UNSUPPORTED_PROBLEM, str(exc))
+            return self._fail(UPStatus.UNSUPPORTED_PROBLEM, str(exc))
         except (RuleError, ConfigError, ScorerError):
             raise  # the user's input is wrong: say so loudly, naming file and field
         except LLMFlaxError as exc:
-            return self._fail(Status.INTERNAL_ERROR, str(exc))
+            return self._fail(UPStatus.INTERNAL_ERROR, str(exc))
         messages = [LogMessage(LogLevel.INFO, line) for line in result.trace()]
-        level = LogLevel.ERROR if result.status == loop.ERROR else LogLevel.INFO
+        level = LogLevel.ERROR if result.status == Status.ERROR else LogLevel.INFO
         messages.append(LogMessage(level, result.message))
         if output_stream is not None:
             output_stream.write("\n".join(m.message for m in messages) + "\n")
         plan = mapping.to_up_plan(problem, result.plan) if result.plan is not None else None
         return PlanGenerationResult(result_status(result), plan, self.name,
-                                    metrics=result.metrics(), log_messages=messages)
+                                    metrics=result.to_up_metrics(), log_messages=messages)
 
-    def _fail(self, status: Status, message: str) -> PlanGenerationResult:
+    def _fail(self, status: UPStatus, message: str) -> PlanGenerationResult:
         log.warning("llmflax: %s", message)
         return PlanGenerationResult(status, None, self.name, metrics={"status": status.name},
                                     log_messages=[LogMessage(LogLevel.ERROR, message)])

@@ -25,20 +25,16 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from . import fast_downward as fd
-from .pddl_writer import domain_pddl, problem_pddl
-from .rule_apply import apply_relaxation, complementary_expand
+from .errors import ConfigError
+from .planners import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
+from .planners.fast_downward import FastDownward
+from .results import Attempt, PlanningResult, Status
 from .rules import EMPTY_RULES, RuleSet
+from .rules.apply import apply_relaxation, complementary_expand
 from .task import Task
-from .validate import check_plan
+from .task.validate import check_plan
 
 log = logging.getLogger(__name__)
-
-SOLVED = "solved"
-UNSOLVABLE_PROVEN = "unsolvable_proven"
-UNSOLVABLE_INCOMPLETE = "unsolvable_incomplete"
-TIMEOUT = "timeout"
-ERROR = "error"
 
 
 @dataclass(frozen=True)
@@ -54,8 +50,6 @@ class Budget:
     step1_full_task: bool = False
 
     def __post_init__(self):
-        from .errors import ConfigError
-
         if not 0 < self.step1_fraction <= 1:
             raise ConfigError(f"step1_fraction must be in (0, 1], got {self.step1_fraction}")
         if not 0 < self.step2_deadline_fraction <= 1:
@@ -66,59 +60,6 @@ class Budget:
             raise ConfigError(f"initial_threshold must be in (0, 1], got {self.initial_threshold}")
 
 
-@dataclass(frozen=True)
-class Attempt:
-    """One Fast Downward call (or a skipped step) and what came of it."""
-
-    stage: str
-    objects: int
-    status: str
-    seconds: float
-    detail: str = ""
-    llm_seconds: float = 0.0  # time spent waiting for a language model (scoring, recovery)
-    #: the objects of the task Fast Downward was given (None for steps that did not call it)
-    kept: frozenset[str] | None = field(default=None, repr=False, compare=False)
-
-
-@dataclass(frozen=True)
-class PlanningResult:
-    """The one result type of every configuration."""
-
-    status: str
-    plan: tuple[tuple[str, ...], ...] | None
-    stage: str | None
-    attempts: tuple[Attempt, ...]
-    seconds: float
-    total_objects: int
-    message: str = ""
-    fd_log_tail: str = ""
-    #: the object scores the loop ran on (for traces and figures)
-    scores: Mapping[str, float] = field(default_factory=dict, repr=False, compare=False)
-
-    def stage_times(self) -> dict[str, float]:
-        out: dict[str, float] = {}
-        for a in self.attempts:
-            out[a.stage] = out.get(a.stage, 0.0) + a.seconds
-        return out
-
-    def metrics(self) -> dict[str, str]:
-        m = {"status": self.status, "stage": str(self.stage), "seconds": f"{self.seconds:.3f}",
-             "total_objects": str(self.total_objects), "attempts": str(len(self.attempts)),
-             "plan_length": str(len(self.plan)) if self.plan is not None else "-"}
-        for stage, secs in self.stage_times().items():
-            m[f"{stage}_seconds"] = f"{secs:.3f}"
-        llm = sum(a.llm_seconds for a in self.attempts)
-        if llm:
-            m["llm_seconds"] = f"{llm:.3f}"
-        for stage in dict.fromkeys(a.stage for a in self.attempts):
-            m[f"{stage}_objects"] = ",".join(str(a.objects) for a in self.attempts if a.stage == stage)
-        return m
-
-    def trace(self) -> list[str]:
-        return [f"{a.stage}: {a.objects}/{self.total_objects} objects -> {a.status} in {a.seconds:.2f}s"
-                + (f" ({a.detail})" if a.detail else "") for a in self.attempts]
-
-
 @dataclass
 class Context:
     """What the steps share during one ``solve``."""
@@ -126,7 +67,7 @@ class Context:
     task: Task
     scores: Mapping[str, float]
     rules: RuleSet
-    planner: fd.FastDownward
+    planner: SubtaskPlanner
     budget: Budget
     start: float
     timeout: float
@@ -154,32 +95,32 @@ class Context:
     def time_left(self, until: float | None = None) -> float:
         return min(until or self.deadline, self.deadline) - self.clock()
 
-    def record(self, stage: str, objects: int, status: str, seconds: float, detail: str = "",
+    def record(self, stage: str, objects: int, status: Status, seconds: float, detail: str = "",
                llm_seconds: float = 0.0, kept: frozenset[str] | None = None) -> None:
         a = Attempt(stage, objects, status, seconds, detail, llm_seconds, kept)
         self.attempts.append(a)
         log.info("%s: %d/%d objects -> %s in %.2fs%s", stage, objects, len(self.task.objects), status,
                  seconds, f" ({detail})" if detail else "")
 
-    def plan_on(self, stage: str, task: Task, until: float, detail: str = "") -> fd.FDOutcome:
-        """Run Fast Downward on ``task`` until the absolute time ``until``."""
+    def plan_on(self, stage: str, task: Task, until: float, detail: str = "") -> PlanOutcome:
+        """Run the sub-task planner on ``task`` until the absolute time ``until``."""
         t0 = self.clock()
-        text_d, text_p = domain_pddl(task), problem_pddl(task)
-        out = self.planner.plan(text_d, text_p, self.time_left(until))
+        out = self.planner.solve(task, self.time_left(until))
         self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects))
-        if out.status in (fd.ERROR, fd.MEMOUT):
+        if out.status in (Status.ERROR, Status.MEMOUT):
             tail = out.log_tail(15)
-            self.errors.append(f"{stage}: Fast Downward {out.status} (exit code {out.exit_code}):\n{tail}")
+            name = self.planner.name
+            self.errors.append(f"{stage}: {name} {out.status} (exit code {out.exit_code}):\n{tail}")
             self.last_log = tail
-            log.warning("%s: Fast Downward %s (exit code %s); last lines of its log:\n%s",
-                        stage, out.status, out.exit_code, tail)
+            log.warning("%s: %s %s (exit code %s); last lines of its log:\n%s",
+                        stage, name, out.status, out.exit_code, tail)
         return out
 
     def accept(self, stage: str, steps) -> bool:
         """True if ``steps`` solves the full task; otherwise log and record why not."""
         check = check_plan(self.task, steps)
         if not check:
-            self.record(stage, len(self.task.objects), "invalid", 0.0, check.message)
+            self.record(stage, len(self.task.objects), Status.INVALID_PLAN, 0.0, check.message)
             log.error("%s: plan rejected on the full task: %s", stage, check.message)
         return check.valid
 
@@ -191,11 +132,11 @@ class Context:
             return None, None
         self.tried[kept] = self.time_left(until)
         out = self.plan_on(stage, sub, until, detail)
-        if out.status != fd.TIMEOUT:
+        if out.status != Status.TIMEOUT:
             self.tried[kept] = float("inf")
-        if out.status == fd.FOUND and self.accept(stage, out.plan):
+        if out.status == Status.SOLVED and self.accept(stage, out.plan):
             return out, out.plan
-        if out.status == fd.UNSOLVABLE and out.proven and len(kept) == len(self.task.objects):
+        if out.proven and len(kept) == len(self.task.objects):
             self.proven_unsolvable = True
         return out, None
 
@@ -248,14 +189,14 @@ class ThresholdDecay(Step):
         ctx.objects = frozenset(base)
         ctx.threshold = ctx.budget.initial_threshold
         for q, chosen in decay_sets(ctx.task, ctx.scores, base, ctx.budget.initial_threshold, ctx.budget.gamma):
-            if ctx.time_left(until) < fd.MIN_CALL_SECONDS:
+            if ctx.time_left(until) < MIN_CALL_SECONDS:
                 break
             if not self.full_task and len(chosen) == len(ctx.task.objects):
                 break  # leave the full task to the fallback, after the rules had their turn
             out, plan = ctx.subtask_attempt(self.name, chosen, until, f"q={q:.3f}")
             if plan is not None:
                 return plan
-            if out is not None and out.status == fd.TIMEOUT:
+            if out is not None and out.status == Status.TIMEOUT:
                 ctx.step1_timed_out = frozenset(chosen)
                 break
             ctx.objects, ctx.threshold = chosen, q * ctx.budget.gamma
@@ -272,24 +213,24 @@ class Relaxation(Step):
     def run(self, ctx: Context):
         levels = [lv for lv in ctx.rules.relaxation if lv]
         if not levels:
-            ctx.record(self.name, len(ctx.objects), "skipped", 0.0, "no relaxation rules")
+            ctx.record(self.name, len(ctx.objects), Status.SKIPPED, 0.0, "no relaxation rules")
             return None
         until = max(ctx.at_fraction(ctx.budget.step2_deadline_fraction),
                     min(ctx.deadline, ctx.clock() + ctx.step2_min_seconds))
         for n, level in enumerate(levels):
-            if ctx.time_left(until) < fd.MIN_CALL_SECONDS:
+            if ctx.time_left(until) < MIN_CALL_SECONDS:
                 break
             relaxed = apply_relaxation(ctx.task, level)
             out = ctx.plan_on(self.name, relaxed.task, until,
                               f"level {n}, {len(relaxed.removed)} objects relaxed away")
-            if out.status == fd.FOUND:
+            if out.status == Status.SOLVED:
                 if not check_plan(ctx.task, out.plan).valid:
                     rough = frozenset({a for step in out.plan for a in step[1:]} & ctx.task.objects.keys())
                     ctx.rough = rough
                     ctx.objects = ctx.objects | rough
                     return None
                 return out.plan  # the rough plan happens to solve the real task
-            if out.status == fd.TIMEOUT:
+            if out.status == Status.TIMEOUT:
                 break
         return None
 
@@ -320,7 +261,7 @@ class Complementary(Step):
             if plan is not None:
                 return plan
             if out is None:
-                ctx.record(self.name, len(keep), "skipped", 0.0, "same object set already tried")
+                ctx.record(self.name, len(keep), Status.SKIPPED, 0.0, "same object set already tried")
         return None
 
 
@@ -341,8 +282,8 @@ class Fallback(Step):
             return None
         everything = frozenset(ctx.task.objects)
         current, q = frozenset(ctx.objects) | ctx.task.protected_objects, ctx.threshold
-        while ctx.time_left() >= fd.MIN_CALL_SECONDS:
-            grown = current | neighbours(ctx.task, current)
+        while ctx.time_left() >= MIN_CALL_SECONDS:
+            grown = current | ctx.task.neighbours(current)
             grown |= {o for o, s in ctx.scores.items() if s >= q and o in everything}
             grown = complementary_expand(ctx.task, grown, ctx.rules.complementary)
             if grown == current:
@@ -355,31 +296,10 @@ class Fallback(Step):
                 return plan
             if ctx.proven_unsolvable or grown == everything:
                 break
-            if out is not None and out.status == fd.TIMEOUT:
+            if out is not None and out.status == Status.TIMEOUT:
                 grown = everything  # larger pruned tasks would only be slower: go to the full task
             current, q = grown, q * ctx.budget.gamma
         return None
-
-
-def object_adjacency(task: Task) -> Mapping[str, set[str]]:
-    """Object -> the objects it shares an initial fact with (itself included); built once per task."""
-    adj = task._cache.get("adjacency")
-    if adj is None:
-        adj = {}
-        for f in task.init:
-            for a in f[1:]:
-                adj.setdefault(a, set()).update(f[1:])
-        task._cache["adjacency"] = adj
-    return adj
-
-
-def neighbours(task: Task, objects: frozenset[str]) -> set[str]:
-    """Objects that share an initial fact with a member of ``objects``."""
-    adj = object_adjacency(task)
-    out: set[str] = set()
-    for o in objects:
-        out |= adj.get(o, set())
-    return out - objects
 
 
 def configuration(name: str, budget: Budget, recovery: Step | None = None) -> list[Step]:
@@ -391,8 +311,6 @@ def configuration(name: str, budget: Budget, recovery: Step | None = None) -> li
     if name in ("flax", "full"):
         return [ThresholdDecay(budget.step1_fraction, full_task=budget.step1_full_task),
                 *([recovery] if recovery is not None else []), Relaxation(), Complementary(), Fallback()]
-    from .errors import ConfigError
-
     raise ConfigError(f"unknown config '{name}'; choose one of: {', '.join(CONFIGS)}")
 
 
@@ -401,7 +319,7 @@ CONFIGS = ("flax", "ploi", "pure", "full")
 
 
 def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | None = None,
-             rules: RuleSet = EMPTY_RULES, planner: fd.FastDownward | None = None,
+             rules: RuleSet = EMPTY_RULES, planner: SubtaskPlanner | None = None,
              budget: Budget = Budget(), timeout: float = 60.0, start: float | None = None,
              steps: Sequence[Step] | None = None,
              clock: Callable[[], float] = time.monotonic, preface: Sequence[Attempt] = ()) -> PlanningResult:
@@ -411,12 +329,12 @@ def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | 
     result's trace and metrics.
     """
     ctx = Context(task=task, scores=scores or dict.fromkeys(task.objects, 0.5), rules=rules,
-                  planner=planner or fd.FastDownward(), budget=budget,
+                  planner=planner or FastDownward(), budget=budget,
                   start=clock() if start is None else start, timeout=timeout, clock=clock,
                   attempts=list(preface))
     plan, stage = None, None
     for step in steps if steps is not None else configuration(config, budget):
-        if ctx.time_left() < fd.MIN_CALL_SECONDS or ctx.proven_unsolvable:
+        if ctx.time_left() < MIN_CALL_SECONDS or ctx.proven_unsolvable:
             break
         plan = step.run(ctx)
         if plan is not None:
@@ -424,14 +342,14 @@ def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | 
             break
     seconds = ctx.clock() - ctx.start
     if plan is not None:
-        status, message = SOLVED, f"solved by {stage}"
+        status, message = Status.SOLVED, f"solved by {stage}"
     elif ctx.proven_unsolvable:
-        status, message = UNSOLVABLE_PROVEN, "Fast Downward proved the full task unsolvable"
-    elif ctx.time_left() < fd.MIN_CALL_SECONDS or any(a.status == fd.TIMEOUT for a in ctx.attempts[-1:]):
-        status, message = TIMEOUT, f"no plan within {timeout:.1f}s"
+        status, message = Status.UNSOLVABLE_PROVEN, f"{ctx.planner.name} proved the full task unsolvable"
+    elif ctx.time_left() < MIN_CALL_SECONDS or any(a.status == Status.TIMEOUT for a in ctx.attempts[-1:]):
+        status, message = Status.TIMEOUT, f"no plan within {timeout:.1f}s"
     elif ctx.errors:
-        status, message = ERROR, ctx.errors[-1]
+        status, message = Status.ERROR, ctx.errors[-1]
     else:
-        status, message = UNSOLVABLE_INCOMPLETE, "every attempted (pruned) task was unsolvable"
-    return PlanningResult(status, plan, stage, tuple(ctx.attempts), seconds, len(task.objects),
-                          message, ctx.last_log, dict(ctx.scores))
+        status, message = Status.UNSOLVABLE_INCOMPLETE, "every attempted (pruned) task was unsolvable"
+    return PlanningResult(status, plan, stage, tuple(ctx.attempts), seconds, len(task.objects), message,
+                          ctx.last_log, rules.source if not rules.empty else "", "", dict(ctx.scores))

@@ -1,4 +1,4 @@
-"""The configured planner behind both the UP engine and the command line.
+"""The configured planner behind both the UP engine and the command line (the composition root).
 
 ``LLMFlaxPlanner(**params)`` checks every parameter once (unknown names and bad values are a
 :class:`ConfigError` naming them); ``solve_task`` resolves rules and scorer for the task's domain
@@ -9,15 +9,22 @@ from __future__ import annotations
 
 import inspect
 import logging
+import math
 import threading
 import time
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from . import fast_downward as fd
-from .errors import ConfigError, RuleError
-from .loop import CONFIGS, Attempt, Budget, PlanningResult, configuration, run_loop
+import scorers
+from scorers.base import Scorer
+
+from .errors import ConfigError, LLMError, RuleError
+from .llm import BACKENDS, DEFAULT_BACKEND, make_backend
+from .loop import CONFIGS, Budget, configuration, run_loop
+from .planners import PLANNERS
+from .recovery import RECOVERY, RecoveryPolicy, make_recovery
+from .results import Attempt, PlanningResult, Status
 from .rules import EMPTY_RULES, RuleSet, load_rules
 from .shipped import artifacts_for, models_for
 from .task import Task
@@ -31,14 +38,15 @@ DEFAULTS: dict[str, Any] = {
     "scorer_model": None,   # path of a GNN model file (implies scorer gnn)
     "scorer_options": None,
     "timeout": 300.0,       # used when solve() is given no timeout
+    "planner": "fast-downward",  # the sub-task planner (a name of up_llmflax.planners.PLANNERS)
     "fd_alias": "lama-first",
     "fd_search": None,
     "fd_translate_options": (),
-    "seed": 0,
+    "seed": 0,              # the LLM's sampling seed unless llm gives one
     "margin": 0.3,          # seconds kept back from the timeout to build the result
     # ---- the LLM stages (config "full" turns them all on)
-    "llm": None,            # {"backend": "ollama" | "openai" | "llama-cpp", "model": ..., "url": ..., "timeout": ...}
-    "recovery": None,       # Stage 2: False | True (= "gated") | "gated" | "capped" | "shared"; None: on for "full"
+    "llm": None,            # {"backend": "llama-cpp" (default) | "ollama" | "openai", "model": ..., "url": ..., ...}
+    "recovery": None,       # Stage 2: False | True (= "gated") | a design of RECOVERY; None: on for "full"
     "recovery_t_llm": 5.0,
     "recovery_t_replan_min": 1.0,
     "recovery_t_step2_min": 5.0,
@@ -53,6 +61,15 @@ def _is_rule_file(spec: Any) -> bool:
     return isinstance(spec, (str, Path)) and (str(spec).endswith(".json") or Path(spec).is_file())
 
 
+def _number(p: Mapping[str, Any], key: str, *, positive: bool) -> float:
+    value = p[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value < 0 or (positive and value == 0):
+        raise ConfigError(f"{key}: must be a {'positive' if positive else 'non-negative'} finite number of "
+                          f"seconds, got {value!r}")
+    return float(value)
+
+
 class LLMFlaxPlanner:
     def __init__(self, **params: Any):
         unknown = sorted(set(params) - set(DEFAULTS))
@@ -62,14 +79,14 @@ class LLMFlaxPlanner:
         p = {**DEFAULTS, **params}
         if p["config"] not in CONFIGS:
             raise ConfigError(f"config: unknown value {p['config']!r}; choose one of: {', '.join(CONFIGS)}")
-        for key in ("timeout", "margin"):
-            if not isinstance(p[key], (int, float)) or p[key] < 0:
-                raise ConfigError(f"{key}: must be a non-negative number, got {p[key]!r}")
+        self.timeout = _number(p, "timeout", positive=True)
+        self.margin = _number(p, "margin", positive=False)
+        if isinstance(p["seed"], bool) or not isinstance(p["seed"], int):
+            raise ConfigError(f"seed: must be an integer, got {p['seed']!r}")
         self.params = p
         self.budget = Budget(**{f.name: (bool if f.type in (bool, "bool") else float)(p[f.name])
                                 for f in fields(Budget)})
-        self.fd = fd.FastDownward(alias=None if p["fd_search"] else p["fd_alias"], search=p["fd_search"],
-                                  translate_options=tuple(p["fd_translate_options"] or ()))
+        self.subtask_planner = self._subtask_planner(p)
         if not isinstance(p["rules"], (str, Path, RuleSet)):
             raise ConfigError(f"rules: expected 'auto', 'none', a tag, a path or a RuleSet, got {p['rules']!r}")
         self._scorers: dict = {}
@@ -78,38 +95,30 @@ class LLMFlaxPlanner:
         self._backend = None
         self._backend_lock = threading.Lock()
         self.recovery_policy = self._recovery_policy(p)
-        if p["llm"] is not None:
-            if not isinstance(p["llm"], Mapping):
-                raise ConfigError(f"llm: expected a dict such as {{'backend': 'ollama', 'model': 'gemma3:12b'}}, "
-                                  f"got {p['llm']!r}")
-            from rulegen.llm import BACKENDS
-
-            if p["llm"].get("backend", "ollama") not in BACKENDS:
-                raise ConfigError(f"llm.backend: unknown backend {p['llm'].get('backend')!r}; choose one of: "
-                                  f"{', '.join(BACKENDS)}")
-        if self.recovery_policy is not None or p["scorer"] == "llm" or p["config"] == "full":
-            # load an in-process model now, so that no solve's budget pays for it
-            from rulegen.errors import LLMError, RuleGenError
-
-            try:
-                self.backend().warm_up()
-            except (LLMError, RuleGenError) as exc:
-                raise ConfigError(f"llm: {exc}") from exc
+        self._check_llm(p)
+        self._check_scorer(p)
         if _is_rule_file(p["rules"]):
             load_rules(p["rules"])  # fail fast on a malformed file; the domain check happens per task
 
+    # ------------------------------------------------------------------ construction
     @staticmethod
-    def _recovery_policy(p: Mapping[str, Any]):
-        from .recovery import DESIGNS, RecoveryPolicy
+    def _subtask_planner(p: Mapping[str, Any]):
+        name = p["planner"]
+        if name == "fast-downward":
+            return PLANNERS.create(name, alias=None if p["fd_search"] else p["fd_alias"], search=p["fd_search"],
+                                   translate_options=tuple(p["fd_translate_options"] or ()))
+        return PLANNERS.create(name)
 
+    @staticmethod
+    def _recovery_policy(p: Mapping[str, Any]) -> RecoveryPolicy | None:
         spec = p["recovery"]
         if spec is None:
             spec = p["config"] == "full"
         if spec is False:
             return None
         design = "gated" if spec is True else spec
-        if design not in DESIGNS:
-            raise ConfigError(f"recovery: expected True, False or one of {', '.join(DESIGNS)}; got {spec!r}")
+        if design not in RECOVERY:
+            raise ConfigError(f"recovery: expected True, False or one of {', '.join(RECOVERY.names())}; got {spec!r}")
         if p["config"] not in ("flax", "full"):
             raise ConfigError(f"recovery: needs config 'flax' or 'full' (it runs between Step 1 and Step 2), "
                               f"not {p['config']!r}")
@@ -118,14 +127,52 @@ class LLMFlaxPlanner:
                               t_step2_min=float(p["recovery_t_step2_min"]),
                               replan_cap_fraction=float(p["recovery_replan_cap_fraction"]))
 
+    def _uses_llm(self) -> bool:
+        p = self.params
+        return self.recovery_policy is not None or p["scorer"] == "llm" or p["config"] == "full"
+
+    def _check_llm(self, p: Mapping[str, Any]) -> None:
+        if p["llm"] is not None:
+            if not isinstance(p["llm"], Mapping):
+                raise ConfigError(f"llm: expected a dict such as {{'backend': 'ollama', 'model': 'gemma3:12b'}}, "
+                                  f"got {p['llm']!r}")
+            if p["llm"].get("backend", DEFAULT_BACKEND) not in BACKENDS:
+                raise ConfigError(f"llm.backend: unknown backend {p['llm'].get('backend')!r}; choose one of: "
+                                  f"{', '.join(BACKENDS.names())}")
+        if self._uses_llm():
+            # load an in-process model now, so that no solve's budget pays for it
+            try:
+                self.backend().warm_up()
+            except LLMError as exc:
+                raise ConfigError(f"llm: {exc}") from exc
+
+    def _check_scorer(self, p: Mapping[str, Any]) -> None:
+        spec = p["scorer"]
+        if isinstance(spec, Scorer):
+            return
+        if not isinstance(spec, str) or (spec != "auto" and spec not in scorers.SCORERS):
+            raise ConfigError(f"scorer: expected 'auto', a Scorer or one of {', '.join(scorers.SCORERS.names())}; "
+                              f"got {spec!r}")
+        opts = p["scorer_options"]
+        if opts is not None and not isinstance(opts, Mapping):
+            raise ConfigError(f"scorer_options: expected a dict of the scorer's options, got {opts!r}")
+        if p["scorer_model"] is not None and spec not in ("auto", "gnn"):
+            raise ConfigError(f"scorer_model: a GNN model file, but scorer is {spec!r}")
+        if p["scorer_model"] is not None or spec in ("uniform", "relaxed", "llm"):
+            self.scorer_for(None)  # built now (a model file loads outside any solve): bad options fail here
+        elif spec == "gnn" and opts:
+            try:
+                inspect.signature(scorers.SCORERS.get("gnn")).bind(model=None, **opts)
+            except TypeError as exc:
+                raise ConfigError(f"scorer_options: {exc}") from exc
+
     def backend(self):
         """The LLM backend of the ``llm`` parameter, made once and shared by recovery and scorer."""
         with self._backend_lock:
             if self._backend is None:
-                from rulegen.llm import make_backend
-
-                spec = dict(self.params["llm"] or {"backend": "ollama"})
-                name = spec.pop("backend", "ollama")
+                spec = dict(self.params["llm"] or {})
+                name = spec.pop("backend", DEFAULT_BACKEND)
+                spec.setdefault("seed", self.params["seed"])
                 self._backend = make_backend(name, **spec)
             return self._backend
 
@@ -150,11 +197,11 @@ class LLMFlaxPlanner:
                 shipped = generated
             elif shipped:
                 log.warning("config 'full': no LLM-generated artifact ships for domain '%s'; using '%s'. Generate "
-                            "one with tools/gen_rules and pass rules=PATH", task.domain_name, shipped[0].tag)
+                            "one with llmflax rules generate and pass rules=PATH", task.domain_name, shipped[0].tag)
         if spec_s == "auto":
             if not shipped:
                 log.warning("no rule artifact ships for domain '%s' (predicates %s): planning with "
-                            "Step 1 and fallbacks only. Generate rules with: tools/gen_rules domain.pddl",
+                            "Step 1 and fallbacks only. Generate rules with: llmflax rules generate domain.pddl",
                             task.domain_name, fingerprint)
                 return EMPTY_RULES
             chosen = shipped[0]
@@ -176,70 +223,64 @@ class LLMFlaxPlanner:
             self._rules[key] = load_rules(path, arity, fingerprint)
         return self._rules[key]
 
-    def scorer_for(self, task: Task):
-        """The scorer for ``task``'s domain (GNN models are found by predicate fingerprint)."""
-        import scorers
+    def _scorer(self, name: str, opts: Mapping[str, Any]) -> Scorer:
+        key = (name, tuple(sorted((k, repr(v)) for k, v in opts.items())))
+        if key not in self._scorers:
+            self._scorers[key] = scorers.get_scorer(name, **opts)
+        return self._scorers[key]
 
+    def scorer_for(self, task: Task | None) -> Scorer:
+        """The scorer for ``task``'s domain (GNN models are found by predicate fingerprint)."""
         spec, model = self.params["scorer"], self.params["scorer_model"]
-        if not isinstance(spec, str):
+        if isinstance(spec, Scorer):
             return spec
         opts = dict(self.params["scorer_options"] or {})
-        opts.setdefault("seed", self.params["seed"])
-        fingerprint = task.predicates_fingerprint()
         if spec == "auto" and self.params["config"] == "full":
             spec = "llm"
         if spec == "llm":
-            key = ("llm", None)
-            if key not in self._scorers:
-                self._scorers[key] = scorers.get_scorer("llm", backend=self.backend(), **opts)
-            return self._scorers[key]
-        if model is None and spec in ("auto", "gnn"):
-            shipped = models_for(fingerprint)
+            return self._scorer("llm", {"backend": self.backend(), **opts})
+        if spec in ("auto", "gnn") and model is None and task is not None:
+            shipped = models_for(task.predicates_fingerprint())
             if shipped:
                 model = shipped[0].path
             elif spec == "gnn":
                 raise ConfigError(f"scorer 'gnn': no model ships for domain '{task.domain_name}' (predicates "
-                                  f"{fingerprint}); train one with tools/train_gnn or pass scorer_model=PATH")
-        name = "gnn" if model is not None and spec in ("auto", "gnn") else ("uniform" if spec == "auto" else spec)
-        key = (name, str(model))
-        if key not in self._scorers:
-            if name == "gnn":
-                opts = {"model": model, "fingerprint": fingerprint}
-            self._scorers[key] = scorers.get_scorer(name, **opts)
-        return self._scorers[key]
+                                  f"{task.predicates_fingerprint()}); train one with llmflax train-gnn or pass "
+                                  "scorer_model=PATH")
+        if spec in ("auto", "gnn") and model is not None:
+            return self._scorer("gnn", {"model": str(model), **opts})
+        return self._scorer("uniform" if spec == "auto" else spec, opts)
 
     # ------------------------------------------------------------------ solving
+    def _score(self, task: Task, total: float) -> tuple[Mapping[str, float], list[Attempt], str]:
+        """Object scores, the scoring attempt for the trace (scorers that keep accounting), the scorer's name."""
+        if self.params["config"] == "pure":
+            return {}, [], ""
+        t0 = time.monotonic()
+        with self._lock:  # one scorer instance may be shared by threads
+            scorer = self.scorer_for(task)
+        scores = scorer.score(task, time_limit=max(0.5, float(self.params["scorer_time_fraction"]) * total))
+        seconds = time.monotonic() - t0
+        log.info("scored %d objects with %s in %.3fs", len(scores.values), scorer.name, seconds)
+        preface = []
+        if scores.info or scores.error:
+            detail = ", ".join(f"{k}={v}" for k, v in scores.info.items())
+            preface.append(Attempt("scoring", len(task.objects), Status.LLM_FAILED if scores.error else Status.SCORED,
+                                   seconds, detail + (f"; {scores.error}" if scores.error else ""),
+                                   llm_seconds=scores.llm_seconds))
+        return scores.values, preface, scorer.name
+
     def solve_task(self, task: Task, timeout: float | None = None, start: float | None = None) -> PlanningResult:
         start = time.monotonic() if start is None else start
-        total = float(self.params["timeout"] if timeout is None else timeout)
+        total = self.timeout if timeout is None else float(timeout)
         rules = self.rules_for(task)
-        t0 = time.monotonic()
-        scores = {}
-        preface: list[Attempt] = []
-        if self.params["config"] != "pure":
-            with self._lock:  # one scorer instance may be shared by threads
-                scorer = self.scorer_for(task)
-                kwargs = {}
-                if "time_limit" in inspect.signature(scorer.score).parameters:
-                    kwargs["time_limit"] = max(0.5, float(self.params["scorer_time_fraction"]) * total)
-                scores = scorer.score(task, **kwargs)
-                info = dict(getattr(scorer, "last", None) or {})
-            seconds = time.monotonic() - t0
-            log.info("scored %d objects with %s in %.3fs", len(scores), getattr(scorer, "name", "?"), seconds)
-            if info:  # scorers that keep accounting (the LLM scorer) show it in the trace
-                detail = ", ".join(f"{k}={v}" for k, v in info.items() if k not in ("error", "objects"))
-                preface.append(Attempt("scoring", len(task.objects), "failed" if info.get("error") else "ok", seconds,
-                                       detail + (f"; {info['error']}" if info.get("error") else ""),
-                                       llm_seconds=seconds if getattr(scorer, "name", "") == "llm" else 0.0))
-        budget_time = max(0.0, total - float(self.params["margin"]))
+        scores, preface, scorer_name = self._score(task, total)
+        budget_time = max(0.0, total - self.margin)
         recovery = None
         if self.recovery_policy is not None:
-            from .recovery import Recovery
-
-            recovery = Recovery(self.backend, self.recovery_policy)
+            recovery = make_recovery(self.backend, self.recovery_policy)
         steps = configuration(self.params["config"], self.budget, recovery)
-        return run_loop(task, config=self.params["config"], scores=scores, rules=rules, planner=self.fd,
-                        budget=self.budget, timeout=budget_time, start=start, steps=steps, preface=preface)
-
-    def describe(self) -> Mapping[str, Any]:
-        return dict(self.params)
+        result = run_loop(task, config=self.params["config"], scores=scores, rules=rules,
+                          planner=self.subtask_planner, budget=self.budget, timeout=budget_time, start=start,
+                          steps=steps, preface=preface)
+        return replace(result, scorer=scorer_name)

@@ -29,14 +29,21 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
-from . import fast_downward as fd
-from .errors import ConfigError
+from .errors import ConfigError, LLMError
+from .llm import Message
 from .loop import Context, Step
-from .task_text import facts_about, facts_text, goal_text, names_from_answer, names_schema, objects_text
+from .planners import MIN_CALL_SECONDS
+from .registry import Registry
+from .results import Status
+from .task.text import facts_about, facts_text, goal_text, names_from_answer, names_schema, objects_text
 
 log = logging.getLogger(__name__)
 
-DESIGNS = ("gated", "capped", "shared")
+#: recovery designs by name (entry-point group ``llmflax.recovery``): ``factory(backend_factory, policy)``
+#: gives the Step that runs between Step 1 and Step 2
+RECOVERY = Registry("recovery", {"gated": "up_llmflax.recovery:Recovery", "capped": "up_llmflax.recovery:Recovery",
+                                 "shared": "up_llmflax.recovery:Recovery"}, what="recovery design")
+LLM_DESIGNS = ("gated", "capped", "shared")
 
 
 @dataclass(frozen=True)
@@ -50,8 +57,8 @@ class RecoveryPolicy:
     max_prompt_chars: int = 12000
 
     def __post_init__(self):
-        if self.design not in DESIGNS:
-            raise ConfigError(f"recovery: unknown design {self.design!r}; choose one of: {', '.join(DESIGNS)}")
+        if self.design not in RECOVERY:
+            raise ConfigError(f"recovery: unknown design {self.design!r}; choose one of: {', '.join(RECOVERY.names())}")
         for name in ("t_llm", "t_replan_min", "t_step2_min"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"recovery_{name}: must be non-negative, got {getattr(self, name)}")
@@ -94,9 +101,6 @@ class Advice:
 def ask_for_blockers(backend, task, included: frozenset[str], excluded: list[str], policy: RecoveryPolicy,
                      timeout: float | None) -> Advice:
     """One model call; the validated names of excluded objects it proposes."""
-    from rulegen.errors import LLMError
-    from rulegen.llm import Message
-
     facts = facts_about(task, set(included) | set(excluded))
     text, _, left_out = facts_text(facts, policy.max_prompt_chars)
     prompt = PROMPT.format(k=policy.max_objects, goal=goal_text(task), included=objects_text(task, included),
@@ -116,17 +120,25 @@ def ask_for_blockers(backend, task, included: frozenset[str], excluded: list[str
     return Advice(names[: policy.max_objects], unknown, reply.seconds, len(prompt))
 
 
+def make_recovery(backend_factory, policy: RecoveryPolicy) -> Step:
+    """The Step of ``policy.design`` (see :data:`RECOVERY`)."""
+    return RECOVERY.get(policy.design)(backend_factory, policy)
+
+
 class Recovery(Step):
-    """Between Step 1 and Step 2; see the module docstring."""
+    """The LLM designs ``gated``, ``capped`` and ``shared``, between Step 1 and Step 2; see the
+    module docstring."""
 
     name = "recovery"
 
     def __init__(self, backend_factory, policy: RecoveryPolicy = RecoveryPolicy()):
+        if policy.design not in LLM_DESIGNS:
+            raise ConfigError(f"recovery: the LLM recovery has no design {policy.design!r} ({', '.join(LLM_DESIGNS)})")
         self.backend_factory = backend_factory
         self.policy = policy
 
     def skip(self, ctx: Context, why: str) -> None:
-        ctx.record(self.name, len(ctx.objects), "skipped", 0.0, why)
+        ctx.record(self.name, len(ctx.objects), Status.SKIPPED, 0.0, why)
 
     def run(self, ctx: Context):
         p = self.policy
@@ -156,7 +168,7 @@ class Recovery(Step):
         detail = (f"LLM {latency:.2f}s, prompt {advice.prompt_chars} chars, {len(advice.names)} object(s) proposed"
                   + (f", {advice.unknown} unknown or not excluded dropped" if advice.unknown else ""))
         if advice.error or not advice.names:
-            ctx.record(self.name, len(included), "llm-failed" if advice.error else "no-advice", latency,
+            ctx.record(self.name, len(included), Status.LLM_FAILED if advice.error else Status.NO_ADVICE, latency,
                        detail + (f": {advice.error}" if advice.error else ""), llm_seconds=latency)
             return None
         keep = included | set(advice.names)  # as the paper does: the model's objects alone, no rule expansion
@@ -168,11 +180,11 @@ class Recovery(Step):
         else:
             until = min(now + p.replan_cap_fraction * ctx.timeout, step2_deadline - p.t_step2_min)
         until = min(until, ctx.deadline)
-        if until - now < max(p.t_replan_min, fd.MIN_CALL_SECONDS):
-            ctx.record(self.name, len(keep), "skipped", latency, detail + f"; only {until - now:.1f}s left to replan",
+        if until - now < max(p.t_replan_min, MIN_CALL_SECONDS):
+            ctx.record(self.name, len(keep), Status.SKIPPED, latency, detail + f"; only {until - now:.1f}s left to replan",
                        llm_seconds=latency)
             return None
-        ctx.record(self.name, len(included), "advised", latency, detail + f": {', '.join(advice.names[:10])}",
+        ctx.record(self.name, len(included), Status.ADVISED, latency, detail + f": {', '.join(advice.names[:10])}",
                    llm_seconds=latency)
         out, plan = ctx.subtask_attempt(self.name, keep, until, f"replan with {len(advice.names)} added")
         return plan

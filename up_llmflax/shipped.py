@@ -1,4 +1,5 @@
-"""Find the rule artifacts shipped under ``domains/`` (and extra dirs) for a task's domain.
+"""The one lookup of what ships under ``domains/`` (and extra dirs): domain files, rule artifacts
+and GNN models.
 
 An artifact matches a task when its header's predicate fingerprint equals the task's; the
 domain name is only a hint (UP problems carry no domain name).  Extra search directories can
@@ -15,6 +16,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+import domains
+
 log = logging.getLogger(__name__)
 
 #: Preferred tags when the user asks for no tag in particular, best first.
@@ -30,8 +33,7 @@ class ShippedArtifact:
 
 
 def domain_dirs() -> list[Path]:
-    import domains
-
+    """``domains/`` of this package, then the folders of ``LLMFLAX_DOMAINS_PATH``."""
     dirs = [Path(domains.__file__).parent]
     extra = os.environ.get("LLMFLAX_DOMAINS_PATH", "")
     dirs += [Path(p) for p in extra.split(os.pathsep) if p]
@@ -63,9 +65,13 @@ def artifacts_for(fingerprint: str) -> list[ShippedArtifact]:
     return sorted(matches, key=lambda a: (rank.get(a.tag, len(rank)), a.tag))
 
 
-def shipped_domain_dir(fingerprint: str) -> Path | None:
-    arts = artifacts_for(fingerprint)
-    return arts[0].path.parent.parent if arts else None
+def domain_file(name: str) -> Path:
+    """``<dir>/<name>/domain.pddl`` of the first domains folder that has it."""
+    for root in domain_dirs():
+        path = root / name / "domain.pddl"
+        if path.is_file():
+            return path
+    raise FileNotFoundError(f"no shipped domain '{name}' (looked in {', '.join(map(str, domain_dirs()))})")
 
 
 @dataclass(frozen=True)

@@ -61,8 +61,8 @@ def _num(v: Any) -> float | None:
     if v in (None, "", "-"):
         return None
     try:
-        x = float(str(v).split(",")[-1])  # "12,40": the stage's last attempt
-    except ValueError:
+        x = float(v)
+    except (TypeError, ValueError):
         return None
     return None if math.isnan(x) else x
 

@@ -35,7 +35,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import BenchError
+from unified_planning.engines.mixins.oneshot_planner import OneshotPlannerMixin
+from unified_planning.environment import get_environment
+
+from ..errors import BenchError
+from ..llm import DEFAULT_BACKEND
+from ..registry import Registry
 
 log = logging.getLogger(__name__)
 
@@ -69,7 +74,7 @@ class ConfigOptions:
     """What the named configurations leave open."""
 
     llm_rules: str | None = None       # tag or path of the rule artifact of llm-flax and friends
-    llm: Mapping[str, Any] = field(default_factory=lambda: {"backend": "llama-cpp"})
+    llm: Mapping[str, Any] = field(default_factory=lambda: {"backend": DEFAULT_BACKEND})
     extra: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # from --config-file
 
 
@@ -78,7 +83,6 @@ LABELS = {"pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "llm-fl
           "llm-flax+recovery": "LLM-Flax + recovery", "full-llm-flax": "Full LLM-Flax",
           "flax-analytic": "Analytic", "flax-relaxed": "Manual (relaxed scorer)",
           "flax-uniform": "Manual (no scorer)", "mimir": "Mimir"}
-NAMED = tuple(LABELS)
 
 #: the llmflax parameters of the configurations that take no options
 FIXED = {
@@ -104,6 +108,40 @@ def _llm_rules(options: ConfigOptions, name: str) -> str:
     return spec
 
 
+def _fixed(name: str, options: ConfigOptions) -> ConfigSpec:
+    return ConfigSpec(name, "llmflax", LABELS[name], dict(FIXED[name]))
+
+
+def _llm_flax(name: str, options: ConfigOptions) -> ConfigSpec:
+    return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", "scorer": "gnn",
+                                                      "rules": _llm_rules(options, name)})
+
+
+def _llm_flax_recovery(name: str, options: ConfigOptions) -> ConfigSpec:
+    return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", "scorer": "gnn",
+                                                      "rules": _llm_rules(options, name), "recovery": True,
+                                                      "llm": dict(options.llm)})
+
+
+def _full_llm_flax(name: str, options: ConfigOptions) -> ConfigSpec:
+    return ConfigSpec(name, "llmflax", LABELS[name], {"config": "full", "rules": _llm_rules(options, name),
+                                                      "llm": dict(options.llm)})
+
+
+def _mimir(name: str, options: ConfigOptions) -> ConfigSpec:
+    if importlib.util.find_spec("pymimir") is None:
+        raise BenchError("configuration 'mimir' needs the optional extra: pip install 'up-llmflax[mimir]' "
+                         "(PyPI pymimir, GPL-3)")
+    return ConfigSpec(name, "mimir", LABELS[name], {"search": "gbfs-lazy", "heuristic": "ff"})
+
+
+#: named configurations (entry-point group ``llmflax.bench_configs``): ``builder(name, options) -> ConfigSpec``
+CONFIGS = Registry("bench_configs", {
+    **dict.fromkeys(FIXED, _fixed),
+    "llm-flax": _llm_flax, "llm-flax+recovery": _llm_flax_recovery, "full-llm-flax": _full_llm_flax,
+    "mimir": _mimir}, what="benchmark configuration", error=BenchError)
+
+
 def resolve(name: str, options: ConfigOptions = ConfigOptions()) -> ConfigSpec:
     """The :class:`ConfigSpec` of a configuration name; :class:`BenchError` names the unknown ones."""
     if name in options.extra:
@@ -112,22 +150,6 @@ def resolve(name: str, options: ConfigOptions = ConfigOptions()) -> ConfigSpec:
         if engine not in ENGINES:
             raise BenchError(f"configuration {name!r}: engine {engine!r} is not one of {', '.join(ENGINES)}")
         return ConfigSpec(name, engine, d.get("label", name), dict(d.get("params", {})), d.get("up_name", ""))
-    if name in FIXED:
-        return ConfigSpec(name, "llmflax", LABELS[name], dict(FIXED[name]))
-    gnn = {"scorer": "gnn"}
-    if name == "llm-flax":
-        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", **gnn, "rules": _llm_rules(options, name)})
-    if name == "llm-flax+recovery":
-        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "flax", **gnn, "rules": _llm_rules(options, name),
-                                                          "recovery": True, "llm": dict(options.llm)})
-    if name == "full-llm-flax":
-        return ConfigSpec(name, "llmflax", LABELS[name], {"config": "full", "rules": _llm_rules(options, name),
-                                                          "llm": dict(options.llm)})
-    if name == "mimir":
-        if importlib.util.find_spec("pymimir") is None:
-            raise BenchError("configuration 'mimir' needs the optional extra: pip install 'up-llmflax[mimir]' "
-                             "(PyPI pymimir, GPL-3)")
-        return ConfigSpec(name, "mimir", LABELS[name], {"search": "gbfs-lazy", "heuristic": "ff"})
     if name.startswith("up:"):
         engine = name[3:]
         installed = installed_up_planners()
@@ -135,15 +157,14 @@ def resolve(name: str, options: ConfigOptions = ConfigOptions()) -> ConfigSpec:
             raise BenchError(f"configuration {name!r}: no unified-planning OneshotPlanner named {engine!r} is "
                              f"installed; installed: {', '.join(installed) or 'none'}")
         return ConfigSpec(name, "up", f"UP {engine}", {}, engine)
-    raise BenchError(f"unknown configuration {name!r}; choose from {', '.join(NAMED)}, up:<engine> "
-                     f"(installed: {', '.join(installed_up_planners())}) or a name from --config-file")
+    if name not in CONFIGS:
+        raise BenchError(f"unknown configuration {name!r}; choose from {', '.join(CONFIGS.names())}, up:<engine> "
+                         f"(installed: {', '.join(installed_up_planners())}) or a name from --config-file")
+    return CONFIGS.get(name)(name, options)
 
 
 def installed_up_planners() -> list[str]:
     """Names of the unified-planning engines that can act as a OneshotPlanner here."""
-    from unified_planning.engines.mixins.oneshot_planner import OneshotPlannerMixin
-    from unified_planning.environment import get_environment
-
     factory = get_environment().factory
     out = []
     for name in factory.engines:

@@ -19,7 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import BenchError
+from ..errors import BenchError
+from ..planner import LLMFlaxPlanner
+from ..task.from_pddl import task_from_pddl
+from ..task.validate import check_plan
 from .aggregate import Summary, summarize
 
 log = logging.getLogger(__name__)
@@ -214,10 +217,6 @@ def _draw(ax, maze: Maze, title: str, kept: frozenset[str] | None = None,
 
 def pipeline_trace(domain: Path, problem: Path, params: Mapping[str, Any], timeout: float, path: Path) -> Path:
     """Solve one MazeNamo problem in this process and draw what each stage kept."""
-    from ..from_pddl import task_from_pddl
-    from ..planner import LLMFlaxPlanner
-    from ..validate import check_plan
-
     plt = _pyplot()
     task = task_from_pddl(str(domain), str(problem))
     maze = maze_of(task)

@@ -19,6 +19,7 @@ configuration happens to overlap with a heavy neighbour.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import os
@@ -36,17 +37,19 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from queue import Queue
+from importlib.metadata import PackageNotFoundError, version
 from typing import Any, Self
 
-from . import BenchError
+from tqdm import tqdm
+
+from ..errors import BenchError
+from ..results import Status
 from .configs import ConfigSpec
 from .suites import Suite
-from .worker import ERROR
 
 log = logging.getLogger(__name__)
 
-HARD_LIMIT = "hard-limit"
-INTERRUPTED = "interrupted"
+HARD_LIMIT, INTERRUPTED, ERROR = Status.HARD_LIMIT, Status.INTERRUPTED, Status.ERROR
 DEFAULT_GRACE = 20.0  # seconds past the timeout for process start, parsing and model loading
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 
@@ -192,11 +195,7 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
         result = json.loads(Path(result_file).read_text())
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    metrics = result.pop("metrics", {}) or {}
     row.update({k: v for k, v in result.items() if k in FIELDS})
-    for k in FIELDS:
-        if (k.endswith("_objects") or k in ("stage", "llm_seconds")) and k in metrics and k not in row:
-            row[k] = metrics[k]
     if "seconds" in row:
         row["seconds"] = round(float(row["seconds"]), 3)
     row["solved"] = row.get("status") == "solved"
@@ -224,15 +223,13 @@ class Results:
             self._load()
 
     def _take_lock(self) -> None:
-        import fcntl
-
         f = open(self.folder / ".lock", "a")  # noqa: SIM115 - held open until close()
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             f.close()
-            raise BenchError(f"{self.folder}: another tools/bench run is writing these results; "
-                             "wait for it or choose another --out") from None
+            raise BenchError(f"{self.folder}: another llmflax bench run is writing these results; "
+                             "wait for it or choose another --output") from None
         self._lock_file = f
 
     def close(self) -> None:
@@ -313,8 +310,6 @@ def code_version() -> str:
                                capture_output=True, text=True, timeout=10, check=True).stdout.strip()
         return head + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
-        from importlib.metadata import PackageNotFoundError, version
-
         try:
             return "up-llmflax " + version("up-llmflax")
         except PackageNotFoundError:
@@ -322,8 +317,6 @@ def code_version() -> str:
 
 
 def _progress(total: int, enabled: bool):
-    from tqdm import tqdm
-
     return tqdm(total=total, unit="run", desc="bench", file=sys.stderr, disable=not enabled or total == 0,
                 dynamic_ncols=True, smoothing=0.1)
 

@@ -17,7 +17,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import BenchError
+from ..errors import BenchError
 
 
 @dataclass(frozen=True)

@@ -20,9 +20,19 @@ import resource
 import sys
 import time
 import traceback
+import warnings
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from unified_planning.engines import PlanGenerationResultStatus as UPStatus
+from unified_planning.engines import ValidationResultStatus
+from unified_planning.environment import get_environment
+from unified_planning.io import PDDLReader
+from unified_planning.shortcuts import OneshotPlanner, PlanValidator
+
+from .. import register
+from ..results import PlanningResult, Status
 from .configs import ConfigSpec
 
 log = logging.getLogger(__name__)
@@ -30,9 +40,12 @@ log = logging.getLogger(__name__)
 #: seconds past the timeout a plan may arrive and still count (the engine's own clock and ours differ)
 TIME_TOLERANCE = 0.5
 
-#: the outcome classes of a row
-SOLVED, TIMEOUT, UNSOLVABLE, INVALID, OVER_TIME, UNSUPPORTED, ERROR = (
-    "solved", "timeout", "unsolvable", "invalid-plan", "over-time", "unsupported", "error")
+#: unified-planning's statuses in our vocabulary
+UP_STATUS = {UPStatus.SOLVED_SATISFICING: Status.SOLVED, UPStatus.SOLVED_OPTIMALLY: Status.SOLVED,
+             UPStatus.TIMEOUT: Status.TIMEOUT, UPStatus.MEMOUT: Status.MEMOUT,
+             UPStatus.UNSOLVABLE_PROVEN: Status.UNSOLVABLE_PROVEN,
+             UPStatus.UNSOLVABLE_INCOMPLETELY: Status.UNSOLVABLE_INCOMPLETE,
+             UPStatus.UNSUPPORTED_PROBLEM: Status.UNSUPPORTED, UPStatus.INTERNAL_ERROR: Status.ERROR}
 
 
 @contextlib.contextmanager
@@ -53,38 +66,18 @@ def silenced_stdout():
 
 def seed_everything(seed: int) -> None:
     random.seed(seed)
-    try:
-        import numpy as np
-
-        np.random.seed(seed % 2**32)
-    except ImportError:  # pragma: no cover - numpy is a dependency
-        pass
+    np.random.seed(seed % 2**32)
     if "torch" in sys.modules:
         sys.modules["torch"].manual_seed(seed)
 
 
 def _validate(problem, plan) -> bool:
-    from unified_planning.engines import ValidationResultStatus
-    from unified_planning.shortcuts import PlanValidator
-
     with PlanValidator(name="sequential_plan_validator") as v:
         return v.validate(problem, plan).status == ValidationResultStatus.VALID
 
 
-def _up_status(status) -> str:
-    from unified_planning.engines import PlanGenerationResultStatus as S
-
-    return {S.SOLVED_SATISFICING: SOLVED, S.SOLVED_OPTIMALLY: SOLVED, S.TIMEOUT: TIMEOUT, S.MEMOUT: ERROR,
-            S.UNSOLVABLE_PROVEN: UNSOLVABLE, S.UNSOLVABLE_INCOMPLETELY: UNSOLVABLE,
-            S.UNSUPPORTED_PROBLEM: UNSUPPORTED, S.INTERNAL_ERROR: ERROR}.get(status, ERROR)
-
-
 def _solve_up(spec: ConfigSpec, problem, timeout: float) -> dict[str, Any]:
     """Our engine or any other unified-planning OneshotPlanner."""
-    import warnings
-
-    from unified_planning.shortcuts import OneshotPlanner
-
     name = "llmflax" if spec.engine == "llmflax" else spec.up_name
     params = dict(spec.params) if spec.engine == "llmflax" else {}
     with warnings.catch_warnings():
@@ -93,19 +86,23 @@ def _solve_up(spec: ConfigSpec, problem, timeout: float) -> dict[str, Any]:
             t0 = time.monotonic()
             res = planner.solve(problem, timeout=timeout)
             seconds = time.monotonic() - t0
-    out: dict[str, Any] = {"seconds": seconds, "engine_status": res.status.name, "status": _up_status(res.status),
-                           "metrics": dict(res.metrics or {})}
-    if res.plan is not None and out["status"] == SOLVED:
+    out: dict[str, Any] = {"seconds": seconds, "engine_status": res.status.name,
+                           "status": UP_STATUS.get(res.status, Status.ERROR)}
+    result = PlanningResult.from_up_metrics(res.metrics or {})
+    if result is not None:  # our engine: the typed result behind its answer
+        out.update({"stage": result.stage, "llm_seconds": round(result.llm_seconds, 3),
+                    "total_objects": result.total_objects,
+                    **{f"{stage}_objects": n for stage, n in result.last_objects().items()}})
+    if res.plan is not None and out["status"] == Status.SOLVED:
         out["plan"] = res.plan
-    if out["status"] in (ERROR, UNSUPPORTED):
+    if out["status"] in (Status.ERROR, Status.UNSUPPORTED):
         out["error"] = " | ".join(str(m.message) for m in res.log_messages or [])[-2000:] or res.status.name
     return out
 
 
 def _solve_mimir(spec: ConfigSpec, problem, domain: Path, problem_file: Path, timeout: float) -> dict[str, Any]:
     """Mimir's lifted GBFS with FF; its plan goes through UP's PDDL plan reader for the check."""
-    import pymimir
-    from unified_planning.io import PDDLReader
+    import pymimir  # the optional extra "mimir" (GPL-3)
 
     with silenced_stdout():  # Mimir's grounder dumps on C++ stdout
         t0 = time.monotonic()
@@ -116,23 +113,19 @@ def _solve_mimir(spec: ConfigSpec, problem, domain: Path, problem_file: Path, ti
         result = search(p, p.get_initial_state(), pymimir.FFHeuristic(p), max_time_seconds=left)
         seconds = time.monotonic() - t0
         steps = [str(a) for a in (result.solution or [])]
-    status = {"solved": SOLVED, "unsolvable": UNSOLVABLE, "exhausted": UNSOLVABLE,
-              "out_of_time": TIMEOUT}.get(result.status, ERROR)
-    out: dict[str, Any] = {"seconds": seconds, "engine_status": result.status, "status": status, "metrics": {}}
-    if status == SOLVED:
+    status = {"solved": Status.SOLVED, "unsolvable": Status.UNSOLVABLE_PROVEN, "exhausted": Status.UNSOLVABLE_PROVEN,
+              "out_of_time": Status.TIMEOUT}.get(result.status, Status.ERROR)
+    out: dict[str, Any] = {"seconds": seconds, "engine_status": result.status, "status": status}
+    if status == Status.SOLVED:
         out["plan"] = PDDLReader().parse_plan_string(problem, "\n".join(steps))
-    elif status == ERROR:
+    elif status == Status.ERROR:
         out["error"] = f"mimir search ended with status {result.status}"
     return out
 
 
 def run(job: dict[str, Any]) -> dict[str, Any]:
     """Solve one job in this process; the result holds no objects, only JSON values."""
-    from unified_planning.environment import get_environment
-    from unified_planning.io import PDDLReader
-
-    import up_llmflax  # noqa: F401  (registers the llmflax engine)
-
+    register()
     get_environment().credits_stream = None
     spec = ConfigSpec.from_json(job["config"])
     seed_everything(int(job.get("seed", 0)))
@@ -149,10 +142,10 @@ def run(job: dict[str, Any]) -> dict[str, Any]:
         out["plan_length"] = len(plan.actions)
         out["plan_valid"] = _validate(problem, plan)
         if not out["plan_valid"]:
-            out["status"] = INVALID
+            out["status"] = Status.INVALID_PLAN
             out["error"] = "the plan does not pass unified-planning's SequentialPlanValidator"
         elif out["seconds"] > timeout + TIME_TOLERANCE:
-            out["status"] = OVER_TIME
+            out["status"] = Status.OVER_TIME
     return out
 
 
@@ -173,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out = run(job)
     except Exception as exc:  # noqa: BLE001 - every failure becomes a row, the run goes on
-        out = {"status": ERROR, "error": f"{type(exc).__name__}: {exc}"[:2000],
+        out = {"status": Status.ERROR, "error": f"{type(exc).__name__}: {exc}"[:2000],
                "traceback": traceback.format_exc()[-4000:]}
     out["max_rss_mb"] = _peak_rss_mb()
     tmp = Path(argv[1]).with_suffix(".tmp")

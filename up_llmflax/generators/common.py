@@ -1,4 +1,4 @@
-"""Pieces shared by the per-domain problem generators (see :mod:`up_llmflax.generate_problems`)."""
+"""Pieces shared by the per-domain problem generators (see :mod:`.generate`)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import LLMFlaxError
+from ..errors import LLMFlaxError, ProblemGenerationError
+from .. import shipped
 
 DIFFICULTIES = ("easy", "medium", "hard", "expert")
-
-
-class GenerationError(LLMFlaxError):
-    """Bad parameters or a grid that cannot hold a robot and a goal."""
 
 
 class CandidateRejected(LLMFlaxError):
@@ -32,7 +29,7 @@ def classify(seconds: float, thresholds: Sequence[float]) -> str:
     """easy / medium / hard / expert for a plain-FD time; pure."""
     easy, medium, hard = thresholds
     if not easy <= medium <= hard:
-        raise GenerationError(f"thresholds must be increasing, got {tuple(thresholds)}")
+        raise ProblemGenerationError(f"thresholds must be increasing, got {tuple(thresholds)}")
     if seconds < easy:
         return "easy"
     if seconds < medium:
@@ -46,15 +43,9 @@ def scaled(base: Sequence[float], scale: float) -> tuple[float, float, float]:
     return tuple(round(t * scale, 2) for t in base)  # type: ignore[return-value]
 
 
-def shipped_domain(name: str) -> Path:
-    import domains
-
-    return Path(domains.__file__).parent / name / "domain.pddl"
-
-
 def check_probability(name: str, value: float, *, below_one: bool = False) -> None:
     if not 0.0 <= value <= 1.0 or (below_one and value >= 1.0):
-        raise GenerationError(f"{name} must be in [0, {'1)' if below_one else '1]'}, got {value}")
+        raise ProblemGenerationError(f"{name} must be in [0, {'1)' if below_one else '1]'}, got {value}")
 
 
 def check_range(name: str, value: Any, low: int) -> tuple[int, int]:
@@ -62,9 +53,9 @@ def check_range(name: str, value: Any, low: int) -> tuple[int, int]:
     try:
         a, b = (int(x) for x in value)
     except (TypeError, ValueError):
-        raise GenerationError(f"{name} must be a pair MIN,MAX of integers, got {value!r}") from None
+        raise ProblemGenerationError(f"{name} must be a pair MIN,MAX of integers, got {value!r}") from None
     if a < low or b < a:
-        raise GenerationError(f"{name} must satisfy {low} <= MIN <= MAX, got {a},{b}")
+        raise ProblemGenerationError(f"{name} must satisfy {low} <= MIN <= MAX, got {a},{b}")
     return a, b
 
 
@@ -72,13 +63,14 @@ class ProblemFamily(ABC):
     """One domain's random problems: a pure ``draw(seed)``, its PDDL writer and a cheap filter.
 
     Subclasses set ``name`` and ``size_key`` (the parameter that names the size in messages) and
-    implement the methods below; the shared loop in :func:`up_llmflax.generate_problems.
-    generate_family` does the planning, validation, labelling and bookkeeping.
+    implement the methods below; the shared loop in :func:`.generate.generate_family` does the planning, validation, labelling and bookkeeping.
     """
 
     name = ""
     size_key = "size"
     min_plan_length = 10
+    #: the constructor's keyword parameters the command line may set (``--size``, ``--walls``, ...)
+    FLAGS: tuple[str, ...] = ()
 
     @abstractmethod
     def parameters(self) -> dict:
@@ -106,4 +98,4 @@ class ProblemFamily(ABC):
         """(easy, medium, hard) upper bounds in FD seconds for these parameters."""
 
     def domain_file(self) -> Path:
-        return shipped_domain(self.name)
+        return shipped.domain_file(self.name)

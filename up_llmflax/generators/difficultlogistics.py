@@ -37,9 +37,10 @@ import random
 import re
 from dataclasses import dataclass
 
+from ..errors import ProblemGenerationError
+from ..task.graph import bfs
 from .common import (
     CandidateRejected,
-    GenerationError,
     ProblemFamily,
     check_probability,
     check_range,
@@ -127,7 +128,7 @@ def logistics_from_pddl(text: str) -> Logistics:
     packages, locations = per_city(objects["packages"], "pkg"), per_city(objects["locations"], "l")
     expected = [f"pkg{c}_{i}" for c, n in enumerate(packages, 1) for i in range(1, n + 1)]
     if objects["packages"] != expected or objects["trucks"] != [f"truck{c}_1" for c in range(1, cities + 1)]:
-        raise GenerationError("packages or trucks are not named pkg{c}_{i} / truck{c}_1 in order")
+        raise ProblemGenerationError("packages or trucks are not named pkg{c}_{i} / truck{c}_1 in order")
     at = by.get("at", [])
     where = dict(at)
     below = {a: b for a, b in by.get("on", [])}
@@ -137,7 +138,7 @@ def logistics_from_pddl(text: str) -> Logistics:
             continue
         if x in below:
             if not stacks or stacks[-1][1][-1] != below[x]:
-                raise GenerationError(f"package {x} is not listed right after the package it is on")
+                raise ProblemGenerationError(f"package {x} is not listed right after the package it is on")
             stacks[-1][1].append(x)
         else:
             stacks.append((loc, [x]))
@@ -189,23 +190,23 @@ class LogisticsParams:
 
     def checked(self) -> LogisticsParams:
         if self.cities < 1:
-            raise GenerationError(f"cities must be at least 1, got {self.cities}")
+            raise ProblemGenerationError(f"cities must be at least 1, got {self.cities}")
         locations = check_range("locations", self.locations, 2)
         packages = check_range("packages", self.packages, 1)
         goals = check_range("goals", self.goals, 1)
         for name in ("max_height", "planes"):
             if getattr(self, name) < 1:
-                raise GenerationError(f"{name} must be at least 1, got {getattr(self, name)}")
+                raise ProblemGenerationError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.extra_roads < 0:
-            raise GenerationError(f"extra_roads must be at least 0, got {self.extra_roads}")
+            raise ProblemGenerationError(f"extra_roads must be at least 0, got {self.extra_roads}")
         for name in ("lock_prob", "cross_city", "goal_bottom", "extra_road_prob", "extra_air_prob"):
             check_probability(name, getattr(self, name))
         least = self.cities * packages[0]
         if not 0 <= self.keys <= least:
-            raise GenerationError(f"keys must be between 0 and the fewest packages "
+            raise ProblemGenerationError(f"keys must be between 0 and the fewest packages "
                                   f"({self.cities} cities x {packages[0]}), got {self.keys}")
         if goals[1] > least:
-            raise GenerationError(f"goals MAX {goals[1]} exceeds the fewest packages "
+            raise ProblemGenerationError(f"goals MAX {goals[1]} exceeds the fewest packages "
                                   f"({self.cities} cities x {packages[0]} = {least})")
         return LogisticsParams(self.cities, locations, packages, self.max_height, self.planes,
                                self.keys, self.lock_prob, goals, self.cross_city, self.goal_bottom,
@@ -293,6 +294,8 @@ def default_thresholds(cities: int) -> tuple[float, float, float]:
 
 class DifficultLogisticsFamily(ProblemFamily):
     name = "difficultlogistics"
+    FLAGS = ("cities", "locations", "packages", "max_height", "planes", "keys", "lock_prob", "goals",
+             "cross_city", "goal_bottom", "extra_roads", "extra_road_prob", "extra_air_prob")
 
     def __init__(self, params: LogisticsParams | None = None, **kwargs):
         self.params = (params or LogisticsParams(**kwargs)).checked()

@@ -1,14 +1,32 @@
-"""MazeNamo problems in the shipped form (the layout is described in
-:mod:`up_llmflax.generate_problems`)."""
+"""MazeNamo problems in the shipped form (``benchmarks/mazenamo``):
+
+* a ``size`` x ``size`` grid of cells ``p0 .. p{size*size-1}``, row-major, row 0 at the top;
+* the outer ring of cells is wall, like the shipped files (a 10x10 problem has an 8x8 interior);
+* every box or wall on cell ``p{i}`` is the obstacle ``o{i+1}`` with ``(oAt o{i+1} p{i})``;
+  a **wall** is an obstacle with no other facts (no ``isMoveable``/``onGround``/``clear``, so no
+  action can touch it); a heavy box has ``isHeavy isMoveable onGround clear``, a light box
+  ``isLight isMoveable onGround clear``; a cell without obstacle has ``(posEmpty p{i})``;
+* adjacency is complete (walls are obstacles, not missing edges): ``(upTo p{i} p{i+size})``
+  (``p{i}`` is above ``p{i+size}``), ``(downTo p{i} p{i-size})``, ``(leftTo p{i} p{i+1})``,
+  ``(rightTo p{i} p{i-1})``, for the neighbours inside the grid;
+* the robot ``r`` starts on an empty interior cell facing one of four directions, hand empty;
+  the goal is ``(rAt r p{g})`` for another empty interior cell.
+
+Interior cells other than the robot's and the goal's are drawn independently: wall with
+probability ``walls`` (Flax's generator: 0.2), else heavy box with ``heavy`` (0.1), else light
+box with ``light`` (0.15), else empty.
+"""
 
 from __future__ import annotations
 
 import random
 import re
-from collections import Counter, deque
+from collections import Counter
 from dataclasses import dataclass
 
-from .common import GenerationError, ProblemFamily, check_probability, scaled
+from ..errors import ProblemGenerationError
+from ..task.graph import bfs
+from .common import ProblemFamily, check_probability, scaled
 
 WALL, HEAVY, LIGHT = "wall", "heavy", "light"
 DIRECTIONS = ("Up", "Down", "Left", "Right")
@@ -33,11 +51,11 @@ class Grid:
 
 def _check_params(size: int, walls: float, heavy: float, light: float) -> None:
     if size < 4:
-        raise GenerationError(f"size must be at least 4 (the border is wall), got {size}")
+        raise ProblemGenerationError(f"size must be at least 4 (the border is wall), got {size}")
     for name, v in (("walls", walls), ("heavy", heavy), ("light", light)):
         check_probability(name, v)
     if walls + heavy + light > 1.0 + 1e-9:
-        raise GenerationError(f"walls + heavy + light must be at most 1, got {walls + heavy + light:g}")
+        raise ProblemGenerationError(f"walls + heavy + light must be at most 1, got {walls + heavy + light:g}")
 
 
 def interior(size: int) -> list[int]:
@@ -106,7 +124,7 @@ def grid_from_pddl(text: str) -> Grid:
     n = len(re.findall(r"\bp\d+ - pos\b", text))
     size = round(n ** 0.5)
     if size * size != n:
-        raise GenerationError(f"{n} cells is not a square grid")
+        raise ProblemGenerationError(f"{n} cells is not a square grid")
     cells: list[str | None] = [None] * n
     kinds = {o: HEAVY for o in re.findall(r"\(isHeavy (o\d+)\)", text)}
     kinds.update({o: LIGHT for o in re.findall(r"\(isLight (o\d+)\)", text)})
@@ -121,17 +139,14 @@ def grid_from_pddl(text: str) -> Grid:
 def goal_reachable(grid: Grid) -> bool:
     """Whether the goal is connected to the robot through non-wall cells (necessary, not
     sufficient: walls never move, boxes may or may not)."""
-    w, seen, todo = grid.size, {grid.robot}, deque([grid.robot])
-    while todo:
-        i = todo.popleft()
-        if i == grid.goal:
-            return True
+    w = grid.size
+
+    def open_neighbours(i: int):
         row, col = divmod(i, w)
-        for j, ok in ((i - w, row > 0), (i + w, row < w - 1), (i - 1, col > 0), (i + 1, col < w - 1)):
-            if ok and j not in seen and grid.cells[j] != WALL:
-                seen.add(j)
-                todo.append(j)
-    return False
+        return [j for j, ok in ((i - w, row > 0), (i + w, row < w - 1), (i - 1, col > 0), (i + 1, col < w - 1))
+                if ok and grid.cells[j] != WALL]
+
+    return grid.goal in bfs(open_neighbours, [grid.robot])
 
 
 def default_thresholds(size: int) -> tuple[float, float, float]:
@@ -145,6 +160,7 @@ def default_thresholds(size: int) -> tuple[float, float, float]:
 
 class MazeNamoFamily(ProblemFamily):
     name = "mazenamo"
+    FLAGS = ("size", "walls", "heavy", "light")
 
     def __init__(self, size: int, walls: float = 0.2, heavy: float = 0.1, light: float = 0.15):
         _check_params(size, walls, heavy, light)

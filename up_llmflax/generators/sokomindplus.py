@@ -33,12 +33,12 @@ from __future__ import annotations
 
 import random
 import re
-from collections import deque
 from dataclasses import dataclass
 
+from ..errors import ProblemGenerationError
+from ..task.graph import bfs
 from .common import (
     CandidateRejected,
-    GenerationError,
     ProblemFamily,
     check_probability,
     scaled,
@@ -107,11 +107,11 @@ def soko_from_pddl(text: str) -> SokoGrid:
     n = len(re.findall(r"\bp\d+ - pos\b", text))
     size = round(n ** 0.5)
     if size * size != n:
-        raise GenerationError(f"{n} cells is not a square grid")
+        raise ProblemGenerationError(f"{n} cells is not a square grid")
     init, _, goal = text.partition("(:goal")
     boxes = {int(k): int(p) for k, p in re.findall(r"\(oAt b(\d+) p(\d+)\)", init)}
     if sorted(boxes) != list(range(len(boxes))):
-        raise GenerationError("boxes are not numbered b0 .. b{k-1}")
+        raise ProblemGenerationError("boxes are not numbered b0 .. b{k-1}")
     empty = {int(p) for p in re.findall(r"\(posEmpty p(\d+)\)", init)}
     walls = tuple(i for i in range(n) if i not in empty and i not in boxes.values())
     robot = int(re.search(r"\(rAt r p(\d+)\)", init).group(1))
@@ -126,26 +126,26 @@ def box_range(size: int, boxes: tuple[float, float]) -> tuple[int, int]:
 
 def _check_params(size: int, walls: float, boxes, goal_weights) -> tuple[tuple[float, float], tuple[float, ...]]:
     if size < 3:
-        raise GenerationError(f"size must be at least 3, got {size}")
+        raise ProblemGenerationError(f"size must be at least 3, got {size}")
     check_probability("walls", walls, below_one=True)
     try:
         lo, hi = (float(x) for x in boxes)
     except (TypeError, ValueError):
-        raise GenerationError(f"boxes must be a pair MIN,MAX of cell fractions, got {boxes!r}") from None
+        raise ProblemGenerationError(f"boxes must be a pair MIN,MAX of cell fractions, got {boxes!r}") from None
     if not 0.0 <= lo <= hi <= 1.0:
-        raise GenerationError(f"boxes must satisfy 0 <= MIN <= MAX <= 1, got {lo:g},{hi:g}")
+        raise ProblemGenerationError(f"boxes must satisfy 0 <= MIN <= MAX <= 1, got {lo:g},{hi:g}")
     weights = tuple(float(x) for x in goal_weights)
     if not weights or any(x < 0 for x in weights) or sum(weights) <= 0:
-        raise GenerationError(f"goal_weights must be non-negative with a positive sum, got {goal_weights!r}")
+        raise ProblemGenerationError(f"goal_weights must be non-negative with a positive sum, got {goal_weights!r}")
     max_goals = max(g + 1 for g, x in enumerate(weights) if x > 0)
     bmin, bmax = box_range(size, (lo, hi))
     if bmax < max_goals:
-        raise GenerationError(f"boxes MAX {hi:g} gives at most {bmax} boxes on {size}x{size}, "
+        raise ProblemGenerationError(f"boxes MAX {hi:g} gives at most {bmax} boxes on {size}x{size}, "
                               f"fewer than the {max_goals} goal boxes goal_weights asks for")
     free = size * size * (1.0 - walls)
     need = max(bmin, max_goals) + 1 + max_goals
     if free < need:
-        raise GenerationError(f"walls {walls:g} leaves about {free:.0f} free cells on {size}x{size}, "
+        raise ProblemGenerationError(f"walls {walls:g} leaves about {free:.0f} free cells on {size}x{size}, "
                               f"fewer than the {need} that boxes, robot and goal cells need")
     return (lo, hi), weights
 
@@ -181,13 +181,7 @@ def unsolvable_reason(grid: SokoGrid) -> str:
     component; and a goal box off its goal cell with walls (or the edge) on two perpendicular
     sides can never be pushed."""
     w, wall = grid.size, set(grid.walls)
-    seen, todo = {grid.robot}, deque([grid.robot])
-    while todo:
-        i = todo.popleft()
-        for _, j in _neighbours(i, w):
-            if j not in seen and j not in wall:
-                seen.add(j)
-                todo.append(j)
+    seen = bfs(lambda i: [j for _, j in _neighbours(i, w) if j not in wall], [grid.robot])
     for k, cell in grid.goals:
         if grid.boxes[k] not in seen or cell not in seen:
             return "goal walled off"
@@ -208,6 +202,7 @@ def default_thresholds(size: int) -> tuple[float, float, float]:
 
 class SokomindPlusFamily(ProblemFamily):
     name = "sokomindplus"
+    FLAGS = ("size", "walls", "boxes", "goal_weights")
 
     def __init__(self, size: int, walls: float = 0.19, boxes: tuple[float, float] = (0.06, 0.2),
                  goal_weights: tuple[float, ...] = (0.6, 0.4)):

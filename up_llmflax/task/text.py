@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any, Collection, Iterable
 
-from .task import Fact, Task
+from .model import Fact, Task
 
 
 def goal_text(task: Task) -> str:

@@ -25,8 +25,8 @@ from collections import defaultdict
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
-from .rules import ComplementaryRule, RelaxationRule
-from .task import Task
+from ..task.model import Task
+from .model import ComplementaryRule, RelaxationRule
 
 
 @dataclass(frozen=True)
@@ -102,9 +102,7 @@ def complementary_expand(task: Task, objects: Iterable[str], rules: Sequence[Com
     """``Comp(objects)``: the set plus what the complementary rules bring along (one pass)."""
     current = frozenset(objects)
     added: set[str] = set()
-    by_pred = task._cache.get("init_by_predicate")
-    if by_pred is None:  # the fallback expands the same task many times
-        by_pred = task._cache["init_by_predicate"] = _index(task.init)
+    by_pred = task.init_by_predicate()  # computed once: the fallback expands the same task many times
     for rule in rules:
         single = len(rule.pairs) == 1
         for args in by_pred.get(rule.predicate, ()):

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from .task import EQUALITY, Task
+from .model import EQUALITY, Task
 
 
 @dataclass(frozen=True)
@@ -27,14 +27,11 @@ def check_plan(task: Task, steps: Sequence[tuple[str, ...]], states: list[frozen
 
     ``states``, if given, receives the initial state and the state after each applied step.
     """
-    schemas = task._cache.get("schemas_by_name")
-    if schemas is None:
-        schemas = task._cache["schemas_by_name"] = {a.name: a for a in task.actions}
     state = set(task.init)
     if states is not None:
         states.append(frozenset(state))
     for i, step in enumerate(steps):
-        act = schemas.get(step[0])
+        act = task.schema(step[0])
         if act is None:
             return PlanCheck(False, f"step {i}: unknown action '{step[0]}'", i)
         args = step[1:]

@@ -1,14 +1,15 @@
-"""Run the Fast Downward bundled with ``up-fast-downward`` on PDDL text.
+"""Run the Fast Downward bundled with ``up-fast-downward`` on a task or on PDDL text.
 
 Each call gets its own temporary directory (removed afterwards), runs the driver in a new
 process group with a wall-clock limit, kills the whole group on timeout or interruption, and
-maps FD's exit code to one of :data:`FOUND`, :data:`UNSOLVABLE`, :data:`TIMEOUT`,
-:data:`MEMOUT`, :data:`ERROR`.  FD's log is kept on the outcome for diagnostics.
+maps FD's exit code to a :class:`~up_llmflax.results.Status`.  FD's log is kept on the outcome
+for diagnostics.
 """
 
 from __future__ import annotations
 
 import atexit
+import importlib.resources
 import logging
 import os
 import signal
@@ -17,40 +18,23 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import PlannerError
+from ..errors import PlannerError
+from ..results import Status
+from ..task.model import Task
+from ..task.to_pddl import domain_pddl, problem_pddl
+from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
 
 log = logging.getLogger(__name__)
-
-FOUND, UNSOLVABLE, TIMEOUT, MEMOUT, ERROR = "found", "unsolvable", "timeout", "memout", "error"
-
-#: Below this many seconds a call is not started at all (FD's start-up alone costs ~0.1 s).
-MIN_CALL_SECONDS = 0.05
 
 _LIVE_GROUPS: set[int] = set()
 _LIVE_LOCK = threading.Lock()
 
 
-@dataclass(frozen=True)
-class FDOutcome:
-    status: str
-    plan: tuple[tuple[str, ...], ...] | None
-    seconds: float
-    exit_code: int | None
-    log: str
-    proven: bool = False  # for UNSOLVABLE: FD exhausted the search space (exit 10/11)
-
-    def log_tail(self, lines: int = 20) -> str:
-        return "\n".join(self.log.splitlines()[-lines:])
-
-
 def _driver_path() -> Path:
     try:
-        import importlib.resources as res
-
-        path = Path(str(res.files("up_fast_downward").joinpath("downward/fast-downward.py")))
+        path = Path(str(importlib.resources.files("up_fast_downward").joinpath("downward/fast-downward.py")))
     except ModuleNotFoundError as exc:  # pragma: no cover - dependency is mandatory
         raise PlannerError("up-fast-downward is not installed (pip install up-fast-downward)") from exc
     if not path.is_file():
@@ -72,8 +56,10 @@ def _kill_leftovers() -> None:  # pragma: no cover - only at interpreter exit
             _kill_group(pgid)
 
 
-class FastDownward:
+class FastDownward(SubtaskPlanner):
     """A configured Fast Downward: an alias (default ``lama-first``) or a search string."""
+
+    name = "fast-downward"
 
     def __init__(self, alias: str | None = "lama-first", search: str | None = None,
                  translate_options: tuple[str, ...] = (), python: str | None = None):
@@ -96,11 +82,14 @@ class FastDownward:
             cmd += ["--search-options", "--search", self.search]
         return cmd
 
-    def plan(self, domain_text: str, problem_text: str, time_limit: float) -> FDOutcome:
+    def solve(self, task: Task, time_limit: float) -> PlanOutcome:
+        return self.plan(domain_pddl(task), problem_pddl(task), time_limit)
+
+    def plan(self, domain_text: str, problem_text: str, time_limit: float) -> PlanOutcome:
         """Plan on the given PDDL text within ``time_limit`` wall-clock seconds."""
         start = time.monotonic()
         if time_limit < MIN_CALL_SECONDS:
-            return FDOutcome(TIMEOUT, None, 0.0, None, "not started: no time left")
+            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
         with tempfile.TemporaryDirectory(prefix="llmflax-fd-") as tmp:
             d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
             Path(d).write_text(domain_text)
@@ -156,19 +145,15 @@ def parse_plan(text: str) -> tuple[tuple[str, ...], ...]:
     return tuple(steps)
 
 
-def _outcome(code, timed_out, steps, seconds, text) -> FDOutcome:
+def _outcome(code, timed_out, steps, seconds, text) -> PlanOutcome:
     if timed_out:
-        return FDOutcome(TIMEOUT, None, seconds, None, text)
+        return PlanOutcome(Status.TIMEOUT, None, seconds, None, text)
     # exit codes: https://www.fast-downward.org/ExitCodes
     if code in (0, 1, 2, 3) and steps is not None:
-        return FDOutcome(FOUND, steps, seconds, code, text)
-    if code in (10, 11):
-        return FDOutcome(UNSOLVABLE, None, seconds, code, text, proven=True)
-    if code == 12:
-        return FDOutcome(UNSOLVABLE, None, seconds, code, text, proven=False)
-    if code in (21, 23):
-        return FDOutcome(TIMEOUT, None, seconds, code, text)
-    if code in (20, 22, 24):
-        return FDOutcome(MEMOUT, None, seconds, code, text)
-    log.debug("Fast Downward failed with exit code %s:\n%s", code, text[-2000:])
-    return FDOutcome(ERROR, None, seconds, code, text)
+        return PlanOutcome(Status.SOLVED, steps, seconds, code, text)
+    status = {10: Status.UNSOLVABLE_PROVEN, 11: Status.UNSOLVABLE_PROVEN, 12: Status.UNSOLVABLE_INCOMPLETE,
+              21: Status.TIMEOUT, 23: Status.TIMEOUT, 20: Status.MEMOUT, 22: Status.MEMOUT, 24: Status.MEMOUT}.get(code)
+    if status is None:
+        log.debug("Fast Downward failed with exit code %s:\n%s", code, text[-2000:])
+        status = Status.ERROR
+    return PlanOutcome(status, None, seconds, code, text)

@@ -1,4 +1,4 @@
-"""Relaxation and complementary rules: the model, validation, and versioned artifacts.
+"""Rule files: reading, checking and writing versioned artifacts.
 
 Two on-disk forms are read:
 
@@ -18,124 +18,27 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping
 
-from .errors import RuleError
-from .task import predicates_fingerprint
+import jsonschema
 
-SCHEMA_VERSION = 1
-FORMAT = "llmflax-rules"
-
-
-@dataclass(frozen=True)
-class RelaxationRule:
-    name: str
-    precond: tuple[tuple[str, tuple[int, ...]], ...]
-    pre_compute: tuple[tuple[str, tuple[int, int]], ...]
-    delete_objects: tuple[int, ...]
-    delete_effects: tuple[tuple[str, tuple[int, ...]], ...]
-    add_effects: tuple[tuple[str, tuple[int, ...]], ...]
-
-    def to_json(self) -> dict:
-        return {
-            "pre_compute": {p: list(i) for p, i in self.pre_compute},
-            "precond": {p: list(i) for p, i in self.precond},
-            "delete_objects": list(self.delete_objects),
-            "delete_effects": {p: list(i) for p, i in self.delete_effects},
-            "add_effects": {p: list(i) for p, i in self.add_effects},
-        }
-
-    def content_key(self) -> str:
-        """Identity modulo the rule's name (used to find duplicates)."""
-        return json.dumps(self.to_json(), sort_keys=True)
-
-    def describe(self) -> str:
-        """One line of English, e.g. ``for any x0 with islight(x0), oat(x0,x1): remove x0; ...``."""
-        def lits(items):
-            return ", ".join(f"{p}({','.join(f'x{i}' for i in idx)})" for p, idx in items)
-        actions = []
-        if self.delete_objects:
-            actions.append("remove " + ", ".join(f"x{i}" for i in self.delete_objects))
-        if self.delete_effects:
-            actions.append("retract " + lits(self.delete_effects))
-        if self.add_effects:
-            actions.append("assert " + lits(self.add_effects))
-        return f"for any binding with {lits(self.precond + self.pre_compute)}: {'; '.join(actions) or 'nothing'}"
-
-
-@dataclass(frozen=True)
-class ComplementaryRule:
-    predicate: str
-    pairs: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]  # (cond, cmpl)
-
-    def to_json(self) -> dict:
-        return {"cond": [list(c) for c, _ in self.pairs], "cmpl": [list(m) for _, m in self.pairs]}
-
-    def describe(self) -> str:
-        if len(self.pairs) == 1:
-            c, m = self.pairs[0]
-            if c == m:
-                return f"always include the objects at {list(c)} of every {self.predicate} fact"
-            return f"{self.predicate}: if the objects at {list(c)} are left out, include those at {list(m)}"
-        return "; ".join(f"{self.predicate}: objects at {list(c)} bring those at {list(m)}" for c, m in self.pairs)
-
-
-@dataclass(frozen=True)
-class RuleSet:
-    """What the planner uses: relaxation levels and complementary rules, plus where they came from."""
-
-    relaxation: tuple[tuple[RelaxationRule, ...], ...] = ()
-    complementary: tuple[ComplementaryRule, ...] = ()
-    domain_name: str | None = None
-    fingerprint: str | None = None
-    provenance: Mapping[str, Any] = field(default_factory=dict)
-    source: str = "<memory>"
-    predicates: Mapping[str, int] | None = None  # the domain's name -> arity, when known
-
-    @property
-    def empty(self) -> bool:
-        return not any(self.relaxation) and not self.complementary
-
-    def predicates_used(self) -> set[str]:
-        used = {r.predicate for r in self.complementary}
-        for level in self.relaxation:
-            for r in level:
-                used.update(p for p, _ in r.precond + r.pre_compute + r.delete_effects + r.add_effects)
-        return used
-
-    def to_artifact(self) -> dict:
-        return {
-            "format": FORMAT,
-            "schema_version": SCHEMA_VERSION,
-            "domain": {"name": self.domain_name or "unknown", "predicates_fingerprint": self.fingerprint or "",
-                       **({"predicates": dict(sorted(self.predicates.items()))} if self.predicates else {})},
-            "provenance": dict(self.provenance),
-            "relaxation": [{r.name: r.to_json() for r in level} for level in self.relaxation],
-            "complementary": {r.predicate: r.to_json() for r in self.complementary},
-        }
-
-    def to_flax(self) -> tuple[list[dict], dict]:
-        """Plain Flax JSON: one relaxation dict per level, and the complementary dict."""
-        art = self.to_artifact()
-        return art["relaxation"], art["complementary"]
-
-
-EMPTY_RULES = RuleSet(source="<no rules>")
+from ..errors import RuleError
+from ..task.model import predicates_fingerprint
+from .model import ComplementaryRule, RelaxationRule, RuleSet
 
 
 # ----------------------------------------------------------------------------- schema
 @lru_cache(maxsize=1)
 def schema() -> dict:
+    """The JSON Schema of rule artifacts (``schema/rules.schema.json``)."""
     return json.loads((Path(__file__).parent / "schema" / "rules.schema.json").read_text())
 
 
 def schema_errors(data: Any, sub: str | None) -> list[str]:
     """JSON Schema errors of ``data`` (an artifact, or the ``$defs`` entry ``sub``), one line each."""
-    import jsonschema
-
     full = schema()
     target = full if sub is None else {"$defs": full["$defs"], "$ref": f"#/$defs/{sub}"}
     # JSON Schema counts 1.0 as an integer; rule indices must be written as integers
@@ -201,15 +104,31 @@ def classify_plain(data: Any) -> str | None:
     return None
 
 
+#: a rule file larger than this is refused before it is parsed (shipped artifacts are a few KB)
+MAX_FILE_BYTES = 1 << 20
+
+
 def _read_json(path: Path) -> Any:
+    """The JSON value of a rule file; every way it can fail is a :class:`RuleError` naming the file."""
     try:
-        text = path.read_text()
+        with open(path, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise RuleError(str(path), [f"cannot read file: {exc.strerror}"]) from exc
+    if len(raw) > MAX_FILE_BYTES:
+        raise RuleError(str(path), [f"file larger than {MAX_FILE_BYTES // 1024} KiB; a rule file is a few KB "
+                                    "(is this the right file?)"])
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RuleError(str(path), [f"not UTF-8 text: byte {raw[exc.start]:#04x} at offset {exc.start} "
+                                    "cannot be decoded"]) from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise RuleError(str(path), [f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"]) from exc
+    except RecursionError:
+        raise RuleError(str(path), ["not a rule file: JSON nested too deeply to read"]) from None
 
 
 def load_rules(path: str | Path, predicates: Mapping[str, int] | None = None,
@@ -395,7 +314,7 @@ def artifact_from_flax(relaxation_files: list[str | Path], complementary_file: s
         for level in rs.relaxation:
             kept = []
             for r in level:
-                bad = sorted({p for p, _ in r.precond + r.pre_compute + r.delete_effects + r.add_effects} - known)
+                bad = sorted({p for p, _ in r.literals()} - known)
                 (dropped.append(f"{Path(f).name}:{r.name} (unknown {', '.join(bad)})") if bad else kept.append(r))
             levels.append(tuple(kept))
         comp = []

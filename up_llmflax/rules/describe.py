@@ -1,15 +1,19 @@
-"""Rules in words, with the domain's types: "for every obstacle x0 at pos x1 with islight(x0): ..."."""
+"""Rules in words, with the domain's types: "for every obstacle x0, pos x1 with islight(x0) and ...: ...".
+
+The one renderer of rules, used by ``rules generate`` and ``rules validate --explain``; without the
+domain's signatures every variable reads as an ``object``.
+"""
 
 from __future__ import annotations
 
 from typing import Mapping
 
-from up_llmflax.rules import ComplementaryRule, RelaxationRule
+from .model import ComplementaryRule, RelaxationRule
 
 
 def _var_types(rule: RelaxationRule, signatures: Mapping[str, tuple[str, ...]]) -> dict[int, str]:
     types: dict[int, str] = {}
-    for pred, idx in rule.precond + rule.pre_compute + rule.delete_effects + rule.add_effects:
+    for pred, idx in rule.literals():
         for pos, var in enumerate(idx):
             sig = signatures.get(pred, ())
             if var not in types and pos < len(sig):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 
-from .task import EQUALITY, ROOT_TYPE, Literal, Task
+from .model import ROOT_TYPE, Literal, Task, type_ancestors
 
 
 def _atom(fact) -> str:
@@ -36,20 +36,16 @@ def _is_typed(task: Task) -> bool:
 
 def _types_parents_first(task: Task) -> list[tuple[str, str]]:
     """(type, parent) pairs ordered by depth, so every parent is declared before its children."""
-    def depth(t: str) -> int:
-        d = 0
-        while t in task.types and d <= len(task.types):
-            t, d = task.types[t], d + 1
-        return d
-
-    return sorted(task.types.items(), key=lambda tp: (depth(tp[0]), tp[0]))
+    return sorted(task.types.items(), key=lambda tp: (len(list(type_ancestors(tp[0], task.types))), tp[0]))
 
 
 def domain_pddl(task: Task) -> str:
-    """The domain of ``task`` as PDDL text (cached per task family)."""
-    key = "domain_pddl"
-    if key in task._cache:
-        return task._cache[key]
+    """The domain of ``task`` as PDDL text (computed once for a task and all its restrictions)."""
+    return task.per_domain(domain_text)
+
+
+def domain_text(task: Task) -> str:
+    """The domain of ``task`` as PDDL text, written afresh (:func:`domain_pddl` memoises it)."""
     typed = _is_typed(task)
     reqs = [":strips"]
     if typed:
@@ -78,9 +74,7 @@ def domain_pddl(task: Task) -> str:
                        [f"(not {_atom(f)})" for f in act.del_effects])
         out.append(f"    :effect (and {eff}))")
     out.append(")")
-    text = "\n".join(out) + "\n"
-    task._cache[key] = text
-    return text
+    return "\n".join(out) + "\n"
 
 
 def problem_pddl(task: Task) -> str:
@@ -97,4 +91,4 @@ def problem_pddl(task: Task) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["domain_pddl", "problem_pddl", "EQUALITY"]
+__all__ = ["domain_pddl", "problem_pddl"]

@@ -10,6 +10,7 @@ to a ``.gguf`` file (or omitted for the packaged default).
 from __future__ import annotations
 
 import contextlib
+import json
 import importlib
 import logging
 import os
@@ -105,8 +106,6 @@ class LlamaCppBackend(LLMBackend):
 
     def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int,
               temperature: float) -> LLMReply:
-        import json
-
         from llama_cpp.llama_grammar import JSON_GBNF, LlamaGrammar
 
         start = time.monotonic()

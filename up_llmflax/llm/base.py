@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 from ..errors import LLMError, LLMResponseError
+from .extract import extract_json
 
 log = logging.getLogger(__name__)
 
@@ -103,10 +105,6 @@ class LLMBackend:
         Transport failures raise (an :class:`LLMError`); an answer without usable JSON does not.
         A bare JSON list is accepted too.
         """
-        import json
-
-        from ..extract import extract_json
-
         reply = self.chat(messages, schema=schema, timeout=timeout, max_tokens=max_tokens)
         text = reply.text.strip()
         if text.startswith("["):

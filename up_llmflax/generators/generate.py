@@ -1,0 +1,232 @@
+"""The shared generation loop of the problem families (``llmflax gen-problems``).
+
+Each domain writes problems in exactly the form of its shipped benchmarks (``benchmarks/<domain>``);
+the forms and the proportions measured in the shipped files are described in
+:mod:`.sokomindplus` and :mod:`.difficultlogistics`,
+and for MazeNamo in
+:mod:`.mazenamo`.
+
+Parameters per domain (CLI flags; ``--family`` picks the domain, default mazenamo; ``--domain FILE``
+overrides the shipped domain file):
+
+* ``mazenamo``: ``--size W`` (grid width incl. the wall border), ``--walls 0.2 --heavy 0.1
+  --light 0.15`` (per interior cell);
+* ``sokomindplus``: ``--size W`` (grid width; the shipped sets use 10, 15, 18, 20),
+  ``--walls 0.19`` (per cell), ``--boxes 0.06,0.2`` (box count drawn evenly between these
+  fractions of the cells), ``--goal-weights 0.6,0.4`` (weights of 1, 2, ... goal boxes);
+* ``difficultlogistics``: ``--cities 5`` and ``--locations 8,12 --packages 6,10`` (per city),
+  ``--max-height 3`` (stack height), ``--planes 2 --keys 2``, ``--lock-prob 0.5`` (per city),
+  ``--goals 3,5``, ``--cross-city 0.34`` (goal in another city), ``--goal-bottom 0.66`` (goal
+  package at the bottom of its stack), ``--extra-roads 2 --extra-road-prob 0.5`` (tries per
+  city to add a road beyond the spanning tree), ``--extra-air-prob 0.5``.  The defaults are
+  the shipped ``dev`` set; the ``train`` set is ``--cities 2 --locations 3,5 --packages 2,4
+  --max-height 2 --lock-prob 0.24 --goals 1,2 --goal-bottom 0.9``.
+
+Candidate ``k`` of a run is drawn from ``random.Random(derive_seed(seed, k, domain))``, so the
+same seed and parameters give byte-identical PDDL, and problem N of a run does not depend on
+``--count``.  A candidate is kept when a cheap check finds no certain dead end (MazeNamo: the
+goal is not walled off; SokomindPlus: every goal box and goal cell is in the robot's wall-free
+component and no goal box is stuck against two perpendicular walls), plain Fast Downward
+(lama-first) solves it within the time limit, its plan validates on the full task and is at
+least ``min_plan_length`` steps long.  Its difficulty comes from FD's wall-clock time
+(:func:`classify`) with per-domain, per-size thresholds (``default_thresholds`` of each domain;
+``--thresholds`` overrides).  **The thresholds and so the labels depend on the machine and its
+load**; the PDDL does not.  With ``difficulty`` set, candidates of other classes are skipped, so
+which candidates are kept can also depend on timing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import tempfile
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import ProblemGenerationError
+from ..planners.fast_downward import FastDownward
+from ..results import Status
+from ..task.from_pddl import task_from_pddl
+from ..task.validate import check_plan
+from .common import DIFFICULTIES, CandidateRejected, ProblemFamily, classify, derive_seed
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class Result:
+    kept: list[dict]
+    attempts: int
+    rejected: Counter
+    solved_by_class: Counter
+    bound_hit: bool
+    message: str
+    seconds: float
+
+
+def _validate(domain_file: Path, problem_text: str, plan) -> str:
+    """'' when the plan is valid on the full task, else the reason."""
+    with tempfile.TemporaryDirectory(prefix="llmflax-gen-") as tmp:
+        p = Path(tmp) / "problem.pddl"
+        p.write_text(problem_text)
+        check = check_plan(task_from_pddl(domain_file, p), plan)
+    return "" if check.valid else check.message
+
+
+@dataclass
+class _Settings:
+    """The checked settings of one run."""
+
+    count: int
+    seed: int
+    difficulty: str | None
+    fd_time_limit: float
+    min_plan_length: int
+    thresholds: tuple[float, float, float]
+    max_attempts: int
+
+    @classmethod
+    def check(cls, family: ProblemFamily, count: int, seed: int, difficulty, fd_time_limit, min_plan_length,
+              thresholds, max_attempts) -> _Settings:
+        if count < 1:
+            raise ProblemGenerationError(f"count must be at least 1, got {count}")
+        if difficulty is not None and difficulty not in DIFFICULTIES:
+            raise ProblemGenerationError(f"difficulty must be one of {', '.join(DIFFICULTIES)}, got {difficulty!r}")
+        if min_plan_length < 0:
+            raise ProblemGenerationError(f"min_plan_length must be at least 0, got {min_plan_length}")
+        thresholds = tuple(float(t) for t in (thresholds or family.default_thresholds()))
+        if len(thresholds) != 3:
+            raise ProblemGenerationError(f"thresholds must be three seconds EASY,MEDIUM,HARD, got {thresholds}")
+        classify(0.0, thresholds)  # checks the order
+        if fd_time_limit is None:
+            fd_time_limit = max(30.0, 3 * thresholds[2])
+        if fd_time_limit <= 0:
+            raise ProblemGenerationError(f"fd_time_limit must be positive, got {fd_time_limit:g}")
+        if difficulty == "expert" and fd_time_limit <= thresholds[2]:
+            raise ProblemGenerationError(f"--difficulty expert needs --fd-time-limit above the hard threshold "
+                                         f"({thresholds[2]:g} s), got {fd_time_limit:g}")
+        if max_attempts is None:
+            max_attempts = 20 * count + 20 if difficulty else 5 * count + 20
+        return cls(count, seed, difficulty, float(fd_time_limit), min_plan_length, thresholds, max_attempts)
+
+
+@dataclass
+class _Run:
+    """One run's bookkeeping: the problems kept, the rejections, index.json."""
+
+    family: ProblemFamily
+    settings: _Settings
+    out: Path
+    kept: list[dict] = field(default_factory=list)
+    rejected: Counter = field(default_factory=Counter)
+    solved_by_class: Counter = field(default_factory=Counter)
+    attempts: int = 0
+
+    def write_index(self, final: bool) -> None:
+        s = self.settings
+        params = {**self.family.parameters(), "difficulty": s.difficulty, "fd_time_limit": s.fd_time_limit,
+                  "min_plan_length": s.min_plan_length, "thresholds": list(s.thresholds),
+                  "max_attempts": s.max_attempts, "planner": "fast-downward lama-first"}
+        # MazeNamo's index has no "domain" key (its format predates the other domains)
+        head = {} if self.family.name == "mazenamo" else {"domain": self.family.name}
+        index = {"generator": "up_llmflax.generators", **head, "format": FORMAT_VERSION,
+                 "seed": s.seed, "parameters": params, "complete": final and len(self.kept) == s.count,
+                 "attempts": self.attempts, "rejected": dict(sorted(self.rejected.items())),
+                 "solved_by_difficulty": {d: self.solved_by_class[d] for d in DIFFICULTIES},
+                 "note": "difficulty and fd_seconds depend on the machine; the PDDL is a pure "
+                         "function of seed, candidate and parameters",
+                 "problems": self.kept}
+        (self.out / "index.json").write_text(json.dumps(index, indent=2) + "\n")
+
+    def reject(self, k: int, why: str, level: int = logging.INFO, detail: str = "") -> None:
+        self.rejected[why] += 1
+        log.log(level, "candidate %d: %s", k, detail or why)
+
+    def candidate(self, k: int, planner, domain_text: str, domain_file: Path, validate) -> None:
+        """Draw, filter, plan, label and validate candidate ``k``; keep it or count why not."""
+        family, s = self.family, self.settings
+        cand_seed = derive_seed(s.seed, k, family.name)
+        try:
+            instance = family.draw(cand_seed)
+            why = family.prefilter(instance)
+        except CandidateRejected as exc:
+            why = str(exc)
+        if why:
+            return self.reject(k, why, logging.DEBUG)
+        text = family.to_pddl(instance)
+        outcome = planner.plan(domain_text, text, s.fd_time_limit)
+        if outcome.status != Status.SOLVED:
+            return self.reject(k, f"fd {outcome.status}", detail=f"FD {outcome.status} after {outcome.seconds:.1f}s")
+        plan = tuple(tuple(step) for step in outcome.plan)
+        label = classify(outcome.seconds, s.thresholds)
+        if len(plan) < s.min_plan_length:
+            return self.reject(k, "plan too short", detail=f"plan of {len(plan)} steps < {s.min_plan_length}")
+        self.solved_by_class[label] += 1
+        if s.difficulty and label != s.difficulty:
+            return self.reject(k, f"difficulty {label}", detail=f"{label} ({outcome.seconds:.2f}s), want {s.difficulty}")
+        why = validate(domain_file, text, plan)
+        if why:
+            return self.reject(k, "invalid plan", logging.ERROR, f"FD's plan does not validate: {why}")
+        n = len(self.kept)
+        name = f"problem_{n}.pddl"
+        (self.out / name).write_text(text)
+        self.kept.append({"file": name, "candidate": k, "seed": cand_seed, "difficulty": label,
+                          "fd_seconds": round(outcome.seconds, 3), "plan_length": len(plan),
+                          **family.describe(instance), "sha256": hashlib.sha256(text.encode()).hexdigest()})
+        log.info("problem_%d <- candidate %d: %s, FD %.2fs, plan %d steps (%d/%d)",
+                 n, k, label, outcome.seconds, len(plan), n + 1, s.count)
+        self.write_index(False)
+
+    def message(self) -> str:
+        s = self.settings
+        want = f"{s.difficulty} " if s.difficulty else ""
+        if len(self.kept) >= s.count:
+            return f"kept {s.count} {want}problems from {self.attempts} candidates"
+        drawn = ", ".join(f"{d} {self.solved_by_class[d]}" for d in DIFFICULTIES)
+        reasons = ", ".join(f"{r} {c}" for r, c in sorted(self.rejected.items())) or "none"
+        return (f"gave up after {self.attempts} attempts (--max-attempts {s.max_attempts}): kept "
+                f"{len(self.kept)} of {s.count} {want}problems; solved candidates by difficulty: "
+                f"{drawn}; rejected: {reasons}. Raise --max-attempts, or change --difficulty "
+                f"or the thresholds (they depend on this machine's speed)")
+
+
+def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed: int = 0, *,
+                    difficulty: str | None = None, fd_time_limit: float | None = None,
+                    min_plan_length: int = 10, thresholds: Sequence[float] | None = None,
+                    max_attempts: int | None = None, domain_file: str | Path | None = None,
+                    planner=None, validate: Callable[[Path, str, object], str] | None = None) -> Result:
+    """Draw candidates 0, 1, ... of ``family`` until ``count`` are kept or ``max_attempts`` are
+    drawn; write ``out_dir/problem_N.pddl`` and ``out_dir/index.json``.
+
+    ``planner`` (default ``FastDownward()``) needs ``plan(domain_text, problem_text, limit)``
+    returning an outcome with ``status``, ``plan``, ``seconds``; ``validate`` defaults to
+    :func:`up_llmflax.task.validate.check_plan` on the parsed problem (both are injectable for tests).
+    """
+    settings = _Settings.check(family, count, seed, difficulty, fd_time_limit, min_plan_length, thresholds,
+                               max_attempts)
+    domain_file = Path(domain_file) if domain_file else family.domain_file()
+    domain_text = domain_file.read_text()
+    planner = planner or FastDownward()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stale = sorted(out.glob("problem_*.pddl"))
+    if stale:
+        log.warning("%s already holds %d problem files; problem_N.pddl files are overwritten", out, len(stale))
+    run = _Run(family, settings, out)
+    start = time.monotonic()
+    while len(run.kept) < count and run.attempts < settings.max_attempts:
+        run.attempts += 1
+        run.candidate(run.attempts - 1, planner, domain_text, domain_file, validate or _validate)
+    bound_hit = len(run.kept) < count
+    message = run.message()
+    if bound_hit:
+        log.warning(message)
+    run.write_index(True)
+    return Result(run.kept, run.attempts, run.rejected, run.solved_by_class, bound_hit, message,
+                  time.monotonic() - start)

@@ -1,0 +1,46 @@
+"""What every sub-task planner shares: the outcome record and the interface.
+
+A sub-task planner solves a :class:`~up_llmflax.task.model.Task` (usually a pruned or relaxed
+one) within a wall-clock limit and says what happened in one :class:`PlanOutcome`, whose status
+is one of ``SOLVED``, ``UNSOLVABLE_PROVEN``, ``UNSOLVABLE_INCOMPLETE``, ``TIMEOUT``, ``MEMOUT``,
+``ERROR`` of :class:`~up_llmflax.results.Status`.  It must honour the limit, clean up after
+itself and leave no process behind.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+from ..results import Status
+from ..task.model import Task
+
+#: Below this many seconds a call is not started at all (FD's start-up alone costs ~0.1 s).
+MIN_CALL_SECONDS = 0.05
+
+
+@dataclass(frozen=True)
+class PlanOutcome:
+    status: Status
+    plan: tuple[tuple[str, ...], ...] | None
+    seconds: float
+    exit_code: int | None
+    log: str
+
+    @property
+    def proven(self) -> bool:
+        """True when the planner proved the task unsolvable (it exhausted the state space)."""
+        return self.status == Status.UNSOLVABLE_PROVEN
+
+    def log_tail(self, lines: int = 20) -> str:
+        return "\n".join(self.log.splitlines()[-lines:])
+
+
+class SubtaskPlanner(ABC):
+    """A planner the loop can hand (sub-)tasks to; registered in :data:`up_llmflax.planners.PLANNERS`."""
+
+    name = "planner"
+
+    @abstractmethod
+    def solve(self, task: Task, time_limit: float) -> PlanOutcome:
+        """Plan for ``task`` within ``time_limit`` wall-clock seconds."""
