@@ -274,9 +274,28 @@ def _with_supports(level: list[RelaxationRule], subs: list[Substitute], why: lis
 
 def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
     """Rules for ``domain_file`` and, line by line, why each was made."""
-    task = domain_task(domain_file)
+    return synthesize_task(domain_task(domain_file), Path(domain_file).name)
+
+
+def synthesize_task(task: Task, source: str) -> tuple[RuleSet, list[str]]:
+    """Rules for the domain of ``task`` (its schemas; the state plays no part) and why each was made."""
     static = static_predicates(task)
     why: list[str] = [f"static predicates: {', '.join(sorted(static)) or 'none'}"]
+    relaxation = _relaxation_levels(task, static, why)
+    comp = _complementary(task, static, why)
+    arity = {p: len(t) for p, t in task.predicates.items()}
+    rules = RuleSet(relaxation=relaxation, complementary=tuple(comp), domain_name=task.domain_name,
+                    fingerprint=predicates_fingerprint(arity.items()), predicates=arity,
+                    provenance={"author": "rulegen.analytic", "method": "analytic", "created": now_iso(),
+                                "source": source, "notes": " ".join(why)})
+    errors = check_rules(rules, arity)
+    if errors:  # the analysis only writes rules it can check; anything else is a bug here
+        raise AssertionError("analytic rules fail validation: " + "; ".join(errors))
+    return rules, why
+
+
+def _relaxation_levels(task: Task, static: set[str], why: list[str]) -> tuple[tuple[RelaxationRule, ...], ...]:
+    """Level 0: actions that take an object away (and the blockers); level 1: actions that move it."""
     by_action = {a.name: a for a in task.actions}
     levels: dict[int, dict[str, RelaxationRule]] = {0: {}, 1: {}}
     for r in _removals(task, static):
@@ -302,9 +321,12 @@ def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
         why.append(f"{b}: some action requires it false (a blocker) -> the first level retracts it")
     subs = _substitutes(task, static)
     rel_levels = [_with_supports(list(levels[n].values()), subs, why, n) for n in (0, 1) if levels[n]]
-    relaxation = tuple(tuple(RelaxationRule(f"rule{i}", r.precond, r.pre_compute, r.delete_objects,
-                                            r.delete_effects, r.add_effects) for i, r in enumerate(lv))
-                       for lv in rel_levels)
+    return tuple(tuple(RelaxationRule(f"rule{i}", r.precond, r.pre_compute, r.delete_objects, r.delete_effects,
+                                      r.add_effects) for i, r in enumerate(lv)) for lv in rel_levels)
+
+
+def _complementary(task: Task, static: set[str], why: list[str]) -> list[ComplementaryRule]:
+    """Both directions of every binary fluent; blockers and what clearing them takes."""
     comp = []
     for p, types in sorted(task.predicates.items()):
         if len(types) == 2 and p not in static:
@@ -326,15 +348,7 @@ def synthesize(domain_file: str | Path) -> tuple[RuleSet, list[str]]:
                 comp.append(ComplementaryRule(p, (((0,), (0,)),)))
                 have.add(p)
                 why.append(f"{p}: a property the action that clears {b} demands -> always keep its objects")
-    arity = {p: len(t) for p, t in task.predicates.items()}
-    rules = RuleSet(relaxation=relaxation, complementary=tuple(comp), domain_name=task.domain_name,
-                    fingerprint=predicates_fingerprint(arity.items()), predicates=arity,
-                    provenance={"author": "rulegen.analytic", "method": "analytic", "created": now_iso(),
-                                "source": Path(domain_file).name, "notes": " ".join(why)})
-    errors = check_rules(rules, arity)
-    if errors:  # the analysis only writes rules it can check; anything else is a bug here
-        raise AssertionError("analytic rules fail validation: " + "; ".join(errors))
-    return rules, why
+    return comp
 
 
 def critique(rules: RuleSet, domain_file: str | Path) -> list[str]:

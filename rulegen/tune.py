@@ -257,6 +257,29 @@ def _evidence(base: Mapping[str, Run], var: Mapping[str, Run]) -> dict:
     return ev
 
 
+def _verdict(ev: dict, n: int, min_gain: float, min_seconds: float) -> tuple[str, str]:
+    """("keep" or "drop", why) for one variant's evidence, before the per-level guard."""
+    sw, swo, gain = ev["solved_with"], ev["solved_without"], ev.get("gain")
+    if gain is not None and abs(ev["mean_with"] - ev["mean_without"]) < min_seconds:
+        gain = 0.0  # inside the absolute noise floor: a tie (ev keeps the measured gain)
+    if swo < sw:
+        return "keep", f"removing it lowers the success rate ({sw} -> {swo} of {n} solved)"
+    if not ev["common"]:
+        return "keep", "no problem solved both with and without it: no evidence to drop it"
+    times = f"{ev['mean_with']:.2f}s -> {ev['mean_without']:.2f}s"
+    if gain >= min_gain:
+        return "drop", (f"without it: same or higher success ({sw} -> {swo}), mean time over the "
+                        f"{ev['common']} problem(s) solved by both {times} ({gain:+.0%} saved, at least {min_gain:.0%})")
+    if gain > -min_gain and "step3_with" in ev and ev["step3_without"] < ev["step3_with"]:
+        return "drop", (f"without it: same or higher success ({sw} -> {swo}), time equal within "
+                        f"{min_gain:.0%} or {min_seconds:g}s ({times}) and fewer objects kept in Step 3 "
+                        f"({ev['step3_with']:.1f} -> {ev['step3_without']:.1f})")
+    if gain > -min_gain:
+        return "keep", (f"tie: time equal within {min_gain:.0%} or {min_seconds:g}s ({times}) and no fewer objects "
+                        "in Step 3")
+    return "keep", f"removing it makes planning slower ({gain:+.0%} time saved)"
+
+
 def decide(runs: Sequence[Run], variant_list: Sequence[Variant], min_gain: float = 0.05,
            min_seconds: float = 0.0) -> list[Decision]:
     """Greedy keep/drop decisions from the measurements (pure: no planning happens here).
@@ -276,29 +299,7 @@ def decide(runs: Sequence[Run], variant_list: Sequence[Variant], min_gain: float
         if v.kind == BASELINE:
             continue
         ev = _evidence(base, _runs_of(runs, v.name))
-        sw, swo, gain = ev["solved_with"], ev["solved_without"], ev.get("gain")
-        if gain is not None and abs(ev["mean_with"] - ev["mean_without"]) < min_seconds:
-            gain = 0.0  # inside the absolute noise floor: a tie (ev keeps the measured gain)
-        if swo < sw:
-            verdict, why = "keep", f"removing it lowers the success rate ({sw} -> {swo} of {len(base)} solved)"
-        elif not ev["common"]:
-            verdict, why = "keep", "no problem solved both with and without it: no evidence to drop it"
-        elif gain >= min_gain:
-            verdict, why = "drop", (f"without it: same or higher success ({sw} -> {swo}), mean time over the "
-                                    f"{ev['common']} problem(s) solved by both {ev['mean_with']:.2f}s -> "
-                                    f"{ev['mean_without']:.2f}s ({gain:+.0%} saved, at least {min_gain:.0%})")
-        elif gain > -min_gain and "step3_with" in ev and ev["step3_without"] < ev["step3_with"]:
-            verdict, why = "drop", (f"without it: same or higher success ({sw} -> {swo}), time equal within "
-                                    f"{min_gain:.0%} or {min_seconds:g}s ({ev['mean_with']:.2f}s -> "
-                                    f"{ev['mean_without']:.2f}s) and fewer objects kept in Step 3 "
-                                    f"({ev['step3_with']:.1f} -> {ev['step3_without']:.1f})")
-        elif gain > -min_gain:
-            verdict, why = "keep", (f"tie: time equal within {min_gain:.0%} or {min_seconds:g}s "
-                                    f"({ev['mean_with']:.2f}s -> {ev['mean_without']:.2f}s) and no fewer objects "
-                                    "in Step 3")
-        else:
-            verdict, why = "keep", f"removing it makes planning slower ({gain:+.0%} time saved)"
-        pending.append((v, verdict, why, ev))
+        pending.append((v, *_verdict(ev, len(base), min_gain, min_seconds), ev))
     # greedy: the strongest candidates first (largest time gain), so a level's last rule goes to the best
     order = sorted(range(len(pending)), key=lambda i: -(pending[i][3].get("gain") or 0.0)
                    if pending[i][1] == "drop" else float("inf"))

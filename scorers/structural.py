@@ -168,7 +168,10 @@ class _Schema:
     def _plan(self, trigger) -> list[tuple]:
         """Join steps once ``trigger`` is bound: membership checks as early as possible, then the
         literal with most bound arguments (static first); a check step wherever effects become
-        ground, so bindings that cannot improve any fact are cut early."""
+        ground, so bindings that cannot improve any fact are cut early.
+
+        One function: a single greedy loop over the sets of bound slots and pending literals; run
+        once per (schema, trigger) per domain."""
         n = self.nparams
         bound = set(range(n, len(self.template)))
         pos = list(range(len(self.pos)))
@@ -337,7 +340,9 @@ class _Exploration:
 
     def _join(self, s: _Schema, plan: list, k: int, b: list, acc: float, live: list) -> None:
         """Extend binding ``b`` with plan steps ``k:``; ``live`` holds the ground effects that
-        could still improve on their best cost (all effects are ground at the end)."""
+        could still improve on their best cost (all effects are ground at the end).
+
+        One function: the innermost loop of the scorer, where a call per step kind costs 20-30 %."""
         if k == len(plan):
             c = acc + self.action_cost[s.index]
             support = (s.index, tuple(b[:s.nparams]))
@@ -585,63 +590,71 @@ class RelaxedScorer(Scorer):
         plan = ex.relaxed_plan(goal_facts)
         rp_objects = {o for (_, binding) in plan for o in binding if o in task.objects}
         core = set(goal_objects) | rp_objects
-        reached_goal = all(f in ex.cost for f in goal_facts)
-
-        # cost of the cheapest reached fact whose best supporter uses the object (relaxed "reach")
-        reach: dict[str, float] = {}
-        for f, (_, binding) in ex.support.items():
-            c = ex.best[f]
-            for o in binding:
-                if o is not None and c < reach.get(o, math.inf):
-                    reach[o] = c
+        reach = _reach(ex)
         horizon = max([ex.cost[f] for f in goal_facts if f in ex.cost] + list(reach.values()) + [1.0])
-
         adj = object_graph(task)
-        degrees = sorted(len(v) for v in adj.values())
-        median = degrees[len(degrees) // 2]
-        hub_limit = max(self.hub_min_degree, self.hub_factor * median)
-        hubs = frozenset(o for o, row in adj.items() if len(row) > hub_limit)
+        hubs = self._hubs(adj)
         ring = bfs(adj, sorted(core), hubs) if core else {}
-        active = frozenset(reach) | goal_objects
-        detour = _corridor(task, adj, active, hubs)
+        detour = _corridor(task, adj, frozenset(reach) | goal_objects, hubs)
         dgoal = bfs(adj, sorted(goal_objects or core), hubs)
+        level = _levels(task, ex, objects, core, ring, detour)
+        lmax = math.ceil(max([v for v in level.values() if v < math.inf], default=0.0))
         dmax = max(dgoal.values(), default=0) + 1
-
-        # distance level: 0 for the core; for the structure (objects in a static relation: cells,
-        # roads' locations) the nearer of the ring around the core and half the detour off a goal
-        # literal's corridor (grid detours come in steps of two); movable items one ring later than
-        # their ring, and never through the corridor (each one multiplies the state space)
-        structure = {a for f in task.init if f[0] in ex.static and len(f) > 2 for a in f[1:]}
-        level: dict[str, float] = {}
-        for o in objects:
-            if o in core:
-                level[o] = 0.0
-            elif o in structure:
-                level[o] = min(ring.get(o, math.inf), detour.get(o, math.inf) / 2)
-            else:
-                level[o] = ring.get(o, math.inf) + 1.0
-        finite = [v for v in level.values() if v < math.inf]
-        lmax = math.ceil(max(finite, default=0.0))
-        scores: dict[str, float] = {}
+        scores = {}
         for o in objects:
             g = dgoal.get(o, dmax) / dmax  # 0 (goal) .. 1 (unreachable)
             r = min(reach[o] / horizon, 1.0) if o in reach else 1.0
-            t = 0.6 * g + 0.4 * r  # in [0, 1], lower is better
-            lv = level[o]
-            if o in goal_objects:
-                x = 0.0
-            elif lv == 0.0:
-                x = 0.2 + 1.6 * t
-            else:
-                band = math.ceil(lv) if lv < math.inf else lmax + 1
-                frac = band - lv if lv < math.inf else 0.0  # in [0, 1): nearer within the band first
-                x = band + 1.1 + 0.8 * (0.5 * t + 0.5 * (1.0 - frac))
-            scores[o] = self.gamma ** x
+            scores[o] = self.gamma ** _exponent(level[o], 0.6 * g + 0.4 * r, o in goal_objects, lmax)
         info = {"core": len(core), "relaxed_plan": len(plan), "relaxed_plan_objects": len(rp_objects),
-                "goal_reached": reached_goal, "complete": ex.complete, "supported_facts": len(ex.support),
-                "facts": len(ex.cost), "levels": lmax, "hubs": len(hubs)}
+                "goal_reached": all(f in ex.cost for f in goal_facts), "complete": ex.complete,
+                "supported_facts": len(ex.support), "facts": len(ex.cost), "levels": lmax, "hubs": len(hubs)}
         log.debug("relaxed scorer: %s: %s", task.problem_name, info)
         return Scores(scores, info)
+
+    def _hubs(self, adj: dict[str, list[str]]) -> frozenset[str]:
+        """Objects of very high degree: reached by the rings, never expanded."""
+        degrees = sorted(len(v) for v in adj.values())
+        hub_limit = max(self.hub_min_degree, self.hub_factor * degrees[len(degrees) // 2])
+        return frozenset(o for o, row in adj.items() if len(row) > hub_limit)
+
+
+def _reach(ex: _Exploration) -> dict[str, float]:
+    """Object -> the cost of the cheapest reached fact whose best supporter uses it (relaxed "reach")."""
+    reach: dict[str, float] = {}
+    for f, (_, binding) in ex.support.items():
+        c = ex.best[f]
+        for o in binding:
+            if o is not None and c < reach.get(o, math.inf):
+                reach[o] = c
+    return reach
+
+
+def _levels(task, ex: _Exploration, objects, core, ring, detour) -> dict[str, float]:
+    """Distance levels: 0 for the core; for the structure (objects in a static relation: cells,
+    roads' locations) the nearer of the ring around the core and half the detour off a goal
+    literal's corridor (grid detours come in steps of two); movable items one ring later than
+    their ring, and never through the corridor (each one multiplies the state space)."""
+    structure = {a for f in task.init if f[0] in ex.static and len(f) > 2 for a in f[1:]}
+    level: dict[str, float] = {}
+    for o in objects:
+        if o in core:
+            level[o] = 0.0
+        elif o in structure:
+            level[o] = min(ring.get(o, math.inf), detour.get(o, math.inf) / 2)
+        else:
+            level[o] = ring.get(o, math.inf) + 1.0
+    return level
+
+
+def _exponent(lv: float, t: float, goal: bool, lmax: int) -> float:
+    """``x`` of the score ``gamma ** x`` (see the module docstring); ``t`` in [0, 1], lower is better."""
+    if goal:
+        return 0.0
+    if lv == 0.0:
+        return 0.2 + 1.6 * t
+    band = math.ceil(lv) if lv < math.inf else lmax + 1
+    frac = band - lv if lv < math.inf else 0.0  # in [0, 1): nearer within the band first
+    return band + 1.1 + 0.8 * (0.5 * t + 0.5 * (1.0 - frac))
 
 
 __all__ = ["RelaxedScorer"]

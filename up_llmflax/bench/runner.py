@@ -137,6 +137,19 @@ def _worker_env(seed: int, tmp: str) -> dict[str, str]:
     return env
 
 
+def _wait(proc: subprocess.Popen, deadline: float, stop: threading.Event | None) -> Status | None:
+    """None when the worker exits by itself; HARD_LIMIT past the deadline; INTERRUPTED on ``stop``."""
+    while True:
+        try:
+            proc.wait(timeout=0.2)
+            return None
+        except subprocess.TimeoutExpired:
+            if time.monotonic() > deadline:
+                return HARD_LIMIT
+            if stop is not None and stop.is_set():
+                return INTERRUPTED
+
+
 def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None = None,
             stop: threading.Event | None = None) -> dict[str, Any]:
     """Run one job (its :meth:`Job.to_json`) in a fresh process; returns its row.
@@ -164,19 +177,8 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
                     os.sched_setaffinity(proc.pid, {cpu})
                 except OSError as exc:
                     log.warning("cannot pin the worker to CPU %d: %s", cpu, exc)
-            outcome = None
             try:
-                while True:
-                    try:
-                        proc.wait(timeout=0.2)
-                        break
-                    except subprocess.TimeoutExpired:
-                        if time.monotonic() - t0 > limit:
-                            outcome = HARD_LIMIT
-                            break
-                        if stop is not None and stop.is_set():
-                            outcome = INTERRUPTED
-                            break
+                outcome = _wait(proc, t0 + limit, stop)
             finally:
                 kill_session(proc.pid)  # also after a normal exit: nothing the worker started may outlive it
                 proc.wait()

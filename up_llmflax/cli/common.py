@@ -51,24 +51,37 @@ def add_verbose(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="count", default=0, help="-v: progress and timings; -vv: debug")
 
 
+def _old_spellings(p: argparse.ArgumentParser, names: Sequence[str], dest: str) -> None:
+    """Earlier spellings of an option: accepted, not shown in the help."""
+    if names:
+        p.add_argument(*names, dest=dest, help=argparse.SUPPRESS, default=argparse.SUPPRESS)
+
+
 def add_output(p: argparse.ArgumentParser, help: str, *, required: bool = False, default=None,
                old: Sequence[str] = ()) -> None:
     """``-o/--output``; ``old`` spellings (``--out``, ``--plan-file``) still work but are not shown."""
-    p.add_argument("-o", "--output", *old, dest="output", required=required, default=default, help=help)
+    if required and old:
+        group = p.add_mutually_exclusive_group(required=True)
+        group.add_argument("-o", "--output", dest="output", help=help)
+        group.add_argument(*old, dest="output", help=argparse.SUPPRESS)
+        return
+    p.add_argument("-o", "--output", dest="output", required=required, default=default, help=help)
+    _old_spellings(p, old, "output")
 
 
 def add_llm_options(p: argparse.ArgumentParser, *, old: bool = False) -> None:
     """``--llm-backend``, ``--llm-model``, ``--llm-url`` (``old``: also ``--backend``, ``--model``, ``--url``)."""
     g = p.add_argument_group("language model")
-    g.add_argument("--llm-backend", *(["--backend"] if old else []), dest="llm_backend", default=None,
-                   metavar="|".join(BACKENDS.names()),
+    g.add_argument("--llm-backend", dest="llm_backend", default=None, metavar="|".join(BACKENDS.names()),
                    help=f"LLM backend (default {DEFAULT_BACKEND}; llama-cpp runs the embedded Gemma 3 270M in-process, "
                         "no server, weak)")
-    g.add_argument("--llm-model", *(["--model"] if old else []), dest="llm_model",
-                   help="model name (ollama/openai) or .gguf path (llama-cpp)")
-    g.add_argument("--llm-url", *(["--url"] if old else []), dest="llm_url",
+    g.add_argument("--llm-model", dest="llm_model", help="model name (ollama/openai) or .gguf path (llama-cpp)")
+    g.add_argument("--llm-url", dest="llm_url",
                    help="server address (default: OLLAMA_HOST or http://127.0.0.1:11434 for ollama; "
                         "OPENAI_BASE_URL or http://127.0.0.1:8000/v1 for openai)")
+    if old:
+        for name in ("backend", "model", "url"):
+            _old_spellings(p, [f"--{name}"], f"llm_{name}")
 
 
 def llm_spec(args, **extra) -> dict:

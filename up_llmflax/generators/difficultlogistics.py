@@ -214,7 +214,8 @@ class LogisticsParams:
 
 
 def random_logistics(params: LogisticsParams, seed: int) -> Logistics:
-    """One random problem; a pure function of ``params`` and ``seed``."""
+    """One random problem; a pure function of ``params`` and ``seed`` (the helpers draw from one
+    generator in a fixed order, so the same seed gives the same problem)."""
     q = params.checked()
     rng = random.Random(seed)
     nc = q.cities
@@ -222,25 +223,7 @@ def random_logistics(params: LogisticsParams, seed: int) -> Logistics:
     npkg = [rng.randint(*q.packages) for _ in range(nc)]
     city_locs = [[f"l{c}_{i}" for i in range(1, nloc[c - 1] + 1)] for c in range(1, nc + 1)]
     airports = [rng.choice(locs) for locs in city_locs]
-    road_edges: set[frozenset] = set()
-    locks: list[tuple[str, str]] = []
-    for locs in city_locs:
-        edges = _random_tree(rng, locs)
-        for _ in range(q.extra_roads):
-            if rng.random() < q.extra_road_prob:
-                missing = [frozenset((a, b)) for i, a in enumerate(locs) for b in locs[i + 1:]
-                           if frozenset((a, b)) not in edges]
-                if missing:
-                    edges.add(rng.choice(missing))
-        road_edges |= edges
-        if rng.random() < q.lock_prob:
-            neighbours = {x: sorted((y for e in edges if x in e for y in e if y != x), key=_name_key)
-                          for x in locs}
-            inner = [x for x in locs if len(neighbours[x]) >= 2]
-            if inner:
-                locked = rng.choice(inner)
-                locks.append((locked, rng.choice(neighbours[locked])))
-    rng.shuffle(locks)
+    road_edges, locks = _roads_and_locks(rng, q, city_locs)
     roads = _directed(road_edges, rng)
     air = _random_tree(rng, airports)
     for i, a in enumerate(airports):
@@ -266,6 +249,38 @@ def random_logistics(params: LogisticsParams, seed: int) -> Logistics:
             order = order[h:]
     all_pkgs = [f"pkg{c}_{i}" for c in range(1, nc + 1) for i in range(1, npkg[c - 1] + 1)]
     keys = rng.sample(all_pkgs, q.keys)
+    goals = _goals(rng, q, city_locs, stacks, locked)
+    return Logistics(tuple(nloc), tuple(npkg), q.planes, tuple(airports), tuple(keys), tuple(locks),
+                     roads, air_links, tuple(trucks), tuple(planes), tuple(stacks), tuple(goals))
+
+
+def _roads_and_locks(rng: random.Random, q: LogisticsParams, city_locs: list[list[str]]):
+    """Each city's road tree plus extra roads, and its locked location with the panel beside it."""
+    road_edges: set[frozenset] = set()
+    locks: list[tuple[str, str]] = []
+    for locs in city_locs:
+        edges = _random_tree(rng, locs)
+        for _ in range(q.extra_roads):
+            if rng.random() < q.extra_road_prob:
+                missing = [frozenset((a, b)) for i, a in enumerate(locs) for b in locs[i + 1:]
+                           if frozenset((a, b)) not in edges]
+                if missing:
+                    edges.add(rng.choice(missing))
+        road_edges |= edges
+        if rng.random() < q.lock_prob:
+            neighbours = {x: sorted((y for e in edges if x in e for y in e if y != x), key=_name_key)
+                          for x in locs}
+            inner = [x for x in locs if len(neighbours[x]) >= 2]
+            if inner:
+                locked = rng.choice(inner)
+                locks.append((locked, rng.choice(neighbours[locked])))
+    rng.shuffle(locks)
+    return road_edges, locks
+
+
+def _goals(rng: random.Random, q: LogisticsParams, city_locs, stacks, locked) -> list[tuple[str, str]]:
+    """Goal packages (bottoms of stacks with probability goal_bottom) and their target locations."""
+    nc = q.cities
     home = {x: loc for loc, s in stacks for x in s}
     bottoms = sorted((s[0] for _, s in stacks), key=_name_key)
     uppers = sorted((x for _, s in stacks for x in s[1:]), key=_name_key)
@@ -281,8 +296,7 @@ def random_logistics(params: LogisticsParams, seed: int) -> Logistics:
         if not targets:
             raise CandidateRejected("no goal location")
         goals.append((x, rng.choice(targets)))
-    return Logistics(tuple(nloc), tuple(npkg), q.planes, tuple(airports), tuple(keys), tuple(locks),
-                     roads, air_links, tuple(trucks), tuple(planes), tuple(stacks), tuple(goals))
+    return goals
 
 
 def default_thresholds(cities: int) -> tuple[float, float, float]:

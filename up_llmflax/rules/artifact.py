@@ -213,73 +213,116 @@ def check_rules(rules: RuleSet, predicates: Mapping[str, int] | None = None) -> 
     return [i.message for i in rule_issues(rules, predicates)]
 
 
-def rule_issues(rules: RuleSet, predicates: Mapping[str, int] | None = None,
-                relaxation_label: str = "relaxation[{level}]") -> list[RuleIssue]:
-    """Every problem of ``rules`` as a :class:`RuleIssue` (see :func:`check_rules`)."""
-    issues: list[RuleIssue] = []
-    preds = {k.lower(): v for k, v in predicates.items()} if predicates is not None else None
-    rule_key = ""
+class _Issues:
+    """Collects the issues of one rule set, each tagged with the rule it is about."""
 
-    def add(kind: str, message: str):
-        issues.append(RuleIssue(kind, rule_key, message))
+    def __init__(self, predicates: Mapping[str, int] | None):
+        self.preds = {k.lower(): v for k, v in predicates.items()} if predicates is not None else None
+        self.issues: list[RuleIssue] = []
+        self.rule = ""
 
-    def check_lit(where: str, pred: str, idx: tuple[int, ...]):
-        if preds is None:
+    def add(self, kind: str, message: str) -> None:
+        self.issues.append(RuleIssue(kind, self.rule, message))
+
+    def literal(self, where: str, pred: str, idx: tuple[int, ...]) -> None:
+        if self.preds is None:
             return
-        if pred not in preds:
-            add("unknown-predicate", f"{where}: unknown predicate '{pred}' (the domain has: {', '.join(sorted(preds))})")
-        elif len(idx) != preds[pred]:
-            add("format", f"{where}: predicate '{pred}' takes {preds[pred]} argument(s), got {len(idx)} index(es) {list(idx)}")
+        if pred not in self.preds:
+            self.add("unknown-predicate",
+                     f"{where}: unknown predicate '{pred}' (the domain has: {', '.join(sorted(self.preds))})")
+        elif len(idx) != self.preds[pred]:
+            self.add("format", f"{where}: predicate '{pred}' takes {self.preds[pred]} argument(s), got {len(idx)} "
+                               f"index(es) {list(idx)}")
 
-    for li, level in enumerate(rules.relaxation):
-        seen: dict[str, str] = {}
-        for r in level:
-            rule_key = r.name
-            base = f"{relaxation_label.format(level=li)}.{r.name}"
-            if not r.precond:
-                add("format", f"{base}.precond: empty; a rule needs at least one precondition literal to bind x0")
-            bound: set[int] = set()
-            for p, idx in r.precond:
-                check_lit(f"{base}.precond.{p}", p, idx)
-                bound.update(idx)
-            for p, (i, j) in r.pre_compute:
-                check_lit(f"{base}.pre_compute.{p}", p, (i, j))
-                if i not in bound:
-                    add("format", f"{base}.pre_compute.{p}: looks up from x{i}, which no precond (or earlier pre_compute) binds")
-                bound.add(j)
-            for i in r.delete_objects:
-                if i not in bound:
-                    add("format", f"{base}.delete_objects: x{i} is not bound by precond or pre_compute")
-            for fieldname, items in (("delete_effects", r.delete_effects), ("add_effects", r.add_effects)):
-                for p, idx in items:
-                    check_lit(f"{base}.{fieldname}.{p}", p, idx)
-                    unbound = [i for i in idx if i not in bound]
-                    if unbound:
-                        add("format", f"{base}.{fieldname}.{p}: variable(s) {', '.join(f'x{i}' for i in unbound)} "
-                                      "not bound by precond or pre_compute")
-            key = r.content_key()
-            if key in seen:
-                add("duplicate", f"{base}: duplicate of {seen[key]} (same content under another name)")
-            else:
-                seen[key] = r.name
-    for r in rules.complementary:
-        rule_key = r.predicate
+    def relaxation(self, r: RelaxationRule, base: str) -> None:
+        if not r.precond:
+            self.add("format", f"{base}.precond: empty; a rule needs at least one precondition literal to bind x0")
+        bound: set[int] = set()
+        for p, idx in r.precond:
+            self.literal(f"{base}.precond.{p}", p, idx)
+            bound.update(idx)
+        for p, (i, j) in r.pre_compute:
+            self.literal(f"{base}.pre_compute.{p}", p, (i, j))
+            if i not in bound:
+                self.add("format", f"{base}.pre_compute.{p}: looks up from x{i}, which no precond (or earlier "
+                                   "pre_compute) binds")
+            bound.add(j)
+        for i in r.delete_objects:
+            if i not in bound:
+                self.add("format", f"{base}.delete_objects: x{i} is not bound by precond or pre_compute")
+        for fieldname, items in (("delete_effects", r.delete_effects), ("add_effects", r.add_effects)):
+            for p, idx in items:
+                self.literal(f"{base}.{fieldname}.{p}", p, idx)
+                unbound = [i for i in idx if i not in bound]
+                if unbound:
+                    self.add("format", f"{base}.{fieldname}.{p}: variable(s) {', '.join(f'x{i}' for i in unbound)} "
+                                       "not bound by precond or pre_compute")
+
+    def complementary(self, r: ComplementaryRule) -> None:
         base = f"complementary.{r.predicate}"
-        arity = preds.get(r.predicate) if preds is not None else None
-        if preds is not None and r.predicate not in preds:
-            add("unknown-predicate", f"{base}: unknown predicate '{r.predicate}' (the domain has: {', '.join(sorted(preds))})")
+        arity = self.preds.get(r.predicate) if self.preds is not None else None
+        if self.preds is not None and r.predicate not in self.preds:
+            self.add("unknown-predicate",
+                     f"{base}: unknown predicate '{r.predicate}' (the domain has: {', '.join(sorted(self.preds))})")
         for n, (c, m) in enumerate(r.pairs):
             for fieldname, idx in (("cond", c), ("cmpl", m)):
                 if not idx:
-                    add("format", f"{base}.{fieldname}[{n}]: empty index list")
+                    self.add("format", f"{base}.{fieldname}[{n}]: empty index list")
                 if arity is not None and any(i >= arity for i in idx):
-                    add("format", f"{base}.{fieldname}[{n}]: index out of range for '{r.predicate}' of arity {arity}: {list(idx)}")
-    return issues
+                    self.add("format", f"{base}.{fieldname}[{n}]: index out of range for '{r.predicate}' of arity "
+                                       f"{arity}: {list(idx)}")
+
+
+def rule_issues(rules: RuleSet, predicates: Mapping[str, int] | None = None,
+                relaxation_label: str = "relaxation[{level}]") -> list[RuleIssue]:
+    """Every problem of ``rules`` as a :class:`RuleIssue` (see :func:`check_rules`)."""
+    found = _Issues(predicates)
+    for li, level in enumerate(rules.relaxation):
+        seen: dict[str, str] = {}
+        for r in level:
+            found.rule = r.name
+            base = f"{relaxation_label.format(level=li)}.{r.name}"
+            found.relaxation(r, base)
+            key = r.content_key()
+            if key in seen:
+                found.add("duplicate", f"{base}: duplicate of {seen[key]} (same content under another name)")
+            else:
+                seen[key] = r.name
+    for r in rules.complementary:
+        found.rule = r.predicate
+        found.complementary(r)
+    return found.issues
 
 
 def _pairing_errors(data: Mapping[str, Any]) -> list[str]:
     return [f"complementary.{p}: cond has {len(r['cond'])} entries but cmpl has {len(r['cmpl'])}; they pair up one to one"
             for p, r in data.items() if len(r["cond"]) != len(r["cmpl"])]
+
+
+def _renamed(rs: RuleSet, renames: Mapping[str, str]) -> RuleSet:
+    def rename(lits):
+        return tuple((renames.get(p, p), idx) for p, idx in lits)
+
+    return RuleSet(relaxation=tuple(tuple(
+        RelaxationRule(r.name, rename(r.precond), rename(r.pre_compute), r.delete_objects,
+                       rename(r.delete_effects), rename(r.add_effects)) for r in level) for level in rs.relaxation),
+        complementary=tuple(ComplementaryRule(renames.get(r.predicate, r.predicate), r.pairs)
+                            for r in rs.complementary), source=rs.source)
+
+
+def _known_only(rs: RuleSet, known: set[str], name: str, dropped: list[str]) -> RuleSet:
+    """``rs`` without the rules that name predicates outside ``known`` (listed in ``dropped``)."""
+    levels = []
+    for level in rs.relaxation:
+        kept = []
+        for r in level:
+            bad = sorted({p for p, _ in r.literals()} - known)
+            (dropped.append(f"{name}:{r.name} (unknown {', '.join(bad)})") if bad else kept.append(r))
+        levels.append(tuple(kept))
+    comp = []
+    for r in rs.complementary:
+        (comp.append(r) if r.predicate in known else dropped.append(f"{name}:{r.predicate} (unknown predicate)"))
+    return RuleSet(relaxation=tuple(levels), complementary=tuple(comp), source=rs.source)
 
 
 def artifact_from_flax(relaxation_files: list[str | Path], complementary_file: str | Path | None, *,
@@ -296,31 +339,10 @@ def artifact_from_flax(relaxation_files: list[str | Path], complementary_file: s
     dropped: list[str] = []
     renames = {k.lower(): v.lower() for k, v in (renames or {}).items()}
 
-    def rename(lits):
-        return tuple((renames.get(p, p), idx) for p, idx in lits)
-
     def read(f) -> RuleSet:
         rs = rules_from_json(_read_json(Path(f)), str(f))
-        if renames:
-            rs = RuleSet(relaxation=tuple(tuple(
-                RelaxationRule(r.name, rename(r.precond), rename(r.pre_compute), r.delete_objects,
-                               rename(r.delete_effects), rename(r.add_effects)) for r in level)
-                for level in rs.relaxation),
-                complementary=tuple(ComplementaryRule(renames.get(r.predicate, r.predicate), r.pairs)
-                                    for r in rs.complementary), source=rs.source)
-        if not drop_unknown:
-            return rs
-        levels = []
-        for level in rs.relaxation:
-            kept = []
-            for r in level:
-                bad = sorted({p for p, _ in r.literals()} - known)
-                (dropped.append(f"{Path(f).name}:{r.name} (unknown {', '.join(bad)})") if bad else kept.append(r))
-            levels.append(tuple(kept))
-        comp = []
-        for r in rs.complementary:
-            (comp.append(r) if r.predicate in known else dropped.append(f"{Path(f).name}:{r.predicate} (unknown predicate)"))
-        return RuleSet(relaxation=tuple(levels), complementary=tuple(comp), source=str(f))
+        rs = _renamed(rs, renames) if renames else rs
+        return _known_only(rs, known, Path(f).name, dropped) if drop_unknown else rs
 
     levels = []
     for f in relaxation_files:
