@@ -351,7 +351,7 @@ def tuned_artifact(rules: RuleSet, decisions: Sequence[Decision], tuning: Mappin
     if flagged:
         notes += " " + " ".join(f"{d.variant}: {d.reason}." for d in flagged)
     notes += " Small samples are noisy: see tuning.runs for the per-problem numbers."
-    prov = {"author": "tools/tune_rules", "method": "tuned", "created": now_iso(), "source": source,
+    prov = {"author": "llmflax rules tune", "method": "tuned", "created": now_iso(), "source": source,
             "notes": notes, "original_provenance": dict(rules.provenance), "tuning": dict(tuning)}
     return RuleSet(relaxation=tuned.relaxation, complementary=tuned.complementary, domain_name=rules.domain_name,
                    fingerprint=rules.fingerprint, provenance=prov, source=source, predicates=rules.predicates)

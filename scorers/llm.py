@@ -9,7 +9,7 @@ prompt designs, so they can be compared:
   clipped, and each is counted.  On 15x15 MazeNamo (240+ objects, ~1 500 facts) the cap hides
   most of the state and the 240-entry answer is long, which is where the paper's scorer collapses.
 * ``mode="ranked"`` (default) — every fact, in the compact grouped encoding of
-  :mod:`up_llmflax.task_text` (about 2 characters of prompt per fact argument), trimmed to
+  :mod:`up_llmflax.task.text` (about 2 characters of prompt per fact argument), trimmed to
   ``max_prompt_chars`` with the facts about goal objects first; the model returns only a *ranking*
   of the ``top_k`` most relevant objects, a short answer whatever the problem size.  Ranks map to
   a smooth distribution (0.95 for the first down to 0.55 for the k-th), and objects the model did

@@ -152,7 +152,7 @@ def test_tune_end_to_end_with_a_scripted_planner(rules, tmp_path):
     save_artifact(out.tuned, path)
     back = load_rules(path)
     prov = back.provenance
-    assert prov["method"] == "tuned" and prov["author"] == "tools/tune_rules"
+    assert prov["method"] == "tuned" and prov["author"] == "llmflax rules tune"
     assert prov["source"] == "shipped:paper-gemma3-12b" and "complementary.upto" in prov["notes"]
     t = prov["tuning"]
     assert t["problems"] == ["a.pddl", "b.pddl"] and t["timeout"] == 5.0 and t["scorer"] == "uniform"

@@ -11,7 +11,7 @@ unified-planning OneshotPlanner, or Mimir) and the label the tables print.
 ``llm-flax``           Flax: GNN scores + an LLM rule artifact (``--llm-rules``, a tag or a path)
 ``llm-flax+recovery``  ``llm-flax`` with Stage 2 recovery (the LLM from ``--llm-backend``)
 ``full-llm-flax``      ``config="full"``: LLM rules, the LLM scorer and recovery
-``flax-analytic``      Flax: GNN + the rules of ``gen_rules --backend analytic``
+``flax-analytic``      Flax: GNN + the rules of ``rules generate --source analytic``
 ``flax-relaxed``       Flax: the training-free relaxed-plan scorer + the hand-written rules
 ``flax-uniform``       Flax: no scorer (every object 0.5) + the hand-written rules
 ``up:<engine>``        any installed unified-planning OneshotPlanner (``up:fast-downward``, …)
