@@ -18,7 +18,9 @@ def test_solve_prints_the_plan_and_logs_stages_with_timings():
     assert out.returncode == 0, out.stderr
     lines = out.stdout.strip().splitlines()
     assert lines and all(line.startswith("(") and line.endswith(")") for line in lines)
-    assert "step1:" in out.stderr and "objects ->" in out.stderr and "solved by" in out.stderr
+    # maze3 is small enough to be planned whole first; the log shows that attempt with its costs
+    assert "pure:" in out.stderr and "objects ->" in out.stderr and "ops, translate" in out.stderr
+    assert "solved by" in out.stderr
 
 
 def test_plan_file_is_written_and_valid(tmp_path):

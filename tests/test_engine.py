@@ -191,4 +191,5 @@ def test_output_stream_gets_the_trace():
     out = io.StringIO()
     with OneshotPlanner(name="llmflax") as planner:
         planner.solve(p, timeout=30, output_stream=out)
-    assert "step1" in out.getvalue() and "solved by" in out.getvalue()
+    # a task this small is planned whole first (our loop), so the trace has that one attempt
+    assert "pure: 8/8 objects -> solved" in out.getvalue() and "solved by pure" in out.getvalue()

@@ -9,7 +9,7 @@ import pytest
 from conftest import DATA, MAZE_DOMAIN, fd_processes, fd_temp_dirs, shared_path
 from up_llmflax.planners import fast_downward as fd
 from up_llmflax.results import Status
-from up_llmflax.errors import PlannerError
+from up_llmflax.errors import ConfigError, PlannerError
 from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
 
@@ -55,9 +55,11 @@ def test_no_time_left_means_no_process():
     assert out.status == Status.TIMEOUT and out.exit_code is None
 
 
-def test_alias_and_search_are_exclusive():
-    with pytest.raises(PlannerError):
+def test_alias_and_search_are_exclusive_and_an_unknown_alias_is_refused_at_once():
+    with pytest.raises(ConfigError, match="not both"):
         fd.FastDownward(alias="lama-first", search="astar(blind())")
+    with pytest.raises(ConfigError, match="no alias 'lama-frist'.*lama-first"):
+        fd.FastDownward(alias="lama-frist")
 
 
 def test_search_configuration_and_anytime_plans(tmp_path):

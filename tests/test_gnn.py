@@ -137,7 +137,7 @@ def test_flax_with_gnn_solves_an_8x8_problem_through_the_engine(trained, tmp_pat
     scorer, *_ = trained
     scorer.save(tmp_path / "m.npz")
     p = up_problem(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "train_8x8", "problem_9.pddl"))
-    with OneshotPlanner(name="llmflax", params={"config": "flax", "rules": "manual",
+    with OneshotPlanner(name="llmflax", params={"config": "flax", "rules": "manual", "full_first_seconds": 0,
                                                 "scorer_model": str(tmp_path / "m.npz")}) as planner:
         res = planner.solve(p, timeout=30)
     assert res.status == Status.SOLVED_SATISFICING and up_validate(p, res.plan)

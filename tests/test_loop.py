@@ -15,6 +15,8 @@ from up_llmflax.rules import load_rules
 from up_llmflax.task.validate import check_plan
 
 MAZE_RULES = REPO / "domains" / "mazenamo" / "rules" / "manual.json"
+#: the fixtures are tiny, so our loop would plan on the full task first; these tests look at the steps
+STEPS = Budget(full_first_seconds=0)
 
 
 class ScriptedPlanner(SubtaskPlanner):
@@ -65,7 +67,7 @@ def test_step1_is_capped_at_a_sixth_then_step2_and_step3_follow(maze3):
                               plan=known_plan())
     scores = dict.fromkeys(maze3.objects, 0.5)
     res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
-                   timeout=12.0, clock=clock)
+                   timeout=12.0, clock=clock, budget=STEPS)
     assert res.status == Status.SOLVED and res.stage in ("step2", "step3")
     first = planner.calls[0]
     assert first[2] <= 12.0 / 6 + 1e-9
@@ -82,7 +84,7 @@ def test_fallback_grows_the_set_down_to_the_full_task(maze3):
     planner = ScriptedPlanner(clock, lambda n: Status.SOLVED if n == n_all else Status.UNSOLVABLE_INCOMPLETE, plan=known_plan())
     scores = {o: (0.9 if o in ("p3", "p6") else 0.05) for o in maze3.objects}
     res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
-                   timeout=30.0, clock=clock)
+                   timeout=30.0, clock=clock, budget=STEPS)
     assert res.status == Status.SOLVED and res.stage == "fallback"
     stages = [a.stage for a in res.attempts]
     assert stages[:4] == ["step1", "step2", "step2", "step3"] and set(stages[4:]) == {"fallback"}
@@ -97,7 +99,7 @@ def test_flax_step1_may_try_the_full_task_when_asked(maze3):
     n_all = len(maze3.objects)
     planner = ScriptedPlanner(clock, lambda n: Status.SOLVED if n == n_all else Status.UNSOLVABLE_INCOMPLETE, plan=known_plan())
     res = run_loop(maze3, config="flax", scores=dict.fromkeys(maze3.objects, 0.5), rules=load_rules(MAZE_RULES),
-                   planner=planner, timeout=30.0, clock=clock, budget=Budget(step1_full_task=True))
+                   planner=planner, timeout=30.0, clock=clock, budget=Budget(step1_full_task=True, full_first_seconds=0))
     assert res.status == Status.SOLVED and res.stage == "step1"
 
 
@@ -110,7 +112,7 @@ def test_an_invalid_plan_is_never_returned(maze3):
     clock = FakeClock()
     planner = ScriptedPlanner(clock, lambda n: Status.SOLVED, plan=(("moveforwardwhenup", "r", "p6", "p3"),))
     res = run_loop(maze3, config="flax", scores=dict.fromkeys(maze3.objects, 0.5),
-                   rules=load_rules(MAZE_RULES), planner=planner, timeout=10.0, clock=clock)
+                   rules=load_rules(MAZE_RULES), planner=planner, timeout=10.0, clock=clock, budget=STEPS)
     assert res.plan is None and res.status != Status.SOLVED
     assert any(a.status == Status.INVALID_PLAN for a in res.attempts)
 
@@ -164,9 +166,16 @@ def test_step3_tries_goal_plus_rough_objects_before_the_larger_set(maze3):
                               plan=rough)
     scores = {o: (0.9 if o in ("p4", "p5", "p2") else 0.05) for o in maze3.objects}
     res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
-                   timeout=30.0, clock=clock)
+                   timeout=30.0, clock=clock, budget=STEPS)
     step3 = [a.objects for a in res.attempts if a.stage == "step3"]
-    # Comp({r, p0} ∪ {p6, p3}) = {r, p0, p6, p3, o1}, then Comp(O1 ∪ rough) with p2, p4, p5, o2
-    assert step3 == [5, 9]
+    # Comp({r, p0} ∪ {p6, p3}) = {r, p0, p6, p3, o1}; after it failed, the growth goes up in the
+    # smallest steps worth a call (its ring first) and reaches Comp(O1 ∪ rough), with p2, p4, p5 and
+    # o2, before the full task
+    assert step3 == [5]
+    grown = [a for a in res.attempts if a.stage == "fallback"]
+    assert grown[0].objects < 9 and "ring" in grown[0].detail
+    o1_rough = {"r", "p0", "p6", "p3", "o1", "p2", "p4", "p5", "o2"}
+    first_with = next(i for i, a in enumerate(grown) if a.kept is not None and o1_rough <= a.kept)
+    assert grown[first_with].objects < n_all
     n, started, limit = next(c for c in planner.calls if c[0] == 5)
     assert limit <= (30.0 - started) / 2 + 1e-9  # not the last attempt: half of the time left

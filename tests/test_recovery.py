@@ -27,6 +27,12 @@ RULES = load_rules(REPO / "domains" / "mazenamo" / "rules" / "manual.json")
 NEEDED = {"r", "o1", "p6", "p3", "p0"}  # the objects of tests/data/maze3/plan.txt
 
 
+#: maze3 is tiny, so our loop would plan on the full task first; these tests look at Steps 1-2
+STEPS = Budget(full_first_seconds=0)
+#: the budget designs are the paper's, measured on its loop: Step 1's calls get all of T/6
+PAPER = "paper"
+
+
 def known_plan():
     return fd.parse_plan((DATA / "maze3" / "plan.txt").read_text())
 
@@ -85,8 +91,8 @@ def run(maze3, timeout, model, design="gated", **policy):
     clock = model.clock
     planner = ByObjects(clock, frozenset(maze3.objects))
     rec = Recovery(lambda: model, RecoveryPolicy(design=design, **policy))
-    steps = configuration("flax", Budget(), rec)
-    res = run_loop(maze3, scores=scores_for(maze3), rules=RULES, planner=planner, timeout=timeout,
+    steps = configuration(PAPER, Budget(), rec)
+    res = run_loop(maze3, config=PAPER, scores=scores_for(maze3), rules=RULES, planner=planner, timeout=timeout,
                    steps=steps, clock=clock)
     return res, planner
 
@@ -166,8 +172,8 @@ def test_no_recovery_when_step1_did_not_time_out(maze3):
     model = FakeModel(clock, 1.0, {"objects": ["o1"]})
     s = {o: 0.9 if o in NEEDED else 0.1 for o in maze3.objects}
     planner = ByObjects(clock, frozenset())  # every set with the needed objects solves at once
-    res = run_loop(maze3, scores=s, rules=RULES, planner=planner, timeout=40.0, clock=clock,
-                   steps=configuration("flax", Budget(), Recovery(lambda: model)))
+    res = run_loop(maze3, config=PAPER, scores=s, rules=RULES, planner=planner, timeout=40.0, clock=clock,
+                   steps=configuration(PAPER, Budget(), Recovery(lambda: model)))
     assert res.stage == "step1" and model.timeouts == []
 
 
@@ -176,7 +182,7 @@ def test_policy_and_parameters_are_checked():
         RecoveryPolicy(design="hopeful")
     with pytest.raises(ConfigError, match="recovery: expected True, False or one of"):
         LLMFlaxPlanner(recovery="maybe")
-    with pytest.raises(ConfigError, match="needs config 'flax' or 'full'"):
+    with pytest.raises(ConfigError, match="needs config 'flax', 'full' or 'paper'"):
         LLMFlaxPlanner(config="ploi", recovery=True)
     with pytest.raises(ConfigError, match="llm: expected a dict"):
         LLMFlaxPlanner(llm="ollama")
@@ -201,7 +207,7 @@ class FirstCallTimesOut:
 
 
 def planner_with(fake_url, **params):
-    p = LLMFlaxPlanner(config="flax", rules="manual", scorer="uniform", recovery=True,
+    p = LLMFlaxPlanner(config="flax", rules="manual", scorer="uniform", recovery=True, full_first_seconds=0,
                        llm={"backend": "ollama", "model": "gemma3:12b", "url": fake_url, "backoff": 0.01}, **params)
     p.subtask_planner = FirstCallTimesOut()
     return p

@@ -8,14 +8,40 @@ returns a plan that validates on the full task, or time runs out:
 * :class:`Relaxation` (Step 2): relaxation rules on the full task give a rough plan (deadline
   T/2) whose objects are merged into the current set.
 * :class:`Complementary` (Step 3): complementary rules expand the set; plan with the time left.
-* :class:`Fallback`: if that fails with time on the clock, grow the set — neighbours of the
-  current set, the next threshold, complementary rules — ending with the full task; never
-  return early with time left.
-* :class:`FullTask`: plain Fast Downward on the whole task (the ``pure`` configuration).
+* :class:`Grow` (ours, after Step 3): grow the set until it is the full task, in steps sized to
+  the time left, never returning early with time left.
+* :class:`FullTask`: plain Fast Downward on the whole task (the ``pure`` configuration); in our
+  loop also first, when the full task is predicted to be cheap.
 
-``pure`` = [FullTask], ``ploi`` = [ThresholdDecay until the full task], ``flax`` = all four.
-Step 1 hands on the largest set it *finished* (proven or reported unsolvable), not the one it
-timed out on, so Steps 2–3 start from a set Fast Downward can still handle.
+``pure`` = [FullTask], ``ploi`` = [ThresholdDecay until the full task], ``paper`` = Steps 1–3 as
+the LLM-Flax paper writes them, ``flax`` (ours, the default) = all of them with the deviations
+below.
+
+**Ours is cost-aware** (:class:`~up_llmflax.planners.cost.CostModel`): before every call the
+planner's seconds on the set are predicted (a cheap count of its ground operators, calibrated by
+this problem's earlier calls), and
+
+* a call predicted not to finish in the time it would get is not made (the trace says so);
+* a pruned set gets at most a few times its predicted cost, so an unsolvable set whose search
+  stalls does not eat the budget;
+* Step 1 decays the threshold in steps that at least double the predicted cost (DifficultLogistics'
+  many distinct scores no longer mean one call per object), and stops when the next set cannot
+  finish in its sub-budget;
+* a set whose goal is unreachable even in the delete relaxation is *diagnosed*: a relaxed plan of
+  the full task that avoids excluded objects names the ones the goal needs, and they are added
+  before any larger jump (:func:`~up_llmflax.task.relaxed.missing_objects`);
+* after Step 3, :class:`Grow` takes the next set from the failure: the diagnosed objects, a ring of
+  neighbours (room to move a box), Step 1's set, the next threshold — the smallest that at least
+  doubles the predicted cost and fits half the time left;
+* the full task keeps the time it is predicted to need whenever that fits in the time left (a
+  problem plain Fast Downward solves must not be lost to pruned attempts), and goes first when it
+  is predicted to be cheap.
+
+Other deviations from the paper, kept from earlier versions: Step 1 leaves the full task to the
+end (a problem too big for plain FD does not burn T/6 on it); Steps 2–3 start from the largest set
+Step 1 *finished*, not the one it timed out on; Step 3 tries ``Comp(goal ∪ rough)`` before
+``Comp(O1 ∪ rough)``.  ``loop="paper"`` (``config="paper"``) runs the paper's Flax exactly, for
+comparison.
 """
 
 from __future__ import annotations
@@ -27,14 +53,27 @@ from dataclasses import dataclass, field
 
 from .errors import ConfigError
 from .planners import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
+from .planners.cost import CostModel
 from .planners.fast_downward import FastDownward
 from .results import Attempt, PlanningResult, Status
 from .rules import EMPTY_RULES, RuleSet
 from .rules.apply import apply_relaxation, complementary_expand
 from .task import Task
+from .task.relaxed import missing_objects
 from .task.validate import check_plan
 
 log = logging.getLogger(__name__)
+
+#: a pruned call is not made when its predicted seconds exceed the time it would get this many times
+SKIP_FACTOR = 1.5
+#: a pruned call gets at most this many times its predicted seconds (and at least CAP_MIN seconds)
+CAP_FACTOR, CAP_MIN = 3.0, 1.5
+#: the full task is kept this many times its predicted seconds, and tried first when cheaper than
+#: ``Budget.full_first_seconds`` and FIRST_SHARE of T
+RESERVE_FACTOR = 1.25
+FIRST_SHARE = 0.1
+#: growth steps at least multiply the predicted cost by this
+GROWTH = 2.0
 
 
 @dataclass(frozen=True)
@@ -48,6 +87,9 @@ class Budget:
     #: Flax lets Step 1's decay reach the full task; by default we leave the full task to the
     #: fallback, so a problem too big for plain FD does not burn T/6 on it before the rules run
     step1_full_task: bool = False
+    #: ours: plain planning on the full task goes first when it is predicted to take under this
+    #: many seconds (and a tenth of T); 0 turns it off
+    full_first_seconds: float = 1.0
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -58,6 +100,12 @@ class Budget:
             raise ConfigError(f"gamma must be in (0, 1), got {self.gamma}")
         if not 0 < self.initial_threshold <= 1:
             raise ConfigError(f"initial_threshold must be in (0, 1], got {self.initial_threshold}")
+        if not self.full_first_seconds >= 0:
+            raise ConfigError(f"full_first_seconds must be at least 0, got {self.full_first_seconds}")
+
+
+#: the outcome of a call that was not made because it was predicted not to finish
+_SKIPPED = PlanOutcome(Status.SKIPPED, None, 0.0, None, "")
 
 
 @dataclass
@@ -84,10 +132,25 @@ class Context:
     errors: list[str] = field(default_factory=list)
     last_log: str = ""
     clock: Callable[[], float] = time.monotonic
+    #: our cost-aware loop (False: the paper's, which plans every set it meets with the time there is)
+    aware: bool = True
+    cost: CostModel | None = None
+    #: the last pruned set tried, and how its attempt ended
+    last: frozenset[str] = frozenset()
+    last_outcome: PlanOutcome | None = None
+    _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.cost is None:
+            self.cost = CostModel(self.task)
 
     @property
     def deadline(self) -> float:
         return self.start + self.timeout
+
+    @property
+    def everything(self) -> frozenset[str]:
+        return frozenset(self.task.objects)
 
     def at_fraction(self, fraction: float) -> float:
         return min(self.deadline, self.start + fraction * self.timeout)
@@ -95,18 +158,44 @@ class Context:
     def time_left(self, until: float | None = None) -> float:
         return min(until or self.deadline, self.deadline) - self.clock()
 
+    # ------------------------------------------------------------------ the cost model's advice
+    def full_reserve(self) -> float:
+        """Seconds kept for the full task: its predicted cost (with a margin) when that fits in the
+        time left, else nothing (then it only gets what is left at the end)."""
+        if not self.aware or self.tried.get(self.everything) == float("inf"):
+            return 0.0
+        need = RESERVE_FACTOR * self.cost.predict(self.everything)
+        return need if need <= self.time_left() else 0.0
+
+    def pruned_until(self, until: float) -> float:
+        """``until`` for a pruned call: not into the time kept for the full task."""
+        return min(until, self.deadline - self.full_reserve()) if self.aware else until
+
+    def missing(self, keep: frozenset[str]) -> frozenset[str]:
+        """The excluded objects a relaxed plan of the full task needs (cached per set)."""
+        if keep not in self._missing:
+            limit = max(0.1, min(2.0, self.time_left() / 10))
+            self._missing[keep] = missing_objects(self.task, keep, limit)[0]
+        return self._missing[keep]
+
+    # ------------------------------------------------------------------ attempts
     def record(self, stage: str, objects: int, status: Status, seconds: float, detail: str = "",
-               llm_seconds: float = 0.0, kept: frozenset[str] | None = None) -> None:
-        a = Attempt(stage, objects, status, seconds, detail, llm_seconds, kept)
+               llm_seconds: float = 0.0, kept: frozenset[str] | None = None,
+               outcome: PlanOutcome | None = None) -> None:
+        costs = {} if outcome is None else {"ground_operators": outcome.ground_operators,
+                                            "translate_seconds": outcome.translate_seconds,
+                                            "search_seconds": outcome.search_seconds}
+        a = Attempt(stage, objects, status, seconds, detail, llm_seconds, **costs, kept=kept)
         self.attempts.append(a)
-        log.info("%s: %d/%d objects -> %s in %.2fs%s", stage, objects, len(self.task.objects), status,
-                 seconds, f" ({detail})" if detail else "")
+        log.info("%s: %d/%d objects -> %s in %.2fs%s%s", stage, objects, len(self.task.objects), status,
+                 seconds, f" ({detail})" if detail else "", a.cost_text())
 
     def plan_on(self, stage: str, task: Task, until: float, detail: str = "") -> PlanOutcome:
         """Run the sub-task planner on ``task`` until the absolute time ``until``."""
         t0 = self.clock()
         out = self.planner.solve(task, self.time_left(until))
-        self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects))
+        self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects),
+                    outcome=out)
         if out.status in (Status.ERROR, Status.MEMOUT):
             tail = out.log_tail(15)
             name = self.planner.name
@@ -125,18 +214,38 @@ class Context:
         return check.valid
 
     def subtask_attempt(self, stage: str, keep: frozenset[str], until: float, detail: str = ""):
-        """Plan on the sub-task over ``keep``; returns (outcome or None if already tried, plan)."""
+        """Plan on the sub-task over ``keep``; returns (outcome, plan): the outcome is None when the
+        set was already tried with as much time, ``SKIPPED`` when it is predicted not to finish."""
         sub = self.task.restrict(keep, name_suffix="_pruned")
         kept = frozenset(sub.objects)
+        full = len(kept) == len(self.task.objects)
+        if not full:
+            until = self.pruned_until(until)
         if self.tried.get(kept, -1.0) >= self.time_left(until) - 0.5:
             return None, None
-        self.tried[kept] = self.time_left(until)
+        if self.aware:
+            predicted = self.cost.predict(kept)
+            available = self.time_left(until)
+            if not full and predicted > SKIP_FACTOR * available:
+                self.record(stage, len(kept), Status.SKIPPED, 0.0,
+                            f"predicted {predicted:.1f}s > {available:.1f}s it would get")
+                self.tried[kept] = available
+                return _SKIPPED, None
+            if not full:
+                until = min(until, self.clock() + max(CAP_MIN, CAP_FACTOR * predicted))
+            detail = f"{detail}, " if detail else ""
+            detail += f"predicted {predicted:.1f}s"
+        limit = self.time_left(until)
+        self.tried[kept] = limit
         out = self.plan_on(stage, sub, until, detail)
+        self.cost.observe(kept, out, limit)
         if out.status != Status.TIMEOUT:
             self.tried[kept] = float("inf")
+        if not full:
+            self.last, self.last_outcome = kept, out
         if out.status == Status.SOLVED and self.accept(stage, out.plan):
             return out, out.plan
-        if out.proven and len(kept) == len(self.task.objects):
+        if out.proven and full:
             self.proven_unsolvable = True
         return out, None
 
@@ -167,11 +276,34 @@ def decay_sets(task: Task, scores: Mapping[str, float], base: frozenset[str], q:
         q *= gamma
 
 
+def _worth(ctx: Context, bigger: frozenset[str], last: frozenset[str]) -> bool:
+    """A larger set is worth a call after ``last`` when it at least doubles the predicted cost, or
+    adds a tenth more objects (small sets cost the planner's start-up whatever their size)."""
+    if not last:
+        return True
+    return len(bigger) >= 1.1 * len(last) + 1 or ctx.cost.predict(bigger) >= GROWTH * ctx.cost.predict(last)
+
+
 class FullTask(Step):
+    """Plain planning on the whole task; with ``only_if_cheap`` (ours, first) only when it is
+    predicted to take under a second and a tenth of T."""
+
     name = "pure"
 
+    def __init__(self, only_if_cheap: bool = False, name: str = "pure"):
+        self.only_if_cheap = only_if_cheap
+        self.name = name
+
     def run(self, ctx: Context):
-        out, plan = ctx.subtask_attempt(self.name, frozenset(ctx.task.objects), ctx.deadline)
+        until = ctx.deadline
+        if self.only_if_cheap:
+            if not ctx.aware:
+                return None
+            predicted = ctx.cost.predict(ctx.everything)
+            if predicted > min(ctx.budget.full_first_seconds, FIRST_SHARE * ctx.timeout):
+                return None
+            until = min(until, ctx.clock() + max(CAP_MIN, CAP_FACTOR * predicted))  # a first try, not the last
+        out, plan = ctx.subtask_attempt(self.name, ctx.everything, until)
         return plan
 
 
@@ -193,16 +325,33 @@ class ThresholdDecay(Step):
                 break
             if not self.full_task and len(chosen) == len(ctx.task.objects):
                 break  # leave the full task to the fallback, after the rules had their turn
+            if ctx.aware and len(chosen) < len(ctx.task.objects) and not _worth(ctx, chosen, ctx.last):
+                continue  # a coarser step: this set would cost hardly more than the last one
             out, plan = ctx.subtask_attempt(self.name, chosen, until, f"q={q:.3f}")
             if plan is not None:
                 return plan
-            if out is not None and out.status == Status.TIMEOUT:
-                ctx.step1_timed_out = frozenset(chosen)
+            if out is not None and out.status in (Status.TIMEOUT, Status.SKIPPED):
+                ctx.step1_timed_out = frozenset(chosen)  # too big to finish in Step 1 (what recovery reacts to)
                 break
             ctx.objects, ctx.threshold = chosen, q * ctx.budget.gamma
             if ctx.proven_unsolvable:
                 break
+            if ctx.aware and out is not None and out.relaxed_unsolvable:
+                plan = self._diagnosed(ctx, chosen, until)
+                if plan is not None:
+                    return plan
         return None
+
+    def _diagnosed(self, ctx: Context, chosen: frozenset[str], until: float):
+        """After a relaxed-unsolvable set: the set with the objects the relaxed goal needs."""
+        missing = ctx.missing(frozenset(ctx.task.restrict(chosen).objects))
+        if not missing:
+            return None
+        keep = chosen | missing
+        out, plan = ctx.subtask_attempt(self.name, keep, until, f"diagnosis: +{len(missing)} objects")
+        if out is not None and out.status not in (Status.TIMEOUT, Status.SKIPPED):
+            ctx.objects = keep
+        return plan
 
 
 class Relaxation(Step):
@@ -221,7 +370,7 @@ class Relaxation(Step):
             if ctx.time_left(until) < MIN_CALL_SECONDS:
                 break
             relaxed = apply_relaxation(ctx.task, level)
-            out = ctx.plan_on(self.name, relaxed.task, until,
+            out = ctx.plan_on(self.name, relaxed.task, ctx.pruned_until(until),
                               f"level {n}, {len(relaxed.removed)} objects relaxed away")
             if out.status == Status.SOLVED:
                 if not check_plan(ctx.task, out.plan).valid:
@@ -238,41 +387,54 @@ class Relaxation(Step):
 class Complementary(Step):
     """Step 3: expand with complementary rules and plan.
 
-    Flax plans on ``Comp(O1 ∪ rough)``.  When there is a rough plan, ``Comp(goal ∪ rough)`` is
-    tried first: it is much smaller than O1 on large problems, so it fails or succeeds fast (a
-    pruned task that is unsolvable can take FD long to prove so).  Every attempt but the last
-    of the loop gets at most half of the time left.
+    Flax plans on ``Comp(O1 ∪ rough)`` with the time left (``paper=True``).  Ours tries
+    ``Comp(goal ∪ rough)`` first when there is a rough plan: it is much smaller than O1 on large
+    problems, so it fails or succeeds fast; every attempt but the last gets at most half of the
+    time left.
     """
 
     name = "step3"
 
+    def __init__(self, paper: bool = False):
+        self.paper = paper
+
     def run(self, ctx: Context):
         full = complementary_expand(ctx.task, ctx.objects, ctx.rules.complementary)
         candidates = []
-        if ctx.rough:
+        if ctx.rough and not self.paper:
             small = complementary_expand(ctx.task, ctx.task.protected_objects | ctx.rough, ctx.rules.complementary)
             if small != full:
                 candidates.append(small)
         candidates.append(full)
         ctx.objects = full
-        for keep in candidates:
-            until = ctx.clock() + ctx.time_left() / 2 if len(keep) < len(ctx.task.objects) else ctx.deadline
+        for n, keep in enumerate(candidates):
+            last = n == len(candidates) - 1
+            until = ctx.deadline if last or len(keep) == len(ctx.task.objects) else ctx.clock() + ctx.time_left() / 2
+            if ctx.aware and not last and len(keep) < len(ctx.task.objects):
+                until = ctx.pruned_until(until)
             out, plan = ctx.subtask_attempt(self.name, keep, until)
             if plan is not None:
                 return plan
             if out is None:
                 ctx.record(self.name, len(keep), Status.SKIPPED, 0.0, "same object set already tried")
+            if ctx.aware and out is not None and out.status != Status.SKIPPED:
+                return None  # the first failure hands over to Grow, which sizes the next step
         return None
 
 
-class Fallback(Step):
-    """Use the time left, growing the set until it is the full task.
+class Grow(Step):
+    """Ours, after Step 3: grow the set until it is the full task, never returning early with
+    time left.
 
-    Each round adds the current set's neighbours (objects sharing an initial fact with a member:
-    in MazeNamo the cells around the path and what stands on them) and the objects whose score
-    reaches the next threshold, then applies the complementary rules.  When Step 3's set was
-    too tight (a cleared cell needs room to put the box), one ring is usually enough, and a
-    few rounds reach the full task.
+    Each round looks at how the last pruned set failed and proposes larger sets: the objects a
+    relaxed plan of the full task needs (when the goal was relaxed-unreachable), the set with its
+    neighbours (objects sharing an initial fact with a member: in MazeNamo the cells around the
+    path and what stands on them — a cleared cell needs room to put the box), two rings, the set
+    with Step 1's and Step 2's objects, the set with the objects of the next threshold — each with
+    the complementary rules applied — and the full task.  It plans on the smallest proposal that
+    at least doubles the last call's predicted cost and is predicted to fit in half the time left
+    before the full task's reserve; when none fits, on the largest that does; when none does, on
+    the full task with whatever time is left.
     """
 
     name = "fallback"
@@ -280,26 +442,57 @@ class Fallback(Step):
     def run(self, ctx: Context):
         if ctx.proven_unsolvable:
             return None
-        everything = frozenset(ctx.task.objects)
-        current, q = frozenset(ctx.objects) | ctx.task.protected_objects, ctx.threshold
+        everything = ctx.everything
+        current, q = (ctx.last or frozenset(ctx.objects)) | ctx.task.protected_objects, ctx.threshold
         while ctx.time_left() >= MIN_CALL_SECONDS:
-            grown = current | ctx.task.neighbours(current)
-            grown |= {o for o, s in ctx.scores.items() if s >= q and o in everything}
-            grown = complementary_expand(ctx.task, grown, ctx.rules.complementary)
-            if grown == current:
-                grown = everything
-            # a pruned task may be unsolvable and slow to prove so: it gets at most half of
-            # the time left, so the full task always keeps a share
-            until = ctx.deadline if grown == everything else ctx.clock() + ctx.time_left() / 2
-            out, plan = ctx.subtask_attempt(self.name, grown, until, f"q={q:.3f}")
+            proposals = self._proposals(ctx, current, q)
+            keep = self._choose(ctx, current, proposals)
+            full = keep == everything
+            # a pruned set stops at the full task's reserve and at a few times its predicted cost
+            out, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline, "" if full else self._why(keep, proposals))
             if plan is not None:
                 return plan
-            if ctx.proven_unsolvable or grown == everything:
+            if ctx.proven_unsolvable or full:
                 break
-            if out is not None and out.status == Status.TIMEOUT:
-                grown = everything  # larger pruned tasks would only be slower: go to the full task
-            current, q = grown, q * ctx.budget.gamma
+            current, q = keep, q * ctx.budget.gamma
         return None
+
+    @staticmethod
+    def _proposals(ctx: Context, current: frozenset[str], q: float) -> dict[str, frozenset[str]]:
+        def comp(objects) -> frozenset[str]:
+            return complementary_expand(ctx.task, frozenset(objects) | ctx.task.protected_objects,
+                                        ctx.rules.complementary)
+
+        out = {}
+        if ctx.last_outcome is not None and ctx.last_outcome.relaxed_unsolvable:
+            missing = ctx.missing(current)
+            if missing:
+                out["diagnosis"] = comp(current | missing)
+        ring = current | ctx.task.neighbours(current)
+        out["ring"] = comp(ring)
+        out["two rings"] = comp(ring | ctx.task.neighbours(ring))
+        out["step 1 and 2 objects"] = comp(current | ctx.objects | ctx.rough)
+        out["next threshold"] = comp(current | {o for o, s in ctx.scores.items() if s >= q and o in ctx.task.objects})
+        return {why: s for why, s in out.items() if len(s) > len(current) and ctx.tried.get(s) != float("inf")}
+
+    @staticmethod
+    def _choose(ctx: Context, current: frozenset[str], proposals: Mapping[str, frozenset[str]]) -> frozenset[str]:
+        everything = ctx.everything
+        candidates = sorted(set(proposals.values()), key=lambda s: (ctx.cost.predict(s), len(s)))
+        if not ctx.aware:
+            return candidates[0] if candidates else everything
+        room = ctx.time_left(ctx.pruned_until(ctx.deadline)) / 2
+        fitting = [s for s in candidates if ctx.cost.predict(s) <= room and s != everything]
+        worth = [s for s in fitting if _worth(ctx, s, current)]
+        if worth:
+            return worth[0]
+        if fitting:
+            return fitting[-1]
+        return everything
+
+    @staticmethod
+    def _why(keep: frozenset[str], proposals: Mapping[str, frozenset[str]]) -> str:
+        return " = ".join(why for why, s in proposals.items() if s == keep)
 
 
 def configuration(name: str, budget: Budget, recovery: Step | None = None) -> list[Step]:
@@ -308,14 +501,19 @@ def configuration(name: str, budget: Budget, recovery: Step | None = None) -> li
         return [FullTask()]
     if name == "ploi":
         return [ThresholdDecay(None, name="ploi")]
+    rec = [recovery] if recovery is not None else []
+    if name == "paper":
+        return [ThresholdDecay(budget.step1_fraction, full_task=True), *rec, Relaxation(), Complementary(paper=True)]
     if name in ("flax", "full"):
-        return [ThresholdDecay(budget.step1_fraction, full_task=budget.step1_full_task),
-                *([recovery] if recovery is not None else []), Relaxation(), Complementary(), Fallback()]
+        return [FullTask(only_if_cheap=True, name="pure"),
+                ThresholdDecay(budget.step1_fraction, full_task=budget.step1_full_task),
+                *rec, Relaxation(), Complementary(), Grow()]
     raise ConfigError(f"unknown config '{name}'; choose one of: {', '.join(CONFIGS)}")
 
 
-#: ``full`` is ``flax`` with the LLM stages: generated rules, the LLM scorer and recovery (see planner)
-CONFIGS = ("flax", "ploi", "pure", "full")
+#: ``full`` is ``flax`` with the LLM stages: generated rules, the LLM scorer and recovery (see
+#: planner); ``paper`` is the LLM-Flax paper's loop, written as it is there (no cost model)
+CONFIGS = ("flax", "ploi", "pure", "full", "paper")
 
 
 def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | None = None,
@@ -331,7 +529,7 @@ def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | 
     ctx = Context(task=task, scores=scores or dict.fromkeys(task.objects, 0.5), rules=rules,
                   planner=planner or FastDownward(), budget=budget,
                   start=clock() if start is None else start, timeout=timeout, clock=clock,
-                  attempts=list(preface))
+                  attempts=list(preface), aware=config in ("flax", "full"))
     plan, stage = None, None
     for step in steps if steps is not None else configuration(config, budget):
         if ctx.time_left() < MIN_CALL_SECONDS or ctx.proven_unsolvable:

@@ -119,8 +119,8 @@ class LLMFlaxPlanner:
         design = "gated" if spec is True else spec
         if design not in RECOVERY:
             raise ConfigError(f"recovery: expected True, False or one of {', '.join(RECOVERY.names())}; got {spec!r}")
-        if p["config"] not in ("flax", "full"):
-            raise ConfigError(f"recovery: needs config 'flax' or 'full' (it runs between Step 1 and Step 2), "
+        if p["config"] not in ("flax", "full", "paper"):
+            raise ConfigError(f"recovery: needs config 'flax', 'full' or 'paper' (it runs between Step 1 and Step 2), "
                               f"not {p['config']!r}")
         return RecoveryPolicy(design=design, t_llm=float(p["recovery_t_llm"]),
                               t_replan_min=float(p["recovery_t_replan_min"]),
@@ -179,7 +179,7 @@ class LLMFlaxPlanner:
     # ------------------------------------------------------------------ resolution
     def rules_for(self, task: Task) -> RuleSet:
         spec = self.params["rules"]
-        if self.params["config"] not in ("flax", "full"):
+        if self.params["config"] not in ("flax", "full", "paper"):
             return EMPTY_RULES
         if isinstance(spec, RuleSet):
             return spec

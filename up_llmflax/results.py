@@ -56,8 +56,23 @@ class Attempt:
     seconds: float
     detail: str = ""
     llm_seconds: float = 0.0  # time spent waiting for a language model (scoring, recovery)
+    #: what the planner call cost: ground operators, translator and search seconds (None: not known)
+    ground_operators: int | None = None
+    translate_seconds: float | None = None
+    search_seconds: float | None = None
     #: the objects of the task the planner was given (None for steps that did not call it)
     kept: frozenset[str] | None = field(default=None, repr=False, compare=False)
+
+    def cost_text(self) -> str:
+        """`` [42798 ops, translate 6.01s, search 0.04s]``, or '' when the planner said nothing."""
+        parts = []
+        if self.ground_operators is not None:
+            parts.append(f"{self.ground_operators} ops")
+        if self.translate_seconds is not None:
+            parts.append(f"translate {self.translate_seconds:.2f}s")
+        if self.search_seconds is not None:
+            parts.append(f"search {self.search_seconds:.2f}s")
+        return f" [{', '.join(parts)}]" if parts else ""
 
     def to_json(self) -> dict[str, Any]:
         """The attempt as JSON values (without the kept objects, which can be hundreds of names)."""
@@ -112,7 +127,15 @@ class PlanningResult:
 
     def trace(self) -> list[str]:
         return [f"{a.stage}: {a.objects}/{self.total_objects} objects -> {a.status} in {a.seconds:.2f}s"
-                + (f" ({a.detail})" if a.detail else "") for a in self.attempts]
+                + (f" ({a.detail})" if a.detail else "") + a.cost_text() for a in self.attempts]
+
+    def planner_costs(self) -> dict[str, float]:
+        """Ground operators, translator and search seconds summed over the attempts that report them."""
+        out = {"ground_operators": 0.0, "translate_seconds": 0.0, "search_seconds": 0.0}
+        for a in self.attempts:
+            for k in out:
+                out[k] += getattr(a, k) or 0
+        return out
 
     # ------------------------------------------------------------------ serialisation
     def to_json(self) -> dict[str, Any]:
@@ -141,6 +164,10 @@ class PlanningResult:
             m["llm_seconds"] = f"{self.llm_seconds:.3f}"
         for stage, counts in self.objects_by_stage().items():
             m[f"{stage}_objects"] = ",".join(map(str, counts))
+        costs = self.planner_costs()
+        m["ground_operators"] = str(int(costs["ground_operators"]))
+        m["translate_seconds"] = f"{costs['translate_seconds']:.3f}"
+        m["search_seconds"] = f"{costs['search_seconds']:.3f}"
         m["result"] = json.dumps({**self.to_json(), "plan": None}, separators=(",", ":"))
         return m
 

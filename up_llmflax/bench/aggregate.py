@@ -24,6 +24,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+COST_FIELDS = ("attempts", "ground_operators", "translate_seconds", "search_seconds")
 STAGE_FIELDS = ("step1_objects", "step2_objects", "step3_objects", "fallback_objects", "ploi_objects",
                 "recovery_objects")
 
@@ -46,6 +47,8 @@ class Summary:
     total_objects: float | None = None
     llm_share: float | None = None  # mean LLM seconds / timeout
     peak_rss_mb: float | None = None
+    #: means per run of what the sub-task planner calls cost (over the runs that report them)
+    costs: dict[str, float] = field(default_factory=dict)
 
     @property
     def sr(self) -> float:
@@ -93,10 +96,15 @@ def summarize(rows: Iterable[dict[str, Any]]) -> list[Summary]:
         llm = [(_num(r.get("llm_seconds")) or 0.0) / float(r["timeout"]) for r in rs if float(r["timeout"]) > 0]
         totals = [_num(r.get("total_objects")) for r in rs if _num(r.get("total_objects")) is not None]
         rss = [_num(r.get("max_rss_mb")) for r in rs if _num(r.get("max_rss_mb")) is not None]
+        costs = {}
+        for k in COST_FIELDS:
+            vals = [_num(r.get(k)) for r in rs if _num(r.get(k)) is not None]
+            if vals:
+                costs[k] = statistics.fmean(vals)
         out.append(Summary(suite, rs[0].get("suite_label") or suite, config, rs[0].get("config_label") or config,
                            len(rs), len(ok), _mean(secs), statistics.median(secs) if secs else None,
                            _mean(lens), statuses, stages, _mean(totals), _mean(llm) if any(llm) else None,
-                           max(rss) if rss else None))
+                           max(rss) if rss else None, costs))
     return out
 
 
@@ -193,6 +201,21 @@ def detail_table(summaries: Sequence[Summary]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def cost_table(summaries: Sequence[Summary]) -> str:
+    """Where the time went: planner calls per run, ground operators, translator and search seconds
+    (means per run over all runs, solved or not); empty when no configuration reports them."""
+    rows = [s for s in summaries if s.costs]
+    if not rows:
+        return ""
+    lines = ["| Task | Config | planner calls | ground operators | translate s | search s |", "|---|---|---|---|---|---|"]
+    for s in rows:
+        c = s.costs
+        lines.append(f"| {s.label} | {s.config_label} | {_f(c.get('attempts'), 1)} | "
+                     f"{_f(c.get('ground_operators'), 0)} | {_f(c.get('translate_seconds'), 2)} | "
+                     f"{_f(c.get('search_seconds'), 2)} |")
+    return "\n".join(lines) + "\n"
+
+
 def report(rows: Sequence[dict[str, Any]], order: Sequence[str] | None = None, header: str = "",
            pair: tuple[str, str] = ("flax-manual", "llm-flax")) -> str:
     """The Markdown report: header, Table main (if both configurations ran), baselines, detail."""
@@ -206,4 +229,7 @@ def report(rows: Sequence[dict[str, Any]], order: Sequence[str] | None = None, h
     if main:
         parts += ["## Table main: manual vs LLM rules", "", main]
     parts += ["## Table baselines", "", baselines_table(summaries, order), "## Detail", "", detail_table(summaries)]
+    costs = cost_table(summaries)
+    if costs:
+        parts += ["## Cost: what the planner calls cost (means per run)", "", costs]
     return "\n".join(parts)

@@ -90,8 +90,12 @@ def _solve_up(spec: ConfigSpec, problem, timeout: float) -> dict[str, Any]:
                            "status": UP_STATUS.get(res.status, Status.ERROR)}
     result = PlanningResult.from_up_metrics(res.metrics or {})
     if result is not None:  # our engine: the typed result behind its answer
+        costs = result.planner_costs()
         out.update({"stage": result.stage, "llm_seconds": round(result.llm_seconds, 3),
-                    "total_objects": result.total_objects,
+                    "total_objects": result.total_objects, "attempts": len(result.attempts),
+                    "ground_operators": int(costs["ground_operators"]),
+                    "translate_seconds": round(costs["translate_seconds"], 3),
+                    "search_seconds": round(costs["search_seconds"], 3),
                     **{f"{stage}_objects": n for stage, n in result.last_objects().items()}})
     if res.plan is not None and out["status"] == Status.SOLVED:
         out["plan"] = res.plan

@@ -26,6 +26,12 @@ class PlanOutcome:
     seconds: float
     exit_code: int | None
     log: str
+    #: what the call cost, where the planner tells (None: not reached or not known)
+    ground_operators: int | None = None
+    translate_seconds: float | None = None
+    search_seconds: float | None = None
+    #: the goal is unreachable even in the delete relaxation (a proof the task is unsolvable)
+    relaxed_unsolvable: bool = False
 
     @property
     def proven(self) -> bool:

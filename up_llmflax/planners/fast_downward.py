@@ -1,17 +1,24 @@
 """Run the Fast Downward bundled with ``up-fast-downward`` on a task or on PDDL text.
 
-Each call gets its own temporary directory (removed afterwards), runs the driver in a new
-process group with a wall-clock limit, kills the whole group on timeout or interruption, and
-maps FD's exit code to a :class:`~up_llmflax.results.Status`.  FD's log is kept on the outcome
-for diagnostics.
+Each call gets its own temporary directory (removed afterwards).  For a plain search
+configuration (``lama-first``, any ``--search`` string) the translator and the search binary are
+run directly, one after the other, each in its own process group under the call's wall-clock
+limit: that saves the driver's start-up (about 0.1 s a call) and tells the two phases apart.
+Aliases that need the driver (portfolios, ``--if-unit-cost`` configurations such as
+``seq-sat-lama-2011``) go through FD's driver.  On timeout or interruption the whole group is
+killed.  FD's exit code becomes a :class:`~up_llmflax.results.Status`, and its log is kept on the
+outcome, together with what the attempt cost: ground operators, translator and search seconds.
 """
 
 from __future__ import annotations
 
 import atexit
+import functools
 import importlib.resources
+import json
 import logging
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -20,7 +27,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..errors import PlannerError
+from ..errors import ConfigError, PlannerError
 from ..results import Status
 from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
@@ -31,15 +38,36 @@ log = logging.getLogger(__name__)
 _LIVE_GROUPS: set[int] = set()
 _LIVE_LOCK = threading.Lock()
 
+#: what the translator prints when the goal is not even reachable in the delete relaxation
+_RELAXED_UNSOLVABLE = re.compile(r"^(No relaxed solution|Trivially false goal|Simplified to trivially false goal)"
+                                 r"! Generating unsolvable task", re.M)
 
-def _driver_path() -> Path:
+
+def _downward_dir() -> Path:
     try:
-        path = Path(str(importlib.resources.files("up_fast_downward").joinpath("downward/fast-downward.py")))
+        path = Path(str(importlib.resources.files("up_fast_downward").joinpath("downward")))
     except ModuleNotFoundError as exc:  # pragma: no cover - dependency is mandatory
         raise PlannerError("up-fast-downward is not installed (pip install up-fast-downward)") from exc
-    if not path.is_file():
+    if not (path / "fast-downward.py").is_file():
         raise PlannerError(f"Fast Downward driver not found at {path}")
     return path
+
+
+@functools.lru_cache(maxsize=1)
+def fd_aliases() -> tuple[dict[str, list[str]], frozenset[str]]:
+    """FD's own aliases (name -> search arguments, as its driver passes them) and portfolio names.
+
+    Read once per process from the driver's table in a child process, so that FD's ``driver``
+    package never lands on our ``sys.path``."""
+    code = ("import json, sys; sys.path.insert(0, sys.argv[1]); from driver import aliases; "
+            "print(json.dumps([{k: [x.replace(' ', '').replace('\\n', '') for x in v] "
+            "for k, v in aliases.ALIASES.items()}, sorted(aliases.PORTFOLIOS)]))")
+    out = subprocess.run([sys.executable, "-c", code, str(_downward_dir())], capture_output=True, text=True,
+                         timeout=60)
+    if out.returncode != 0:
+        raise PlannerError(f"cannot read Fast Downward's aliases: {out.stderr.strip()[-500:]}")
+    aliases, portfolios = json.loads(out.stdout)
+    return aliases, frozenset(portfolios)
 
 
 def _kill_group(pgid: int) -> None:
@@ -56,6 +84,30 @@ def _kill_leftovers() -> None:  # pragma: no cover - only at interpreter exit
             _kill_group(pgid)
 
 
+def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> tuple[int | None, bool]:
+    """Run ``cmd`` in its own process group until ``deadline``; (exit code, timed out)."""
+    try:
+        proc = subprocess.Popen(cmd, cwd=cwd, stdout=log_file, stderr=subprocess.STDOUT,
+                                stdin=stdin if stdin is not None else subprocess.DEVNULL,
+                                process_group=0)  # own group, same session: a benchmark runner that
+        # kills our session (see up_llmflax.bench.runner) reaches it too
+    except OSError as exc:
+        raise PlannerError(f"cannot start Fast Downward ({cmd[0]}): {exc}") from exc
+    with _LIVE_LOCK:
+        _LIVE_GROUPS.add(proc.pid)
+    timed_out = False
+    try:
+        proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        timed_out = True
+    finally:
+        _kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
+        proc.wait()
+        with _LIVE_LOCK:
+            _LIVE_GROUPS.discard(proc.pid)
+    return (None if timed_out else proc.returncode), timed_out
+
+
 class FastDownward(SubtaskPlanner):
     """A configured Fast Downward: an alias (default ``lama-first``) or a search string."""
 
@@ -64,14 +116,34 @@ class FastDownward(SubtaskPlanner):
     def __init__(self, alias: str | None = "lama-first", search: str | None = None,
                  translate_options: tuple[str, ...] = (), python: str | None = None):
         if alias and search:
-            raise PlannerError("give either a Fast Downward alias or a search configuration, not both")
+            raise ConfigError("fd_alias / fd_search: give either a Fast Downward alias or a search "
+                              "configuration, not both")
+        if not alias and not search:
+            raise ConfigError("fd_alias / fd_search: give a Fast Downward alias or a search configuration")
         self.alias = alias
         self.search = search
         self.translate_options = tuple(translate_options)
         self.python = python or sys.executable
-        self.driver = _driver_path()
+        self.downward = _downward_dir()
+        self.driver = self.downward / "fast-downward.py"
+        self.search_binary = self.downward / "builds" / "release" / "bin" / "downward"
+        self.search_args = self._search_args()
+
+    def _search_args(self) -> list[str] | None:
+        """The search binary's arguments when it can be run directly, else None (use the driver)."""
+        if self.search:
+            return ["--search", self.search]
+        aliases, portfolios = fd_aliases()
+        if self.alias in portfolios:
+            return None
+        if self.alias not in aliases:
+            raise ConfigError(f"fd_alias: Fast Downward has no alias {self.alias!r}; aliases: "
+                              f"{', '.join(sorted(aliases))}; portfolios: {', '.join(sorted(portfolios))}")
+        args = aliases[self.alias]
+        return None if any(a.startswith("--if-") or a == "--always" for a in args) else args
 
     def command(self, domain: str, problem: str, plan: str) -> list[str]:
+        """The driver's command line (for configurations the driver has to run)."""
         cmd = [self.python, str(self.driver), "--plan-file", plan]
         if self.alias:
             cmd += ["--alias", self.alias]
@@ -90,37 +162,40 @@ class FastDownward(SubtaskPlanner):
         start = time.monotonic()
         if time_limit < MIN_CALL_SECONDS:
             return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
+        deadline = start + time_limit
         with tempfile.TemporaryDirectory(prefix="llmflax-fd-") as tmp:
             d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
             Path(d).write_text(domain_text)
             Path(p).write_text(problem_text)
             log_path = os.path.join(tmp, "fd.log")
             with open(log_path, "wb") as log_file:
-                try:
-                    proc = subprocess.Popen(self.command(d, p, plan), cwd=tmp, stdout=log_file,
-                                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                            process_group=0)  # own group, same session: a
-                    # benchmark runner that kills our session (see up_llmflax.bench.runner) reaches it too
-                except OSError as exc:
-                    raise PlannerError(f"cannot start Fast Downward ({self.driver}): {exc}") from exc
-                with _LIVE_LOCK:
-                    _LIVE_GROUPS.add(proc.pid)
-                timed_out = False
-                try:
-                    proc.wait(timeout=max(0.0, time_limit - (time.monotonic() - start)))
-                except subprocess.TimeoutExpired:
-                    timed_out = True
-                finally:
-                    # the driver starts translate and search as children: kill the whole group
-                    _kill_group(proc.pid)
-                    proc.wait()
-                    with _LIVE_LOCK:
-                        _LIVE_GROUPS.discard(proc.pid)
+                if self.search_args is None:
+                    code, timed_out = _run(self.command(d, p, plan), tmp, log_file, deadline)
+                    phases = None
+                else:
+                    code, timed_out, phases = self._direct(d, p, plan, tmp, log_file, deadline)
             text = Path(log_path).read_text(errors="replace")
-            seconds = time.monotonic() - start
-            code = None if timed_out else proc.returncode
             steps = _read_plan(tmp, plan)
-            return _outcome(code, timed_out, steps, seconds, text)
+        return _outcome(code, timed_out, steps, time.monotonic() - start, text, phases)
+
+    def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float):
+        """Translator, then search; (exit code, timed out, phase seconds)."""
+        t0 = time.monotonic()
+        code, timed_out = _run([self.python, "-m", "fast_downward.translate", d, p, "--sas-file", "output.sas",
+                                *self.translate_options], tmp, log_file, deadline)
+        translate = time.monotonic() - t0
+        if timed_out:
+            return None, True, (translate, None)
+        if code != 0:
+            return code, False, (translate, None)
+        log_file.flush()
+        if _RELAXED_UNSOLVABLE.search(Path(log_file.name).read_text(errors="replace")):
+            return 10, False, (translate, 0.0)  # FD's "translate unsolvable": no search needed
+        t1 = time.monotonic()
+        with open(os.path.join(tmp, "output.sas"), "rb") as sas:
+            code, timed_out = _run([str(self.search_binary), *self.search_args, "--internal-plan-file", plan],
+                                   tmp, log_file, deadline, stdin=sas)
+        return code, timed_out, (translate, time.monotonic() - t1)
 
 
 def _read_plan(tmp: str, plan: str) -> tuple[tuple[str, ...], ...] | None:
@@ -145,15 +220,36 @@ def parse_plan(text: str) -> tuple[tuple[str, ...], ...]:
     return tuple(steps)
 
 
-def _outcome(code, timed_out, steps, seconds, text) -> PlanOutcome:
+_OPERATORS = re.compile(r"^Translator operators: (\d+)", re.M)
+_TRANSLATED = re.compile(r"^Done! \[[\d.]+s CPU, ([\d.]+)s wall-clock\]", re.M)
+_SEARCHED = re.compile(r"\] Search time: ([\d.]+)s", re.M)
+
+
+def costs(text: str, phases: tuple[float | None, float | None] | None = None) -> dict:
+    """Ground operators, translator seconds and search seconds of one FD call, from its log (and,
+    in direct mode, the measured wall time of each phase); fields FD did not reach are None."""
+    ops = _OPERATORS.search(text)
+    out = {"ground_operators": int(ops.group(1)) if ops else None,
+           "translate_seconds": None, "search_seconds": None}
+    if phases is not None:
+        out["translate_seconds"], out["search_seconds"] = phases
+    else:
+        done, searched = _TRANSLATED.search(text), _SEARCHED.search(text)
+        out["translate_seconds"] = float(done.group(1)) if done else None
+        out["search_seconds"] = float(searched.group(1)) if searched else None
+    return out
+
+
+def _outcome(code, timed_out, steps, seconds, text, phases=None) -> PlanOutcome:
+    extra = {**costs(text, phases), "relaxed_unsolvable": bool(_RELAXED_UNSOLVABLE.search(text))}
     if timed_out:
-        return PlanOutcome(Status.TIMEOUT, None, seconds, None, text)
+        return PlanOutcome(Status.TIMEOUT, None, seconds, None, text, **extra)
     # exit codes: https://www.fast-downward.org/ExitCodes
     if code in (0, 1, 2, 3) and steps is not None:
-        return PlanOutcome(Status.SOLVED, steps, seconds, code, text)
+        return PlanOutcome(Status.SOLVED, steps, seconds, code, text, **extra)
     status = {10: Status.UNSOLVABLE_PROVEN, 11: Status.UNSOLVABLE_PROVEN, 12: Status.UNSOLVABLE_INCOMPLETE,
               21: Status.TIMEOUT, 23: Status.TIMEOUT, 20: Status.MEMOUT, 22: Status.MEMOUT, 24: Status.MEMOUT}.get(code)
     if status is None:
         log.debug("Fast Downward failed with exit code %s:\n%s", code, text[-2000:])
         status = Status.ERROR
-    return PlanOutcome(status, None, seconds, code, text)
+    return PlanOutcome(status, None, seconds, code, text, **extra)

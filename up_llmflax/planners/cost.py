@@ -1,0 +1,106 @@
+"""What a sub-task planner call will cost, predicted before it is made, calibrated by this problem's calls.
+
+On object-rich tasks Fast Downward's time is the translator's, and the translator's time grows
+linearly with the ground operators it produces: measured on generated MazeNamo 15x15 sub-tasks of
+12 to 300 objects, about 0.2 s of start-up plus 0.22 to 0.28 ms per operator, search a tenth of
+that.  :func:`~up_llmflax.task.grounding.estimate_ground_actions` counts the operators of a set
+cheaply but generously (fluent preconditions are ignored): exact on small sets, 2 to 6 times too
+many on large ones, the factor stable within a problem.  So the model predicts
+
+    seconds(S) = start-up + seconds_per_operator * estimate(S) / overcount(S)
+
+with the priors above, and corrects them from every call the problem has made: FD reports the
+operators it ground (the overcount of that set) and the translator's seconds (seconds per
+operator); a call that timed out before the translator finished says the set costs more than
+its limit.  The overcount grows with the set, so a prediction for a set larger than every
+calibrated one uses the prior overcount, never a smaller one seen on a small set.
+
+``predict`` is an estimate, not a promise: the loop uses it to skip calls that cannot finish in
+the time they would get and to size its growth steps, with a safety factor.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from ..results import Status
+from ..task.grounding import estimate_ground_actions
+from ..task.model import Task
+from .base import PlanOutcome
+
+#: priors, measured on generated MazeNamo problems (see the module docstring)
+START_UP = 0.2
+SECONDS_PER_OPERATOR = 2.5e-4
+OVERCOUNT = 3.0
+SEARCH_SHARE = 0.15
+
+
+@dataclass
+class CostModel:
+    """Predicts planner seconds per object set of one task; see the module docstring."""
+
+    task: Task
+    start_up: float = START_UP
+    seconds_per_operator: float = SECONDS_PER_OPERATOR
+    overcount: float = OVERCOUNT
+    search_share: float = SEARCH_SHARE
+    _estimates: dict[frozenset[str], int] = field(default_factory=dict, repr=False)
+    _ratios: list[tuple[int, float]] = field(default_factory=list, repr=False)   # (estimate, overcount)
+    _speeds: list[float] = field(default_factory=list, repr=False)               # seconds per operator
+    _shares: list[float] = field(default_factory=list, repr=False)               # search / translate
+    _floors: dict[frozenset[str], float] = field(default_factory=dict, repr=False)  # timed out after
+
+    def estimate(self, keep: Iterable[str]) -> int:
+        """The (generous) operator count of the sub-task on ``keep`` (protected objects added)."""
+        key = frozenset(keep) | self.task.protected_objects
+        if key not in self._estimates:
+            self._estimates[key] = estimate_ground_actions(self.task, key)
+        return self._estimates[key]
+
+    def operators(self, keep: Iterable[str]) -> float:
+        """The operators FD will probably ground for ``keep``."""
+        est = self.estimate(keep)
+        return est / self._overcount_for(est)
+
+    def _overcount_for(self, est: int) -> float:
+        """The overcount for a set of estimate ``est``: from calls on sets of similar size when
+        there are some; else it grows with the set, so larger sets get at least the prior."""
+        similar = [r for e, r in self._ratios if 0.5 * est <= e <= 2 * est]
+        if similar:
+            return max(1.0, statistics.median(similar))
+        smaller = [r for e, r in self._ratios if e < 0.5 * est]
+        larger = [r for e, r in self._ratios if e > 2 * est]
+        if larger:
+            return max(1.0, min(larger))
+        if est <= 2000:  # small sets are counted almost exactly
+            return 1.0
+        return max([self.overcount, *smaller])
+
+    def speed(self) -> float:
+        return statistics.median(self._speeds) if self._speeds else self.seconds_per_operator
+
+    def predict(self, keep: Iterable[str]) -> float:
+        """Seconds the call on ``keep`` will probably take (translator and search)."""
+        key = frozenset(keep) | self.task.protected_objects
+        share = statistics.median(self._shares) if self._shares else self.search_share
+        seconds = self.start_up + self.speed() * self.operators(key) * (1.0 + share)
+        return max(seconds, self._floors.get(key, 0.0))
+
+    def observe(self, keep: Iterable[str], outcome: PlanOutcome, time_limit: float) -> None:
+        """Learn from a call on ``keep`` that gave ``outcome`` within ``time_limit`` seconds."""
+        key = frozenset(keep) | self.task.protected_objects
+        est = self.estimate(key)
+        ops = outcome.ground_operators
+        if ops and outcome.translate_seconds is not None:
+            self._ratios.append((est, est / ops))
+            if ops >= 2000:  # below that, start-up dominates and the per-operator time is noise
+                self._speeds.append(max(1e-6, (outcome.translate_seconds - self.start_up) / ops))
+                if outcome.search_seconds is not None:
+                    self._shares.append(outcome.search_seconds / max(1e-3, outcome.translate_seconds))
+        if outcome.status == Status.TIMEOUT:
+            self._floors[key] = max(self._floors.get(key, 0.0), time_limit)
+            if ops is None and est > 2000:  # the translator did not finish: its speed is lower than hoped
+                predicted_ops = est / self._overcount_for(est)
+                self._speeds.append(max(self.speed(), (time_limit - self.start_up) / predicted_ops))
