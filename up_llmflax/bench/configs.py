@@ -7,7 +7,8 @@ unified-planning OneshotPlanner, or Mimir) and the label the tables print.
 =====================  ==========================================================================
 ``pure-fd``            Fast Downward (``lama-first``) alone on the full problem
 ``ploi``               threshold decay on GNN scores, no rules (PLOI)
-``flax-manual``        Flax: GNN scores + the hand-written rules (the paper's "Manual")
+``flax-manual``        Flax: GNN scores + the hand-written rules (the paper's "Manual"), our loop
+``flax-paper``         the same with the paper's loop (``config="paper"``: Steps 1-3 as written)
 ``llm-flax``           Flax: GNN scores + an LLM rule artifact (``--llm-rules``, a tag or a path)
 ``llm-flax+recovery``  ``llm-flax`` with Stage 2 recovery (the LLM from ``--llm-backend``)
 ``full-llm-flax``      ``config="full"``: LLM rules, the LLM scorer and recovery
@@ -79,7 +80,8 @@ class ConfigOptions:
 
 
 #: label of each named configuration (the paper's row names)
-LABELS = {"pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "llm-flax": "LLM-Flax",
+LABELS = {"pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "flax-paper": "Manual (paper's loop)",
+          "llm-flax": "LLM-Flax",
           "llm-flax+recovery": "LLM-Flax + recovery", "full-llm-flax": "Full LLM-Flax",
           "flax-analytic": "Analytic", "flax-relaxed": "Manual (relaxed scorer)",
           "flax-uniform": "Manual (no scorer)", "mimir": "Mimir"}
@@ -89,6 +91,7 @@ FIXED = {
     "pure-fd": {"config": "pure"},
     "ploi": {"config": "ploi", "scorer": "gnn"},
     "flax-manual": {"config": "flax", "scorer": "gnn", "rules": "manual"},
+    "flax-paper": {"config": "paper", "scorer": "gnn", "rules": "manual"},
     "flax-analytic": {"config": "flax", "scorer": "gnn", "rules": "analytic"},
     "flax-relaxed": {"config": "flax", "scorer": "relaxed", "rules": "manual"},
     "flax-uniform": {"config": "flax", "scorer": "uniform", "rules": "manual"},

@@ -33,7 +33,7 @@ from .base import PlanOutcome
 #: priors, measured on generated MazeNamo problems (see the module docstring)
 START_UP = 0.2
 SECONDS_PER_OPERATOR = 2.5e-4
-OVERCOUNT = 3.0
+OVERCOUNT = 4.0
 SEARCH_SHARE = 0.15
 
 
