@@ -43,6 +43,7 @@ from typing import Any, Self
 from tqdm import tqdm
 
 from ..errors import BenchError
+from ..planners.reaper import REAPER
 from ..results import Status
 from .configs import ConfigSpec
 from .suites import Suite
@@ -164,6 +165,7 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
                 "fingerprint": spec.fingerprint()})
     limit = float(job["timeout"]) + grace
     tmp = tempfile.mkdtemp(prefix="llmflax-bench-")
+    REAPER.add_dir(tmp)
     try:
         job_file, result_file, err_file = (os.path.join(tmp, n) for n in ("job.json", "result.json", "stderr.txt"))
         Path(job_file).write_text(json.dumps(job))
@@ -172,6 +174,7 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
             proc = subprocess.Popen([sys.executable, "-m", "up_llmflax.bench.worker", job_file, result_file],
                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
                                     env=_worker_env(int(job.get("seed", 0)), tmp), start_new_session=True)
+            REAPER.add_group(proc.pid)  # the worker's session leader: killed even if this runner is
             if cpu is not None and hasattr(os, "sched_setaffinity"):
                 try:
                     os.sched_setaffinity(proc.pid, {cpu})
@@ -182,6 +185,7 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
             finally:
                 kill_session(proc.pid)  # also after a normal exit: nothing the worker started may outlive it
                 proc.wait()
+                REAPER.drop_group(proc.pid)
         row["wall_seconds"] = round(time.monotonic() - t0, 3)
         if outcome is not None:
             row.update({"status": outcome, "solved": False, "seconds": row["wall_seconds"],
@@ -197,6 +201,7 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
         result = json.loads(Path(result_file).read_text())
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+        REAPER.drop_dir(tmp)
     row.update({k: v for k, v in result.items() if k in FIELDS})
     if "seconds" in row:
         row["seconds"] = round(float(row["seconds"]), 3)

@@ -19,6 +19,7 @@ import json
 import logging
 import os
 import re
+import resource
 import signal
 import subprocess
 import sys
@@ -32,6 +33,7 @@ from ..results import Status
 from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
+from .reaper import REAPER
 
 log = logging.getLogger(__name__)
 
@@ -95,6 +97,8 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> tup
         raise PlannerError(f"cannot start Fast Downward ({cmd[0]}): {exc}") from exc
     with _LIVE_LOCK:
         _LIVE_GROUPS.add(proc.pid)
+    REAPER.add_group(proc.pid)  # killed even if this process is
+    _cpu_limit(proc.pid, deadline)
     timed_out = False
     try:
         proc.wait(timeout=max(0.0, deadline - time.monotonic()))
@@ -105,7 +109,18 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> tup
         proc.wait()
         with _LIVE_LOCK:
             _LIVE_GROUPS.discard(proc.pid)
+        REAPER.drop_group(proc.pid)
     return (None if timed_out else proc.returncode), timed_out
+
+
+def _cpu_limit(pid: int, deadline: float) -> None:
+    """A CPU-time limit of the process's own, a little past the call's deadline: a last line of
+    defence should everything else fail (its children inherit it)."""
+    seconds = int(max(1.0, deadline - time.monotonic())) + 5
+    try:
+        resource.prlimit(pid, resource.RLIMIT_CPU, (seconds, seconds + 5))
+    except (OSError, ValueError, AttributeError):  # the process has already ended, or no prlimit here
+        pass
 
 
 class FastDownward(SubtaskPlanner):
@@ -164,19 +179,25 @@ class FastDownward(SubtaskPlanner):
             return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
         deadline = start + time_limit
         with tempfile.TemporaryDirectory(prefix="llmflax-fd-") as tmp:
-            d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
-            Path(d).write_text(domain_text)
-            Path(p).write_text(problem_text)
-            log_path = os.path.join(tmp, "fd.log")
-            with open(log_path, "wb") as log_file:
-                if self.search_args is None:
-                    code, timed_out = _run(self.command(d, p, plan), tmp, log_file, deadline)
-                    phases = None
-                else:
-                    code, timed_out, phases = self._direct(d, p, plan, tmp, log_file, deadline)
-            text = Path(log_path).read_text(errors="replace")
-            steps = _read_plan(tmp, plan)
-        return _outcome(code, timed_out, steps, time.monotonic() - start, text, phases)
+            REAPER.add_dir(tmp)
+            try:
+                return self._plan_in(tmp, domain_text, problem_text, start, deadline)
+            finally:
+                REAPER.drop_dir(tmp)
+
+    def _plan_in(self, tmp: str, domain_text: str, problem_text: str, start: float, deadline: float) -> PlanOutcome:
+        d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
+        Path(d).write_text(domain_text)
+        Path(p).write_text(problem_text)
+        log_path = os.path.join(tmp, "fd.log")
+        with open(log_path, "wb") as log_file:
+            if self.search_args is None:
+                code, timed_out = _run(self.command(d, p, plan), tmp, log_file, deadline)
+                phases = None
+            else:
+                code, timed_out, phases = self._direct(d, p, plan, tmp, log_file, deadline)
+        text = Path(log_path).read_text(errors="replace")
+        return _outcome(code, timed_out, _read_plan(tmp, plan), time.monotonic() - start, text, phases)
 
     def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float):
         """Translator, then search; (exit code, timed out, phase seconds)."""
