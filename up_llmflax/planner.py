@@ -10,6 +10,7 @@ from __future__ import annotations
 import inspect
 import logging
 import math
+import os
 import threading
 import time
 from dataclasses import fields, replace
@@ -59,6 +60,15 @@ DEFAULTS: dict[str, Any] = {
 def _is_rule_file(spec: Any) -> bool:
     """True when the ``rules`` parameter names a file rather than a tag or keyword."""
     return isinstance(spec, (str, Path)) and (str(spec).endswith(".json") or Path(spec).is_file())
+
+
+def _looks_like_path(spec: str) -> bool:
+    return "/" in spec or os.sep in spec or spec.startswith(".")
+
+
+def _domain(task: Task) -> str:
+    """How messages name the task's domain (a UP problem carries no domain name)."""
+    return f"domain '{task.domain_name}'" if task.domain_name else "this problem's domain"
 
 
 def _number(p: Mapping[str, Any], key: str, *, positive: bool) -> float:
@@ -190,19 +200,21 @@ class LLMFlaxPlanner:
             return EMPTY_RULES
         if _is_rule_file(spec):
             return self._load(spec_s, arity, fingerprint)
+        if _looks_like_path(spec_s):
+            raise RuleError(spec_s, ["no such rule file (a shipped tag has no '/' in it)"])
         shipped = artifacts_for(fingerprint)
         if spec_s == "auto" and self.params["config"] == "full":
             generated = [a for a in shipped if a.tag.startswith("llm")]
             if generated:
                 shipped = generated
             elif shipped:
-                log.warning("config 'full': no LLM-generated artifact ships for domain '%s'; using '%s'. Generate "
-                            "one with llmflax rules generate and pass rules=PATH", task.domain_name, shipped[0].tag)
+                log.warning("config 'full': no LLM-generated artifact ships for %s; using '%s'. Generate "
+                            "one with llmflax rules generate and pass rules=PATH", _domain(task), shipped[0].tag)
         if spec_s == "auto":
             if not shipped:
-                log.warning("no rule artifact ships for domain '%s' (predicates %s): planning with "
+                log.warning("no rule artifact ships for %s (predicates %s): planning with "
                             "Step 1 and fallbacks only. Generate rules with: llmflax rules generate domain.pddl",
-                            task.domain_name, fingerprint)
+                            _domain(task), fingerprint)
                 return EMPTY_RULES
             chosen = shipped[0]
         else:
@@ -210,7 +222,7 @@ class LLMFlaxPlanner:
             if not matches:
                 have = ", ".join(a.tag for a in shipped) or "none"
                 raise RuleError(f"rules={spec_s!r}", [
-                    f"no shipped artifact tagged '{spec_s}' for domain '{task.domain_name}' "
+                    f"no shipped artifact tagged '{spec_s}' for {_domain(task)} "
                     f"(predicates {fingerprint}); shipped tags for it: {have}"])
             chosen = matches[0]
         log.info("rules: %s", chosen.path)
@@ -244,7 +256,7 @@ class LLMFlaxPlanner:
             if shipped:
                 model = shipped[0].path
             elif spec == "gnn":
-                raise ConfigError(f"scorer 'gnn': no model ships for domain '{task.domain_name}' (predicates "
+                raise ConfigError(f"scorer 'gnn': no model ships for {_domain(task)} (predicates "
                                   f"{task.predicates_fingerprint()}); train one with llmflax train-gnn or pass "
                                   "scorer_model=PATH")
         if spec in ("auto", "gnn") and model is not None:
@@ -273,9 +285,15 @@ class LLMFlaxPlanner:
     def solve_task(self, task: Task, timeout: float | None = None, start: float | None = None) -> PlanningResult:
         start = time.monotonic() if start is None else start
         total = self.timeout if timeout is None else float(timeout)
+        if not (math.isfinite(total) and total > 0):
+            raise ConfigError(f"timeout: must be a positive finite number of seconds, got {timeout!r}")
+        margin = self.margin
+        if margin >= total / 2:
+            margin = total / 10
+            log.warning("margin %.2fs would leave no time of the %.2fs timeout; using %.2fs", self.margin, total, margin)
         rules = self.rules_for(task)
         scores, preface, scorer_name = self._score(task, total)
-        budget_time = max(0.0, total - self.margin)
+        budget_time = max(0.0, total - margin)
         recovery = None
         if self.recovery_policy is not None:
             recovery = make_recovery(self.backend, self.recovery_policy)
@@ -283,4 +301,6 @@ class LLMFlaxPlanner:
         result = run_loop(task, config=self.params["config"], scores=scores, rules=rules,
                           planner=self.subtask_planner, budget=self.budget, timeout=budget_time, start=start,
                           steps=steps, preface=preface)
+        if result.status == Status.TIMEOUT:  # the timeout asked for, not the budget after the margin
+            result = replace(result, message=f"no plan within {total:g}s")
         return replace(result, scorer=scorer_name)

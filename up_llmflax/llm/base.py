@@ -10,6 +10,7 @@ from typing import Any, Mapping, Sequence
 
 from ..errors import LLMError, LLMResponseError
 from .extract import extract_json
+from .transport import public_url
 
 log = logging.getLogger(__name__)
 
@@ -69,7 +70,8 @@ class LLMBackend:
         if timeout <= 0:
             raise ValueError(f"timeout must be positive, got {timeout}")
         self.model = model
-        self.url = url
+        self.endpoint = url             # what requests go to (credentials included)
+        self.url = public_url(url)      # what is recorded and shown (credentials stripped)
         self.timeout, self.retries, self.backoff = float(timeout), int(retries), float(backoff)
         self.temperature, self.seed = float(temperature), int(seed)
         self.max_tokens, self.num_ctx = int(max_tokens), int(num_ctx)

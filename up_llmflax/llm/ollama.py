@@ -22,7 +22,9 @@ DEFAULT_MODEL = "gemma3:12b"
 
 
 def ollama_url(value: str | None = None) -> str:
-    """Normalise a host the way Ollama's clients do: ``OLLAMA_HOST`` when not given, default port 11434."""
+    """Normalise a host the way Ollama's clients do: ``OLLAMA_HOST`` when not given, default port
+    11434.  Credentials (``user:pass@``, for an Ollama behind a proxy) are kept: they are sent as
+    HTTP basic authentication, and stripped from everything recorded or shown."""
     raw = (value or os.environ.get("OLLAMA_HOST") or DEFAULT_HOST).strip().rstrip("/")
     if "://" not in raw:
         raw = "http://" + raw
@@ -33,7 +35,10 @@ def ollama_url(value: str | None = None) -> str:
     port = parts.port or (443 if parts.scheme == "https" else 11434)
     if ":" in host:
         host = f"[{host}]"
-    return f"{parts.scheme}://{host}:{port}{parts.path}"
+    auth = ""
+    if parts.username is not None:
+        auth = parts.username + (f":{parts.password}" if parts.password is not None else "") + "@"
+    return f"{parts.scheme}://{auth}{host}:{port}{parts.path}"
 
 
 def _truncated(seen: int, prompt_chars: int, num_ctx: int) -> bool:
@@ -73,7 +78,7 @@ class OllamaBackend(LLMBackend):
             "options": {"temperature": temperature, "seed": self.seed, "num_ctx": self.num_ctx,
                         "num_predict": max_tokens},
         }
-        http = request_json("POST", self.url + "/api/chat", payload=payload, timeout=timeout,
+        http = request_json("POST", self.endpoint + "/api/chat", payload=payload, timeout=timeout,
                             retries=self.retries, backoff=self.backoff, backend=self.name, what="chat",
                             not_found_hint=f"pull it first: ollama pull {self.model}")
         data = http.data
@@ -92,9 +97,9 @@ class OllamaBackend(LLMBackend):
                         http_attempts=http.attempts, finish_reason=data.get("done_reason"), raw=data)
 
     def check(self, timeout: float = 5.0) -> str:
-        version = request_json("GET", self.url + "/api/version", timeout=timeout, retries=0,
+        version = request_json("GET", self.endpoint + "/api/version", timeout=timeout, retries=0,
                                backend=self.name, what="health check").data
-        tags = request_json("GET", self.url + "/api/tags", timeout=timeout, retries=0, backend=self.name,
+        tags = request_json("GET", self.endpoint + "/api/tags", timeout=timeout, retries=0, backend=self.name,
                             what="model list").data
         names = [m.get("name", m.get("model", "")) for m in (tags.get("models") or []) if isinstance(m, dict)]
         wanted = self.model if ":" in self.model else self.model + ":latest"

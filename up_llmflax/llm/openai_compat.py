@@ -42,7 +42,7 @@ class OpenAIBackend(LLMBackend):
         payload = {"model": model, "messages": [m.to_json() for m in messages], "stream": False,
                    "temperature": temperature, "seed": self.seed, "max_tokens": max_tokens,
                    "response_format": fmt}
-        http = request_json("POST", self.url + "/chat/completions", payload=payload, timeout=timeout,
+        http = request_json("POST", self.endpoint + "/chat/completions", payload=payload, timeout=timeout,
                             retries=self.retries, backoff=self.backoff, headers=self._headers(),
                             backend=self.name, what="chat completion",
                             not_found_hint="list the served models with GET /v1/models")
@@ -61,7 +61,7 @@ class OpenAIBackend(LLMBackend):
                         http_attempts=http.attempts, finish_reason=choice.get("finish_reason"), raw=data)
 
     def _models(self, timeout: float) -> list[str]:
-        data = request_json("GET", self.url + "/models", timeout=timeout, retries=0, headers=self._headers(),
+        data = request_json("GET", self.endpoint + "/models", timeout=timeout, retries=0, headers=self._headers(),
                             backend=self.name, what="model list").data
         return [m.get("id", "") for m in (data.get("data") or []) if isinstance(m, dict)] if isinstance(data, dict) else []
 

@@ -24,16 +24,45 @@ import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Mapping
+from urllib.parse import urlsplit, urlunsplit
 
 import requests
 
-from ..errors import (LLMContextOverflow, LLMModelNotFound, LLMResponseError, LLMServerError, LLMTimeout, LLMUnavailable)
+from ..errors import (LLMContextOverflow, LLMError, LLMModelNotFound, LLMResponseError, LLMServerError, LLMTimeout,
+                      LLMUnavailable)
 
 log = logging.getLogger(__name__)
 
 _CONTEXT_WORDS = re.compile(r"context (length|window|size)|too many tokens|maximum context|exceeds? the", re.I)
 MAX_BODY_BYTES = 32 * 1024 * 1024
 CONNECT_TIMEOUT = 5.0
+
+
+def public_url(url: str | None) -> str:
+    """``url`` without its credentials (``http://user:pass@host`` -> ``http://***@host``): what is
+    recorded in artifacts and reports and shown in messages."""
+    if not url:
+        return url or ""
+    parts = urlsplit(url)
+    if parts.username is None and parts.password is None:
+        return url
+    host = parts.hostname or ""
+    if ":" in host:
+        host = f"[{host}]"
+    netloc = "***@" + host + (f":{parts.port}" if parts.port else "")
+    return urlunsplit((parts.scheme, netloc, parts.path, parts.query, parts.fragment))
+
+
+_BEARER = re.compile(r"(Bearer|Basic)\s+[A-Za-z0-9._~+/=\-]+", re.I)
+
+
+def redact(text: str, secrets=()) -> str:
+    """``text`` with authorization tokens and the given secrets blanked out (servers echo headers)."""
+    text = _BEARER.sub(lambda m: m.group(1) + " ***", text)
+    for secret in secrets:
+        if secret and len(secret) >= 4:
+            text = text.replace(secret, "***")
+    return text
 
 
 @dataclass(frozen=True)
@@ -120,7 +149,26 @@ def request_json(method: str, url: str, *, payload: Mapping[str, Any] | None = N
                  retries: int = 2, backoff: float = 0.5, headers: Mapping[str, str] | None = None,
                  backend: str = "", what: str = "request", session: requests.Session | None = None,
                  not_found_hint: str = "") -> HTTPReply:
-    """``method url`` with a JSON body; the decoded JSON answer.  See the module docstring."""
+    """``method url`` with a JSON body; the decoded JSON answer.  See the module docstring.
+
+    Credentials in ``url`` (``user:pass@``) go to the server as HTTP basic authentication and
+    never into a message; tokens of ``headers`` are blanked out of anything a server echoes."""
+    shown = public_url(url)
+    secrets = [v.split(" ", 1)[-1] for v in (headers or {}).values()]
+    secrets += [x for x in (urlsplit(url).password,) if x]
+    try:
+        return _request(method, url, shown, secrets, payload=payload, timeout=timeout, retries=retries,
+                        backoff=backoff, headers=headers, backend=backend, what=what, session=session,
+                        not_found_hint=not_found_hint)
+    except LLMError as exc:
+        message = redact(str(exc), secrets)
+        if message != str(exc):
+            exc.args = (message,)
+        raise
+
+
+def _request(method: str, url: str, shown: str, secrets, *, payload, timeout: float, retries: int, backoff: float,
+             headers, backend: str, what: str, session, not_found_hint: str) -> HTTPReply:
     start = time.monotonic()
     deadline = start + timeout
     http = session or requests
@@ -129,32 +177,32 @@ def request_json(method: str, url: str, *, payload: Mapping[str, Any] | None = N
         attempt += 1
         left = deadline - time.monotonic()
         if left <= 0:
-            raise LLMTimeout(f"{what}: no answer within {timeout:.1f}s", backend=backend, url=url)
+            raise LLMTimeout(f"{what}: no answer within {timeout:.1f}s", backend=backend, url=shown)
         try:
             with http.request(method, url, json=payload, headers=dict(headers or {}), stream=True,
                               timeout=(min(CONNECT_TIMEOUT, left), left)) as resp:
                 if resp.status_code >= 500:
-                    raise _Retryable(resp.status_code, server_message(_read_body(resp, deadline, what, backend, url)))
+                    raise _Retryable(resp.status_code, server_message(_read_body(resp, deadline, what, backend, shown)))
                 if resp.status_code >= 400:
-                    msg = server_message(_read_body(resp, deadline, what, backend, url))
+                    msg = server_message(_read_body(resp, deadline, what, backend, shown))
                     cls = LLMModelNotFound if resp.status_code == 404 else LLMServerError
                     if resp.status_code in (400, 413) and _CONTEXT_WORDS.search(msg):
                         cls = LLMContextOverflow
                     hint = f" ({not_found_hint})" if resp.status_code == 404 and not_found_hint else ""
-                    raise cls(f"{what}: HTTP {resp.status_code}: {msg}{hint}", backend=backend, url=url,
+                    raise cls(f"{what}: HTTP {resp.status_code}: {msg}{hint}", backend=backend, url=shown,
                               status=resp.status_code)
-                body = _read_body(resp, deadline, what, backend, url)
-                data = _parse(body, resp.headers.get("Content-Type", ""), what, backend, url)
+                body = _read_body(resp, deadline, what, backend, shown)
+                data = _parse(body, resp.headers.get("Content-Type", ""), what, backend, shown)
                 return HTTPReply(data, resp.status_code, time.monotonic() - start, attempt)
         except _Retryable as exc:
             failure: Exception = LLMServerError(f"{what}: HTTP {exc.status}: {exc.message}", backend=backend,
-                                                url=url, status=exc.status)
+                                                url=shown, status=exc.status)
         except requests.exceptions.ReadTimeout:
-            raise LLMTimeout(f"{what}: no answer within {timeout:.1f}s", backend=backend, url=url) from None
+            raise LLMTimeout(f"{what}: no answer within {timeout:.1f}s", backend=backend, url=shown) from None
         except requests.exceptions.ConnectionError as exc:
-            failure = LLMUnavailable(f"{what}: cannot connect ({_reason(exc)})", backend=backend, url=url)
+            failure = LLMUnavailable(f"{what}: cannot connect ({_reason(exc)})", backend=backend, url=shown)
         except requests.exceptions.RequestException as exc:
-            raise LLMServerError(f"{what}: {exc}", backend=backend, url=url) from exc
+            raise LLMServerError(f"{what}: {exc}", backend=backend, url=shown) from exc
         if attempt > retries:
             raise failure
         pause = backoff * 2 ** (attempt - 1)

@@ -72,6 +72,41 @@ def fd_aliases() -> tuple[dict[str, list[str]], frozenset[str]]:
     return aliases, frozenset(portfolios)
 
 
+#: a one-variable task for checking a search configuration when the planner is built
+_TINY_SAS = """begin_version
+3
+end_version
+begin_metric
+0
+end_metric
+1
+begin_variable
+var0
+-1
+2
+Atom at(a)
+Atom at(b)
+end_variable
+0
+begin_state
+0
+end_state
+begin_goal
+1
+0 1
+end_goal
+1
+begin_operator
+move a b
+0
+1
+0 0 0 1
+1
+end_operator
+0
+"""
+
+
 def _kill_group(pgid: int) -> None:
     try:
         os.killpg(pgid, signal.SIGKILL)
@@ -143,6 +178,19 @@ class FastDownward(SubtaskPlanner):
         self.driver = self.downward / "fast-downward.py"
         self.search_binary = self.downward / "builds" / "release" / "bin" / "downward"
         self.search_args = self._search_args()
+        if self.search:
+            self._check_search()
+
+    def _check_search(self) -> None:
+        """Run the search configuration on a one-variable task: a typo fails here, not in every stage."""
+        try:
+            out = subprocess.run([str(self.search_binary), *self.search_args], input=_TINY_SAS, capture_output=True,
+                                 text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise PlannerError(f"cannot run Fast Downward's search ({self.search_binary}): {exc}") from exc
+        if out.returncode not in (0, 1, 2, 3, 11, 12):
+            lines = [ln for ln in out.stdout.splitlines() if ln.strip() and not ln.startswith("[t=")]
+            raise ConfigError(f"fd_search: Fast Downward refuses {self.search!r}: " + " ".join(lines[:4]))
 
     def _search_args(self) -> list[str] | None:
         """The search binary's arguments when it can be run directly, else None (use the driver)."""

@@ -149,7 +149,7 @@ class _Converter:
         schema_constants = set().union(*(a.constants() for a in schemas)) if schemas else set()
         name = getattr(problem, "name", None)
         task = Task(
-            domain_name="domain",  # UP keeps no domain name; shipped artifacts match by fingerprint
+            domain_name="",  # UP keeps no domain name; shipped artifacts match by predicate fingerprint
             problem_name=canonical_name(name) if name else "problem",
             types=self.type_parent, predicates=self.predicates, actions=tuple(schemas), objects=self.obj_types,
             constants=frozenset(schema_constants), init=frozenset(init), goal=tuple(goal),

@@ -54,7 +54,7 @@ def domain_text(task: Task) -> str:
         reqs.append(":negative-preconditions")
     if task.uses_equality:
         reqs.append(":equality")
-    out = [f"(define (domain {task.domain_name})", f"  (:requirements {' '.join(reqs)})"]
+    out = [f"(define (domain {task.domain_name or 'domain'})", f"  (:requirements {' '.join(reqs)})"]
     if typed:
         out.append("  (:types " + _typed_list(_types_parents_first(task), True) + ")")
     if task.constants:
@@ -81,7 +81,7 @@ def problem_pddl(task: Task) -> str:
     """The problem part of ``task`` (objects, init, goal) as PDDL text."""
     typed = _is_typed(task)
     objs = [(o, t) for o, t in task.objects.items() if o not in task.constants]
-    lines = [f"(define (problem {task.problem_name})", f"  (:domain {task.domain_name})",
+    lines = [f"(define (problem {task.problem_name})", f"  (:domain {task.domain_name or 'domain'})",
              "  (:objects " + _typed_list(objs, typed) + ")", "  (:init"]
     lines.extend("    " + _atom(f) for f in sorted(task.init))
     lines.append("  )")
