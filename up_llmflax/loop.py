@@ -299,7 +299,7 @@ class FullTask(Step):
         if self.only_if_cheap:
             if not ctx.aware:
                 return None
-            predicted = ctx.cost.predict(ctx.everything)
+            predicted = ctx.cost.predict(ctx.everything, pessimistic=True)
             if predicted > min(ctx.budget.full_first_seconds, FIRST_SHARE * ctx.timeout):
                 return None
             until = min(until, ctx.clock() + max(CAP_MIN, CAP_FACTOR * predicted))  # a first try, not the last

@@ -166,9 +166,9 @@ class LLMFlaxPlanner:
         opts = p["scorer_options"]
         if opts is not None and not isinstance(opts, Mapping):
             raise ConfigError(f"scorer_options: expected a dict of the scorer's options, got {opts!r}")
-        if p["scorer_model"] is not None and spec not in ("auto", "gnn"):
+        if p["scorer_model"] is not None and spec not in ("auto", "gnn", "combined"):
             raise ConfigError(f"scorer_model: a GNN model file, but scorer is {spec!r}")
-        if p["scorer_model"] is not None or spec in ("uniform", "relaxed", "llm"):
+        if p["scorer_model"] is not None or spec in ("uniform", "relaxed", "llm", "combined"):
             self.scorer_for(None)  # built now (a model file loads outside any solve): bad options fail here
         elif spec == "gnn" and opts:
             try:
@@ -259,9 +259,23 @@ class LLMFlaxPlanner:
                 raise ConfigError(f"scorer 'gnn': no model ships for {_domain(task)} (predicates "
                                   f"{task.predicates_fingerprint()}); train one with llmflax train-gnn or pass "
                                   "scorer_model=PATH")
+        if spec == "combined":
+            return self._combined(task, model, opts)
         if spec in ("auto", "gnn") and model is not None:
             return self._scorer("gnn", {"model": str(model), **opts})
         return self._scorer("uniform" if spec == "auto" else spec, opts)
+
+    def _combined(self, task: Task | None, model, opts: Mapping[str, Any]) -> Scorer:
+        """The GNN (the model given or shipped for the domain, if any) and the relaxed scorer."""
+        if model is None and task is not None:
+            shipped = models_for(task.predicates_fingerprint())
+            model = shipped[0].path if shipped else None
+        parts = ([self._scorer("gnn", {"model": str(model)})] if model is not None else []) + \
+            [self._scorer("relaxed", dict(opts))]
+        key = ("combined", tuple(id(p) for p in parts))
+        if key not in self._scorers:
+            self._scorers[key] = scorers.get_scorer("combined", parts=tuple(parts))
+        return self._scorers[key]
 
     # ------------------------------------------------------------------ solving
     def _score(self, task: Task, total: float) -> tuple[Mapping[str, float], list[Attempt], str]:

@@ -84,6 +84,7 @@ LABELS = {"pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "flax-p
           "llm-flax": "LLM-Flax",
           "llm-flax+recovery": "LLM-Flax + recovery", "full-llm-flax": "Full LLM-Flax",
           "flax-analytic": "Analytic", "flax-relaxed": "Manual (relaxed scorer)",
+          "flax-combined": "Manual (GNN and relaxed scorer)",
           "flax-uniform": "Manual (no scorer)", "mimir": "Mimir"}
 
 #: the llmflax parameters of the configurations that take no options
@@ -94,6 +95,7 @@ FIXED = {
     "flax-paper": {"config": "paper", "scorer": "gnn", "rules": "manual"},
     "flax-analytic": {"config": "flax", "scorer": "gnn", "rules": "analytic"},
     "flax-relaxed": {"config": "flax", "scorer": "relaxed", "rules": "manual"},
+    "flax-combined": {"config": "flax", "scorer": "combined", "rules": "manual"},
     "flax-uniform": {"config": "flax", "scorer": "uniform", "rules": "manual"},
 }
 

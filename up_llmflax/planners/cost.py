@@ -81,11 +81,13 @@ class CostModel:
     def speed(self) -> float:
         return statistics.median(self._speeds) if self._speeds else self.seconds_per_operator
 
-    def predict(self, keep: Iterable[str]) -> float:
-        """Seconds the call on ``keep`` will probably take (translator and search)."""
+    def predict(self, keep: Iterable[str], pessimistic: bool = False) -> float:
+        """Seconds the call on ``keep`` will probably take (translator and search); ``pessimistic``
+        takes the estimate at its word (no overcount), for decisions a wrong guess makes costly."""
         key = frozenset(keep) | self.task.protected_objects
         share = statistics.median(self._shares) if self._shares else self.search_share
-        seconds = self.start_up + self.speed() * self.operators(key) * (1.0 + share)
+        ops = self.estimate(key) if pessimistic else self.operators(key)
+        seconds = self.start_up + self.speed() * ops * (1.0 + share)
         return max(seconds, self._floors.get(key, 0.0))
 
     def observe(self, keep: Iterable[str], outcome: PlanOutcome, time_limit: float) -> None:
@@ -93,12 +95,14 @@ class CostModel:
         key = frozenset(keep) | self.task.protected_objects
         est = self.estimate(key)
         ops = outcome.ground_operators
-        if ops and outcome.translate_seconds is not None:
+        translate = outcome.translate_seconds
+        if ops and translate is not None:
             self._ratios.append((est, est / ops))
-            if ops >= 2000:  # below that, start-up dominates and the per-operator time is noise
-                self._speeds.append(max(1e-6, (outcome.translate_seconds - self.start_up) / ops))
+            if ops >= 500:  # below that, start-up dominates and the per-operator time is noise
+                self._speeds.append(max(1e-6, (translate - self.start_up) / ops))
                 if outcome.search_seconds is not None:
-                    self._shares.append(outcome.search_seconds / max(1e-3, outcome.translate_seconds))
+                    # a search cut off by the limit took at least that long: a lower bound, kept as such
+                    self._shares.append(outcome.search_seconds / max(0.05, translate))
         if outcome.status == Status.TIMEOUT:
             self._floors[key] = max(self._floors.get(key, 0.0), time_limit)
             if ops is None and est > 2000:  # the translator did not finish: its speed is lower than hoped
