@@ -88,13 +88,13 @@ class Removal:
 
 
 def static_predicates(task: Task) -> set[str]:
-    changed = {f[0] for a in task.actions for f in a.add_effects + a.del_effects}
+    changed = {f[0] for a in task.analysis_actions for f in a.add_effects + a.del_effects}
     return set(task.predicates) - changed
 
 
 def _removals(task: Task, static: set[str]) -> list[Removal]:
     out = []
-    for a in task.actions:
+    for a in task.analysis_actions:
         adds = {f for f in a.add_effects}
         for d in a.del_effects:
             if len(d) != 3 or d[0] in static:
@@ -173,9 +173,9 @@ def _substitutes(task: Task, static: set[str]) -> list[Substitute]:
     preconditions, adds and deletes, under a renaming of the parameters) and asks for exactly one
     precondition more, a unary fluent ``U`` of ``?v`` that some action makes true, then ``b`` is
     ``a`` without ``?s``: ``U(?v)`` is what lets ``?v`` do without ``?s``."""
-    made_true = {f[0] for a in task.actions for f in a.add_effects}
+    made_true = {f[0] for a in task.analysis_actions for f in a.add_effects}
     out: list[Substitute] = []
-    for a in task.actions:
+    for a in task.analysis_actions:
         types = dict(a.parameters)
         for lit in a.preconditions:
             f = lit.fact
@@ -189,7 +189,7 @@ def _substitutes(task: Task, static: set[str]) -> list[Substitute]:
                 add = [x for x in a.add_effects if s not in x[1:]]
                 dele = [x for x in a.del_effects if s not in x[1:]]
                 params = [p for p, _ in a.parameters if p != s]
-                for b in task.actions:
+                for b in task.analysis_actions:
                     if b is a:
                         continue
                     for sigma in _embeddings(pre, add, dele, params, types, b):
@@ -211,7 +211,7 @@ def _unary_of(task: Task, a: ActionSchema, var: str) -> set[str]:
 
 def _blockers(task: Task, static: set[str]) -> list[str]:
     """Unary fluents some action requires false: a property that stands in the way."""
-    return sorted({lit.fact[0] for a in task.actions for lit in a.preconditions
+    return sorted({lit.fact[0] for a in task.analysis_actions for lit in a.preconditions
                    if not lit.positive and len(lit.fact) == 2 and lit.fact[0] not in static})
 
 
@@ -220,10 +220,10 @@ def _unlock_needs(task: Task, static: set[str], blocker: str) -> tuple[list[str]
     to the blocked one (a switch for a lock), and static unary properties of other parameters
     that no other action asks for (a key; not a type-like ``OBJ``)."""
     binary, unary = set(), set()
-    clearing = {a.name for a in task.actions if any(d[0] == blocker for d in a.del_effects)}
+    clearing = {a.name for a in task.analysis_actions if any(d[0] == blocker for d in a.del_effects)}
     # a property other actions use too is a type-like predicate (OBJ, TRUCK), not what clearing needs
-    used_elsewhere = {lit.fact[0] for a in task.actions if a.name not in clearing for lit in a.preconditions}
-    for a in task.actions:
+    used_elsewhere = {lit.fact[0] for a in task.analysis_actions if a.name not in clearing for lit in a.preconditions}
+    for a in task.analysis_actions:
         for d in a.del_effects:
             if d[0] != blocker:
                 continue
@@ -296,7 +296,7 @@ def synthesize_task(task: Task, source: str) -> tuple[RuleSet, list[str]]:
 
 def _relaxation_levels(task: Task, static: set[str], why: list[str]) -> tuple[tuple[RelaxationRule, ...], ...]:
     """Level 0: actions that take an object away (and the blockers); level 1: actions that move it."""
-    by_action = {a.name: a for a in task.actions}
+    by_action = {a.name: a for a in task.analysis_actions}
     levels: dict[int, dict[str, RelaxationRule]] = {0: {}, 1: {}}
     for r in _removals(task, static):
         if not r.requires:
@@ -355,7 +355,7 @@ def critique(rules: RuleSet, domain_file: str | Path) -> list[str]:
     """What the analysis considers unsafe or pointless in ``rules``, one line per finding."""
     task = domain_task(domain_file)
     static = static_predicates(task)
-    added = {f[0] for a in task.actions for f in a.add_effects}
+    added = {f[0] for a in task.analysis_actions for f in a.add_effects}
     taken_via = {r.at for r in _removals(task, static)}
     out = []
     for li, level in enumerate(rules.relaxation):

@@ -39,6 +39,6 @@ def test_unsolvable_and_bad_input_exit_codes(tmp_path):
     broken = tmp_path / "broken.pddl"
     broken.write_text("(define (problem x) (:domain mazenamo) (:objects r - robot")
     out = run("solve", MAZE_DOMAIN, broken)
-    assert out.returncode == 1 and str(broken) in out.stderr and "cannot parse problem" in out.stderr
+    assert out.returncode == 1 and str(broken) in out.stderr and "cannot parse the problem" in out.stderr
     out = run("solve", MAZE_DOMAIN, DATA / "maze3" / "problem.pddl", "--rules", tmp_path / "none.json")
     assert out.returncode == 1 and "none.json" in out.stderr and "cannot read file" in out.stderr

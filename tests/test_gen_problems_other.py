@@ -73,7 +73,7 @@ def _preds(task):
 
 
 @pytest.mark.parametrize("domain", sorted(FAMILIES))
-def test_generated_problems_parse_with_tarski_and_up_like_the_shipped_ones(tmp_path, domain):
+def test_generated_problems_parse_with_our_parser_and_up_like_the_shipped_ones(tmp_path, domain):
     from unified_planning.io import PDDLReader
 
     family = FAMILIES[domain]()

@@ -72,4 +72,4 @@ def test_bad_domain_file(tmp_path):
     broken = tmp_path / "broken.pddl"
     broken.write_text("(define (domain d) (:predicates (p ?x)")
     out = gen(broken, "--url", closed_port_url())
-    assert out.returncode == 1 and "broken.pddl" in out.stderr and "cannot parse domain" in out.stderr
+    assert out.returncode == 1 and "broken.pddl" in out.stderr and "cannot parse the domain" in out.stderr

@@ -13,7 +13,7 @@ from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
 from up_llmflax.task import NameTable, canonical_name, predicates_fingerprint
 
 
-def test_up_and_tarski_converters_agree_on_all_three_domains():
+def test_up_and_pddl_converters_agree_on_all_three_domains():
     for dom, prob in [("mazenamo", "train_8x8/problem_0.pddl"), ("difficultlogistics", "dev/problem_0.pddl"),
                       ("sokomindplus", "dev_15x15/problem_0.pddl")]:
         d, p = shared_path("benchmarks", dom, "domain.pddl"), shared_path("benchmarks", dom, prob)
@@ -31,7 +31,8 @@ def test_doors_fixture_types_constants_negative_and_equality():
     assert t.types == {"place": "object", "room": "place", "hall": "place", "key": "object"}
     assert t.constants == {"master"} and t.objects["master"] == "key"
     assert t.is_subtype("room", "place") and not t.is_subtype("key", "place")
-    assert t.uses_negative_preconditions and t.uses_equality
+    assert t.strips  # negative preconditions and equality are STRIPS to every analysis
+    assert any(not lit.positive and lit.fact[0] != "=" for a in t.actions for lit in a.preconditions)
     move = next(a for a in t.actions if a.name == "move")
     assert (False, ("=", "?from", "?to")) in move.preconditions
     u, _ = task_from_up(up_problem(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl"))

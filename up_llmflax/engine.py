@@ -59,8 +59,16 @@ def _supported_kind() -> ProblemKind:
     kind.set_problem_class("ACTION_BASED")
     kind.set_typing("FLAT_TYPING")
     kind.set_typing("HIERARCHICAL_TYPING")
-    kind.set_conditions_kind("NEGATIVE_CONDITIONS")
-    kind.set_conditions_kind("EQUALITIES")
+    for feature in ("NEGATIVE_CONDITIONS", "EQUALITIES", "DISJUNCTIVE_CONDITIONS", "EXISTENTIAL_CONDITIONS",
+                    "UNIVERSAL_CONDITIONS"):
+        kind.set_conditions_kind(feature)
+    kind.set_effects_kind("CONDITIONAL_EFFECTS")
+    kind.set_effects_kind("FORALL_EFFECTS")
+    kind.set_quality_metrics("ACTIONS_COST")
+    kind.set_quality_metrics("PLAN_LENGTH")
+    for feature in ("INT_NUMBERS_IN_ACTIONS_COST", "REAL_NUMBERS_IN_ACTIONS_COST", "STATIC_FLUENTS_IN_ACTIONS_COST"):
+        kind.set_actions_cost_kind(feature)
+    kind.set_initial_state("UNDEFINED_INITIAL_NUMERIC")  # static cost fluents declared without a default
     return kind
 
 

@@ -131,6 +131,7 @@ class Context:
     step2_min_seconds: float = 0.0        # Step 2 runs at least this long, past its deadline if need be
     errors: list[str] = field(default_factory=list)
     last_log: str = ""
+    plan_cost: float | None = None  # the accepted plan's cost (tasks with action costs)
     clock: Callable[[], float] = time.monotonic
     #: our cost-aware loop (False: the paper's, which plans every set it meets with the time there is)
     aware: bool = True
@@ -208,6 +209,7 @@ class Context:
     def accept(self, stage: str, steps) -> bool:
         """True if ``steps`` solves the full task; otherwise log and record why not."""
         check = check_plan(self.task, steps)
+        self.plan_cost = check.cost
         if not check:
             self.record(stage, len(self.task.objects), Status.INVALID_PLAN, 0.0, check.message)
             log.error("%s: plan rejected on the full task: %s", stage, check.message)
@@ -550,4 +552,5 @@ def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | 
     else:
         status, message = Status.UNSOLVABLE_INCOMPLETE, "every attempted (pruned) task was unsolvable"
     return PlanningResult(status, plan, stage, tuple(ctx.attempts), seconds, len(task.objects), message,
-                          ctx.last_log, rules.source if not rules.empty else "", "", dict(ctx.scores))
+                          ctx.last_log, rules.source if not rules.empty else "", "", dict(ctx.scores),
+                          plan_cost=ctx.plan_cost if plan is not None else None)

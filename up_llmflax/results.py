@@ -102,6 +102,8 @@ class PlanningResult:
     scorer: str = ""
     #: the object scores the loop ran on (for traces and figures)
     scores: Mapping[str, float] = field(default_factory=dict, repr=False, compare=False)
+    #: the plan's cost under the task's action costs (None: the task has none, or no plan)
+    plan_cost: float | None = None
 
     # ------------------------------------------------------------------ derived views
     def stage_times(self) -> dict[str, float]:
@@ -142,14 +144,14 @@ class PlanningResult:
         return {"status": str(self.status), "plan": [list(s) for s in self.plan] if self.plan is not None else None,
                 "stage": self.stage, "attempts": [a.to_json() for a in self.attempts],
                 "seconds": self.seconds, "total_objects": self.total_objects, "message": self.message,
-                "rules": self.rules, "scorer": self.scorer}
+                "rules": self.rules, "scorer": self.scorer, "plan_cost": self.plan_cost}
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> PlanningResult:
         plan = tuple(tuple(s) for s in d["plan"]) if d.get("plan") is not None else None
         return cls(Status(d["status"]), plan, d.get("stage"), tuple(Attempt.from_json(a) for a in d["attempts"]),
                    float(d["seconds"]), int(d["total_objects"]), d.get("message", ""), "",
-                   d.get("rules", ""), d.get("scorer", ""))
+                   d.get("rules", ""), d.get("scorer", ""), plan_cost=d.get("plan_cost"))
 
     def to_up_metrics(self) -> dict[str, str]:
         """The ``{str: str}`` metrics of unified-planning's result: readable keys, and ``result``
@@ -158,6 +160,8 @@ class PlanningResult:
              "total_objects": str(self.total_objects), "attempts": str(len(self.attempts)),
              "plan_length": str(len(self.plan)) if self.plan is not None else "-",
              "rules": self.rules or "-", "scorer": self.scorer or "-"}
+        if self.plan_cost is not None:
+            m["plan_cost"] = f"{self.plan_cost:g}"
         for stage, secs in self.stage_times().items():
             m[f"{stage}_seconds"] = f"{secs:.3f}"
         if self.llm_seconds:

@@ -2,7 +2,7 @@
 configurations × suites.
 
 * ``engine-costs`` — on a 15x15 MazeNamo problem: building the task model (UP problem → Task
-  through ``explicit_initial_values``; PDDL files → Task through tarski) and writing sub-tasks as
+  through ``explicit_initial_values``; PDDL files → Task through our own parser) and writing sub-tasks as
   PDDL text, against UP's own ``PDDLWriter`` and ``PDDLReader`` (medians over ``--repeat``); the
   peak memory of a process that parses and solves through the engine; and ``pure`` vs ``flax``
   (the default engine) side by side on the first ``--limit`` problems (default 3) of each
@@ -95,7 +95,7 @@ def _conversion_rows(domain: Path, big: Path, repeat: int) -> tuple[list[tuple[s
     sub = task.restrict(sorted(task.objects)[:40])
     rows = [
         ("UP problem -> Task (explicit_initial_values)", _median_time(lambda: task_from_up(up_problem), repeat)),
-        ("PDDL files -> Task (tarski)", _median_time(lambda: task_from_pddl(domain, big), repeat)),
+        ("PDDL files -> Task (own parser)", _median_time(lambda: task_from_pddl(domain, big), repeat)),
         ("restrict to 40 objects", _median_time(lambda: task.restrict(sorted(task.objects)[:40]), repeat)),
         ("write sub-task problem PDDL", _median_time(lambda: problem_pddl(sub), repeat)),
         ("write full problem PDDL", _median_time(lambda: problem_pddl(task), repeat)),

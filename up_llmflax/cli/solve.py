@@ -95,6 +95,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         print(f"; no plan: {result.status}: {result.message}", file=sys.stderr)
         return EXIT_UNSOLVABLE if result.status == Status.UNSOLVABLE_PROVEN else EXIT_NO_RESULT
     text = "\n".join("(" + " ".join(step) + ")" for step in result.plan) + "\n"
+    if result.plan_cost is not None:  # Fast Downward's plan-file convention
+        text += f"; cost = {result.plan_cost:g}\n"
     if args.output:
         try:
             Path(args.output).write_text(text)

@@ -184,8 +184,9 @@ class FastDownward(SubtaskPlanner):
     def _check_search(self) -> None:
         """Run the search configuration on a one-variable task: a typo fails here, not in every stage."""
         try:
-            out = subprocess.run([str(self.search_binary), *self.search_args], input=_TINY_SAS, capture_output=True,
-                                 text=True, timeout=30)
+            with tempfile.TemporaryDirectory(prefix="llmflax-fd-check-") as tmp:  # the search writes sas_plan here
+                out = subprocess.run([str(self.search_binary), *self.search_args], input=_TINY_SAS,
+                                     capture_output=True, text=True, timeout=30, cwd=tmp)
         except (OSError, subprocess.TimeoutExpired) as exc:
             raise PlannerError(f"cannot run Fast Downward's search ({self.search_binary}): {exc}") from exc
         if out.returncode not in (0, 1, 2, 3, 11, 12):
@@ -218,10 +219,19 @@ class FastDownward(SubtaskPlanner):
         return cmd
 
     def solve(self, task: Task, time_limit: float) -> PlanOutcome:
-        return self.plan(domain_pddl(task), problem_pddl(task), time_limit)
+        return self.plan(domain_pddl(task), problem_pddl(task), time_limit, action_costs=task.has_costs)
 
-    def plan(self, domain_text: str, problem_text: str, time_limit: float) -> PlanOutcome:
-        """Plan on the given PDDL text within ``time_limit`` wall-clock seconds."""
+    def cost_search_args(self) -> list[str] | None:
+        """The search arguments for a task with action costs: an alias that plans with unit costs
+        (``cost_type=one``, as lama-first does) plans with each cost plus one instead, as LAMA does on
+        tasks with costs, so cheap plans are preferred; a ``search`` of the user's own is left alone."""
+        if self.search_args is None or self.search:
+            return self.search_args
+        return [a.replace("cost_type=one", "cost_type=plusone") for a in self.search_args]
+
+    def plan(self, domain_text: str, problem_text: str, time_limit: float, action_costs: bool = False) -> PlanOutcome:
+        """Plan on the given PDDL text within ``time_limit`` wall-clock seconds (``action_costs``:
+        the task has action costs, which the search then takes into account)."""
         start = time.monotonic()
         if time_limit < MIN_CALL_SECONDS:
             return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
@@ -229,11 +239,12 @@ class FastDownward(SubtaskPlanner):
         with tempfile.TemporaryDirectory(prefix="llmflax-fd-") as tmp:
             REAPER.add_dir(tmp)
             try:
-                return self._plan_in(tmp, domain_text, problem_text, start, deadline)
+                return self._plan_in(tmp, domain_text, problem_text, start, deadline, action_costs)
             finally:
                 REAPER.drop_dir(tmp)
 
-    def _plan_in(self, tmp: str, domain_text: str, problem_text: str, start: float, deadline: float) -> PlanOutcome:
+    def _plan_in(self, tmp: str, domain_text: str, problem_text: str, start: float, deadline: float,
+                 action_costs: bool = False) -> PlanOutcome:
         d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
         Path(d).write_text(domain_text)
         Path(p).write_text(problem_text)
@@ -243,11 +254,12 @@ class FastDownward(SubtaskPlanner):
                 code, timed_out = _run(self.command(d, p, plan), tmp, log_file, deadline)
                 phases = None
             else:
-                code, timed_out, phases = self._direct(d, p, plan, tmp, log_file, deadline)
+                search = self.cost_search_args() if action_costs else self.search_args
+                code, timed_out, phases = self._direct(d, p, plan, tmp, log_file, deadline, search)
         text = Path(log_path).read_text(errors="replace")
         return _outcome(code, timed_out, _read_plan(tmp, plan), time.monotonic() - start, text, phases)
 
-    def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float):
+    def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str]):
         """Translator, then search; (exit code, timed out, phase seconds)."""
         t0 = time.monotonic()
         code, timed_out = _run([self.python, "-m", "fast_downward.translate", d, p, "--sas-file", "output.sas",
@@ -262,7 +274,7 @@ class FastDownward(SubtaskPlanner):
             return 10, False, (translate, 0.0)  # FD's "translate unsolvable": no search needed
         t1 = time.monotonic()
         with open(os.path.join(tmp, "output.sas"), "rb") as sas:
-            code, timed_out = _run([str(self.search_binary), *self.search_args, "--internal-plan-file", plan],
+            code, timed_out = _run([str(self.search_binary), *search, "--internal-plan-file", plan],
                                    tmp, log_file, deadline, stdin=sas)
         return code, timed_out, (translate, time.monotonic() - t1)
 

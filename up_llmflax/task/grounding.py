@@ -32,7 +32,8 @@ class _SchemaShape:
 
 def _shapes(task: Task) -> tuple[frozenset[str], tuple[_SchemaShape, ...]]:
     """Static predicates and each schema's preconditions and adds (a function of the domain only)."""
-    changed = {f[0] for a in task.actions for f in a.add_effects + a.del_effects}
+    actions = task.analysis_actions  # STRIPS schemas that can do at least what ADL ones can
+    changed = {f[0] for a in actions for f in a.add_effects + a.del_effects}
     static = frozenset(p for p in task.predicates if p not in changed)
 
     def lits(a, want_static: bool):
@@ -40,7 +41,7 @@ def _shapes(task: Task) -> tuple[frozenset[str], tuple[_SchemaShape, ...]]:
                      if lit.positive and lit.fact[0] != EQUALITY and (lit.fact[0] in static) == want_static)
 
     shapes = tuple(_SchemaShape(a.name, a.parameters, lits(a, True), lits(a, False),
-                                tuple((f[0], f[1:]) for f in a.add_effects)) for a in task.actions)
+                                tuple((f[0], f[1:]) for f in a.add_effects)) for a in actions)
     return static, shapes
 
 

@@ -15,6 +15,7 @@ parameters as ``?name`` and domain constants by name.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import re
 from dataclasses import dataclass, field, replace
@@ -39,20 +40,182 @@ class Literal(NamedTuple):
     fact: Fact
 
 
+#: A condition beyond a conjunction of literals, as nested tuples:
+#: ``("and", f, ...)``, ``("or", f, ...)``, ``("not", f)``, ``("imply", f, g)``,
+#: ``("forall", ((?v, type), ...), f)``, ``("exists", ((?v, type), ...), f)``, ``("lit", Literal)``.
+Formula = tuple
+#: An effect beyond add/delete lists: ``("add", fact)``, ``("del", fact)``,
+#: ``("when", condition, (effect, ...))``, ``("forall", ((?v, type), ...), (effect, ...))``.
+Effect = tuple
+#: An action's cost: a number, or a static function term ``(function, arg, ...)`` valued by ``Task.numeric``.
+Cost = float | tuple
+
+
 @dataclass(frozen=True, eq=False)
 class ActionSchema:
-    """A lifted STRIPS action: typed parameters, a conjunctive precondition, add/delete lists."""
+    """A lifted action: typed parameters, a precondition, effects, and possibly a cost.
+
+    ``preconditions``, ``add_effects`` and ``del_effects`` are always there: the STRIPS view that
+    analyses work on (for an action with ADL, the top-level literals of its precondition and
+    every atom its effects add or delete).  ``condition`` and ``effects`` hold the exact ADL forms
+    when the action has them (disjunctions, quantifiers, conditional effects): what the planner
+    is given and what plan checking evaluates.  ``cost`` is its action cost (None: no costs).
+    """
 
     name: str
     parameters: tuple[tuple[str, str], ...]  # ((?name, type), ...)
     preconditions: tuple[Literal, ...]
     add_effects: tuple[Fact, ...]
     del_effects: tuple[Fact, ...]
+    condition: Formula | None = None
+    effects: tuple[Effect, ...] | None = None
+    cost: Cost | None = None
+
+    @classmethod
+    def from_formulas(cls, name: str, parameters, condition: Formula | None, effects, cost: Cost | None = None):
+        """The schema of an action given by its condition and effects in any form: the STRIPS view
+        is derived, and ``condition``/``effects`` are kept only where they go beyond STRIPS."""
+        effects = tuple(effects)
+        adds = tuple(dict.fromkeys(_effect_facts(effects, "add")))
+        dels = tuple(dict.fromkeys(_effect_facts(effects, "del")))
+        plain_effects = all(e[0] in ("add", "del") for e in effects)
+        return cls(name, tuple(parameters), top_literals(condition), adds, dels,
+                   condition=None if is_conjunction(condition) else condition,
+                   effects=None if plain_effects else effects, cost=cost)
+
+    @property
+    def strips(self) -> bool:
+        return self.condition is None and self.effects is None
+
+    @functools.cached_property
+    def relaxed_view(self) -> "ActionSchema":
+        """A STRIPS schema that can do at least what this one can, for analyses that read STRIPS
+        (reachability, relaxed plans, grounding estimates): the precondition's top-level literals,
+        every effect made unconditional, and each forall effect's variables as extra parameters.
+        The schema itself when it is STRIPS already."""
+        if self.strips:
+            return self
+        extra: list[tuple[str, str]] = []
+        adds: list[Fact] = []
+        dels: list[Fact] = []
+
+        def walk(effects):
+            for e in effects:
+                if e[0] in ("add", "del"):
+                    (adds if e[0] == "add" else dels).append(e[1])
+                elif e[0] == "when":
+                    walk(e[2])
+                else:  # forall
+                    extra.extend(v for v in e[1] if v not in extra and v[0] not in dict(self.parameters))
+                    walk(e[2])
+
+        walk(self.effects or [("add", f) for f in self.add_effects] + [("del", f) for f in self.del_effects])
+        return ActionSchema(self.name, self.parameters + tuple(extra), self.preconditions,
+                            tuple(dict.fromkeys(adds)), tuple(dict.fromkeys(dels)), cost=self.cost)
 
     def constants(self) -> set[str]:
         """Objects the schema names directly (domain constants)."""
         facts = [lit.fact for lit in self.preconditions] + list(self.add_effects) + list(self.del_effects)
-        return {a for f in facts for a in f[1:] if not a.startswith("?")}
+        facts += [lit.fact for lit in formula_literals(self.condition)] + list(effect_atoms(self.effects))
+        if isinstance(self.cost, tuple):
+            facts.append(self.cost)
+        bound = {v for v, _ in quantified(self.condition, self.effects)}
+        return {a for f in facts for a in f[1:] if not a.startswith("?") and a not in bound}
+
+
+def top_literals(condition: Formula | None) -> tuple[Literal, ...]:
+    """The literals that must hold whatever else the condition says: its top-level conjuncts."""
+    if condition is None:
+        return ()
+    if condition[0] == "lit":
+        return (condition[1],)
+    if condition[0] == "and":
+        return tuple(c[1] for c in condition[1:] if c[0] == "lit")
+    return ()
+
+
+def conjoin(parts: Iterable[Formula | None]) -> Formula | None:
+    """The conjunction of formulas (None standing for ``true``), nested conjunctions flattened."""
+    flat: list = []
+    for f in parts:
+        if f is not None:
+            flat.extend(f[1:] if f[0] == "and" else (f,))
+    if not flat:
+        return None
+    return flat[0] if len(flat) == 1 else ("and", *flat)
+
+
+def is_conjunction(condition: Formula | None) -> bool:
+    """True for None, a literal, or a conjunction of literals (what STRIPS allows)."""
+    return condition is None or condition[0] == "lit" or \
+        (condition[0] == "and" and all(c[0] == "lit" for c in condition[1:]))
+
+
+def _effect_facts(effects, kind: str):
+    """Facts added (``kind="add"``) or deleted by the effects, conditional or not; facts over a
+    forall's variables are left out (they are no single fact of the lifted action)."""
+    for e in effects:
+        if e[0] == kind:
+            yield e[1]
+        elif e[0] == "when":
+            yield from _effect_facts(e[2], kind)
+        elif e[0] == "forall":
+            bound = {v for v, _ in e[1]}
+            yield from (f for f in _effect_facts(e[2], kind) if not bound & set(f[1:]))
+
+
+def formula_literals(f: Formula | None):
+    """Every literal of a formula (through every connective and quantifier)."""
+    if f is None:
+        return
+    if f[0] == "lit":
+        yield f[1]
+    elif f[0] in ("forall", "exists"):
+        yield from formula_literals(f[2])
+    else:
+        for sub in f[1:]:
+            yield from formula_literals(sub)
+
+
+def effect_atoms(effects: tuple[Effect, ...] | None, conditions: bool = False):
+    """Every atom the effects add or delete (and, with ``conditions``, those their conditions read)."""
+    for e in effects or ():
+        if e[0] in ("add", "del"):
+            yield e[1]
+        elif e[0] == "when":
+            if conditions:
+                yield from (lit.fact for lit in formula_literals(e[1]))
+            yield from effect_atoms(e[2], conditions)
+        elif e[0] == "forall":
+            yield from effect_atoms(e[2], conditions)
+
+
+def quantified(condition: Formula | None, effects: tuple[Effect, ...] | None) -> list[tuple[str, str]]:
+    """The variables quantifiers introduce (in the condition and in forall effects)."""
+    out: list[tuple[str, str]] = []
+
+    def walk_f(f):
+        if f is None or f[0] == "lit":
+            return
+        if f[0] in ("forall", "exists"):
+            out.extend(f[1])
+            walk_f(f[2])
+        else:
+            for sub in f[1:]:
+                walk_f(sub)
+
+    def walk_e(es):
+        for e in es or ():
+            if e[0] == "when":
+                walk_f(e[1])
+                walk_e(e[2])
+            elif e[0] == "forall":
+                out.extend(e[1])
+                walk_e(e[2])
+
+    walk_f(condition)
+    walk_e(effects)
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,6 +235,12 @@ class Task:
     constants: frozenset[str]
     init: frozenset[Fact]
     goal: tuple[Literal, ...]
+    #: a goal beyond a conjunction of literals (``goal`` then holds its top-level literals)
+    goal_condition: Formula | None = None
+    #: values of the static numeric functions action costs refer to: ``(function, arg, ...) -> value``
+    numeric: Mapping[tuple, float] = field(default_factory=dict)
+    #: the quality metric: ``"total-cost"`` (minimise the sum of action costs) or None
+    metric: str | None = None
     #: memo of derived views; only this class reads or writes it
     _memo: dict = field(default_factory=dict, repr=False, compare=False)
     #: memo of functions of the domain part, shared with every restriction of the task
@@ -93,7 +262,24 @@ class Task:
     @property
     def goal_objects(self) -> frozenset[str]:
         """Objects named by the goal."""
-        return frozenset(a for lit in self.goal for a in lit.fact[1:])
+        lits = list(self.goal) + list(formula_literals(self.goal_condition))
+        bound = {v for v, _ in quantified(self.goal_condition, None)}
+        return frozenset(a for lit in lits for a in lit.fact[1:] if a not in bound and not a.startswith("?"))
+
+    @property
+    def strips(self) -> bool:
+        """Typed STRIPS (with negative preconditions and equality): what every analysis handles exactly."""
+        return self.goal_condition is None and all(a.strips for a in self.actions)
+
+    @property
+    def analysis_actions(self) -> tuple[ActionSchema, ...]:
+        """The actions as STRIPS schemas that can do at least as much (see ``ActionSchema.relaxed_view``):
+        what reachability, relaxed plans and grounding estimates read."""
+        return tuple(a.relaxed_view for a in self.actions)
+
+    @property
+    def has_costs(self) -> bool:
+        return self.metric is not None or any(a.cost is not None for a in self.actions)
 
     @property
     def protected_objects(self) -> frozenset[str]:
@@ -132,15 +318,6 @@ class Task:
         """The action schema called ``name``."""
         return self._memoised("schemas", lambda: {a.name: a for a in self.actions}).get(name)
 
-    @property
-    def uses_negative_preconditions(self) -> bool:
-        return any(not lit.positive and lit.fact[0] != EQUALITY
-                   for a in self.actions for lit in a.preconditions)
-
-    @property
-    def uses_equality(self) -> bool:
-        return any(lit.fact[0] == EQUALITY for a in self.actions for lit in a.preconditions)
-
     def is_subtype(self, sub: str, sup: str) -> bool:
         """True if type ``sub`` equals ``sup`` or descends from it."""
         return is_subtype(sub, sup, self.types)
@@ -158,18 +335,23 @@ class Task:
         kept &= self.objects.keys()
         objects = {o: t for o, t in self.objects.items() if o in kept}
         init = frozenset(f for f in self.init if all(a in kept for a in f[1:]))
-        return replace(self, objects=objects, init=init, _memo={}, problem_name=self.problem_name + name_suffix)
+        numeric = {f: v for f, v in self.numeric.items() if all(a in kept for a in f[1:])} if self.numeric else {}
+        return replace(self, objects=objects, init=init, numeric=numeric, _memo={},
+                       problem_name=self.problem_name + name_suffix)
 
     def with_state(self, objects: Mapping[str, str], init: frozenset[Fact]) -> "Task":
-        """A copy with other objects and initial facts (used by relaxation)."""
-        return replace(self, objects=dict(objects), init=init, _memo={})
+        """A copy with other objects and initial facts (used by relaxation); numeric values over
+        objects that are gone are dropped with them."""
+        numeric = {f: v for f, v in self.numeric.items() if all(a in objects for a in f[1:])} if self.numeric else {}
+        return replace(self, objects=dict(objects), init=init, numeric=numeric, _memo={})
 
     def content_key(self) -> str:
         """A digest of the problem part (objects, initial state, goal) and the domain's predicates:
         equal for equal problems, whatever their names; the key of every per-problem cache."""
         def digest():
             h = hashlib.sha256(self.predicates_fingerprint().encode())
-            for part in (sorted(self.objects.items()), sorted(self.init), [tuple(g) for g in self.goal]):
+            for part in (sorted(self.objects.items()), sorted(self.init), [tuple(g) for g in self.goal],
+                         self.goal_condition, sorted(self.numeric.items())):
                 h.update(repr(part).encode())
             return h.hexdigest()
         return self._memoised("content_key", digest)
@@ -224,6 +406,9 @@ class NameTable:
 
     def __getitem__(self, key: object) -> str:
         return self._to_pddl[key]
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._to_pddl
 
 
 def canonical_name(raw: str) -> str:

@@ -216,21 +216,22 @@ _DOMAIN_LOCK = threading.Lock()
 
 def _compile_domain(task) -> tuple[frozenset[str], frozenset[str], list[_Schema]]:
     """Static predicates, negated predicates and compiled schemas; cached per domain."""
-    key = (tuple((a.name, a.parameters, a.preconditions, a.add_effects, a.del_effects) for a in task.actions),
+    actions = task.analysis_actions  # STRIPS schemas that can do at least what ADL ones can
+    key = (tuple((a.name, a.parameters, a.preconditions, a.add_effects, a.del_effects) for a in actions),
            tuple(sorted(task.predicates.items())),
            frozenset(lit.fact[0] for lit in task.goal if not lit.positive))
     with _DOMAIN_LOCK:
         hit = _DOMAIN_CACHE.get(key)
     if hit is not None:
         return hit
-    added = {f[0] for a in task.actions for f in a.add_effects}
+    added = {f[0] for a in actions for f in a.add_effects}
     static = frozenset(p for p in task.predicates if p not in added)
-    neg_used = {lit.fact[0] for a in task.actions for lit in a.preconditions
+    neg_used = {lit.fact[0] for a in actions for lit in a.preconditions
                 if not lit.positive and lit.fact[0] != EQUALITY}
     neg_used |= {lit.fact[0] for lit in task.goal if not lit.positive and lit.fact[0] != EQUALITY}
-    deleted = {f[0] for a in task.actions for f in a.del_effects}
+    deleted = {f[0] for a in actions for f in a.del_effects}
     neg_preds = frozenset(neg_used & deleted)
-    out = (static, neg_preds, [_Schema(i, a, static, neg_preds) for i, a in enumerate(task.actions)])
+    out = (static, neg_preds, [_Schema(i, a, static, neg_preds) for i, a in enumerate(actions)])
     with _DOMAIN_LOCK:
         if len(_DOMAIN_CACHE) >= 16:
             _DOMAIN_CACHE.pop(next(iter(_DOMAIN_CACHE)))

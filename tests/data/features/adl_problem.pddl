@@ -1,0 +1,5 @@
+(define (problem office-1) (:domain office)
+  (:objects kitchen lab - room ann - manager bob - cleaner r2 - robot)
+  (:init (in ann hall) (in bob hall) (in r2 lab) (door hall kitchen) (door kitchen hall) (door hall lab)
+         (door lab hall) (locked lab) (has-key bob))
+  (:goal (and (tidy lab) (or (lit kitchen) (tidy kitchen)))))

@@ -1,0 +1,7 @@
+(define (problem roads-1) (:domain roads)
+  (:objects a b c d - place t1 - truck)
+  (:init (at t1 a) (road a b) (road b c) (road c d) (road a d)
+         (= (distance a b) 1) (= (distance b c) 1) (= (distance c d) 1) (= (distance a d) 10)
+         (= (total-cost) 0))
+  (:goal (at t1 d))
+  (:metric minimize (total-cost)))

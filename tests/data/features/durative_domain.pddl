@@ -1,0 +1,5 @@
+(define (domain slow)
+  (:requirements :strips :durative-actions)
+  (:predicates (a) (b))
+  (:durative-action go :parameters () :duration (= ?duration 2)
+    :condition (at start (a)) :effect (at end (b))))

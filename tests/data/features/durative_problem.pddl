@@ -1,0 +1,1 @@
+(define (problem slow-1) (:domain slow) (:init (a)) (:goal (b)))

@@ -1,0 +1,5 @@
+(define (domain tanks)
+  (:requirements :strips :numeric-fluents)
+  (:predicates (full))
+  (:functions (level))
+  (:action fill :parameters () :precondition (< (level) 10) :effect (increase (level) 1)))
