@@ -116,7 +116,7 @@ def test_unsupported_kinds_get_a_reason():
     assert "unsupported problem features" in res.log_messages[0].message
 
 
-def test_conditional_effects_are_unsupported():
+def test_conditional_effects_are_supported_and_the_plan_validates():
     T = UserType("t")
     f, g = Fluent("f", BoolType(), x=T), Fluent("g", BoolType(), x=T)
     act = InstantaneousAction("a", x=T)
@@ -129,7 +129,7 @@ def test_conditional_effects_are_unsupported():
     p.add_object(o)
     p.add_goal(g(o))
     res = solve(p)
-    assert res.status == Status.UNSUPPORTED_PROBLEM and "CONDITIONAL_EFFECTS" in res.log_messages[0].message
+    assert res.status == Status.SOLVED_SATISFICING and up_validate(p, res.plan)
 
 
 def test_bad_params_and_bad_rule_files_fail_loudly(tmp_path):

@@ -142,3 +142,64 @@ def test_a_killed_benchmark_runner_leaves_no_worker_and_no_job_folder(tmp_path):
     proc.wait(timeout=10)
     assert _wait_for(lambda: not _ours(tmp_path), 15), [p.cmdline() for p in _ours(tmp_path)]
     assert _wait_for(lambda: not _leftovers(tmp_path), 15), _leftovers(tmp_path)
+
+
+def _kill_fast_downward_when_it_starts(tmp: Path, stop) -> None:
+    """Kill the first Fast Downward process that works in ``tmp`` (a planner crash, as FD sees it)."""
+    while not stop.is_set():
+        for p in _ours(tmp):
+            try:
+                if "downward" in " ".join(p.cmdline()):
+                    time.sleep(0.3)
+                    p.kill()
+                    return
+            except psutil.NoSuchProcess:
+                continue
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_soak_200_solves_and_40_killed_ones_grow_nothing_and_leave_nothing(tmp_path, private_tempdir):
+    import threading
+
+    from up_llmflax.planner import LLMFlaxPlanner
+    from up_llmflax.task.from_pddl import task_from_pddl
+
+    doors = REPO / "tests" / "data" / "doors"
+    domain = shared_path("benchmarks", "mazenamo", "domain.pddl")
+    hard = shared_path("benchmarks", "mazenamo", "dev_10x10_hard", "problem_0.pddl")
+    planner = LLMFlaxPlanner()
+    me = psutil.Process()
+
+    def solve_small():
+        result = planner.solve_task(task_from_pddl(doors / "domain.pddl", doors / "problem.pddl"), 20)
+        assert result.plan is not None, result.message
+
+    for _ in range(10):  # warm-up: imports, caches, the watchdog
+        solve_small()
+    fds, rss = len(os.listdir("/proc/self/fd")), me.memory_info().rss
+    for _ in range(190):
+        solve_small()
+    # 20 solves in this process whose Fast Downward dies mid-call
+    pure = LLMFlaxPlanner(config="pure")
+    task = task_from_pddl(domain, hard)
+    for _ in range(20):
+        stop = threading.Event()
+        killer = threading.Thread(target=_kill_fast_downward_when_it_starts, args=(private_tempdir, stop))
+        killer.start()
+        result = pure.solve_task(task, 30)
+        stop.set()
+        killer.join()
+        assert result.plan is None and result.status == "error", result.status
+    # 20 solves in processes of their own, SIGKILLed while Fast Downward runs
+    for _ in range(20):
+        proc = _start(_solve_cmd(), tmp_path)
+        proc.kill()
+        proc.communicate(timeout=10)
+    assert _wait_for(lambda: not _ours(tmp_path) and not _ours(private_tempdir), 15), \
+        [p.cmdline() for p in _ours(tmp_path) + _ours(private_tempdir)]
+    assert _wait_for(lambda: not _leftovers(tmp_path) and not _leftovers(private_tempdir), 15), \
+        _leftovers(tmp_path) + _leftovers(private_tempdir)
+    fds_after, rss_after = len(os.listdir("/proc/self/fd")), me.memory_info().rss
+    assert fds_after <= fds * 1.05, (fds, fds_after)
+    assert rss_after <= rss * 1.05, (rss / 2**20, rss_after / 2**20)

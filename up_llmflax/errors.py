@@ -38,6 +38,9 @@ class RuleError(LLMFlaxError):
     def __init__(self, source: str, issues: list[str] | tuple[str, ...]):
         self.source = source
         self.issues = tuple(issues)
+        if len(self.issues) == 1:  # one problem, one line
+            super().__init__(f"{source}: {self.issues[0]}")
+            return
         lines = "\n".join(f"  - {i}" for i in self.issues[: self.SHOWN])
         more = len(self.issues) - self.SHOWN
         if more > 0:

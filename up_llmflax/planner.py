@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import scorers
+from rulegen.analytic import synthesize_task
 from scorers.base import Scorer
 
 from .errors import ConfigError, LLMError, RuleError
@@ -34,8 +35,11 @@ log = logging.getLogger(__name__)
 
 DEFAULTS: dict[str, Any] = {
     "config": "flax",
+    # auto: the first artifact shipped for the domain (by predicate fingerprint), else rules synthesized
+    # in-process from the domain's actions (as rules generate --source analytic makes them, cached per domain)
     "rules": "auto",        # auto | none | <tag of a shipped artifact, e.g. manual> | <path> | RuleSet
-    "scorer": "auto",       # auto (gnn if a model ships for the domain, else uniform) | a name | a Scorer
+    # auto: gnn if a model ships for the domain, else relaxed (training-free); config full: llm
+    "scorer": "auto",       # auto | a name of scorers.SCORERS | a Scorer
     "scorer_model": None,   # path of a GNN model file (implies scorer gnn)
     "scorer_options": None,
     "timeout": 300.0,       # used when solve() is given no timeout
@@ -46,7 +50,7 @@ DEFAULTS: dict[str, Any] = {
     "seed": 0,              # the LLM's sampling seed unless llm gives one
     "margin": 0.3,          # seconds kept back from the timeout to build the result
     # ---- the LLM stages (config "full" turns them all on)
-    "llm": None,            # {"backend": "llama-cpp" (default) | "ollama" | "openai", "model": ..., "url": ..., ...}
+    "llm": None,            # {"backend": "ollama" (default) | "openai" | "llama-cpp", "model": ..., "url": ..., ...}
     "recovery": None,       # Stage 2: False | True (= "gated") | a design of RECOVERY; None: on for "full"
     "recovery_t_llm": 5.0,
     "recovery_t_replan_min": 1.0,
@@ -55,6 +59,35 @@ DEFAULTS: dict[str, Any] = {
     "scorer_time_fraction": 0.25,  # an LLM scorer's call gets at most this share of the timeout
     **{f.name: f.default for f in fields(Budget)},
 }
+
+
+_ANALYTIC: dict[str, RuleSet] = {}
+_ANALYTIC_LOCK = threading.Lock()
+
+
+def analytic_rules(task: Task) -> RuleSet:
+    """Rules synthesized from ``task``'s domain by :func:`rulegen.analytic.synthesize_task` (what
+    ``llmflax rules generate --source analytic`` writes), made once per domain in this process."""
+    key = task.domain_digest()
+    with _ANALYTIC_LOCK:
+        hit = _ANALYTIC.get(key)
+        if hit is not None:
+            return hit
+        t0 = time.monotonic()
+        name = task.domain_name or "this problem's domain"
+        try:
+            rules, _ = synthesize_task(task, f"domain '{name}', analysed in-process")
+        except Exception:  # a bug of the analysis must not cost the user the problem
+            log.exception("analysing the actions of %s failed: planning without rules", name)
+            rules = EMPTY_RULES
+        rules = replace(rules, source=f"analytic (in-process, {task.predicates_fingerprint()})") \
+            if not rules.empty else rules
+        log.info("no rule artifact ships for %s (predicates %s): rules synthesized from its actions in %.3fs "
+                 "(%d relaxation level(s), %d complementary); write them to a file with: llmflax rules generate "
+                 "--source analytic domain.pddl", name, task.predicates_fingerprint(), time.monotonic() - t0,
+                 len(rules.relaxation), len(rules.complementary))
+        _ANALYTIC[key] = rules
+        return rules
 
 
 def _is_rule_file(spec: Any) -> bool:
@@ -212,10 +245,7 @@ class LLMFlaxPlanner:
                             "one with llmflax rules generate and pass rules=PATH", _domain(task), shipped[0].tag)
         if spec_s == "auto":
             if not shipped:
-                log.warning("no rule artifact ships for %s (predicates %s): planning with "
-                            "Step 1 and fallbacks only. Generate rules with: llmflax rules generate domain.pddl",
-                            _domain(task), fingerprint)
-                return EMPTY_RULES
+                return analytic_rules(task)
             chosen = shipped[0]
         else:
             matches = [a for a in shipped if a.tag == spec_s]
@@ -263,7 +293,7 @@ class LLMFlaxPlanner:
             return self._combined(task, model, opts)
         if spec in ("auto", "gnn") and model is not None:
             return self._scorer("gnn", {"model": str(model), **opts})
-        return self._scorer("uniform" if spec == "auto" else spec, opts)
+        return self._scorer("relaxed" if spec == "auto" else spec, opts)
 
     def _combined(self, task: Task | None, model, opts: Mapping[str, Any]) -> Scorer:
         """The GNN (the model given or shipped for the domain, if any) and the relaxed scorer."""
@@ -298,9 +328,13 @@ class LLMFlaxPlanner:
 
     def solve_task(self, task: Task, timeout: float | None = None, start: float | None = None) -> PlanningResult:
         start = time.monotonic() if start is None else start
-        total = self.timeout if timeout is None else float(timeout)
+        try:
+            total = self.timeout if timeout is None else float(timeout)
+        except (TypeError, ValueError):
+            total = math.nan
         if not (math.isfinite(total) and total > 0):
-            raise ConfigError(f"timeout: must be a positive finite number of seconds, got {timeout!r}")
+            shown = f"{timeout:g}" if isinstance(timeout, (int, float)) else repr(timeout)
+            raise ConfigError(f"timeout: must be a positive finite number of seconds, got {shown}")
         margin = self.margin
         if margin >= total / 2:
             margin = total / 10

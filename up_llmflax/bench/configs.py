@@ -80,7 +80,7 @@ class ConfigOptions:
 
 
 #: label of each named configuration (the paper's row names)
-LABELS = {"pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "flax-paper": "Manual (paper's loop)",
+LABELS = {"default": "Default", "pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "flax-paper": "Manual (paper's loop)",
           "llm-flax": "LLM-Flax",
           "llm-flax+recovery": "LLM-Flax + recovery", "full-llm-flax": "Full LLM-Flax",
           "flax-analytic": "Analytic", "flax-relaxed": "Manual (relaxed scorer)",
@@ -89,6 +89,7 @@ LABELS = {"pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "flax-p
 
 #: the llmflax parameters of the configurations that take no options
 FIXED = {
+    "default": {},  # LLMFlaxPlanner() as it is: rules and scorer "auto" (shipped, else analytic and relaxed)
     "pure-fd": {"config": "pure"},
     "ploi": {"config": "ploi", "scorer": "gnn"},
     "flax-manual": {"config": "flax", "scorer": "gnn", "rules": "manual"},

@@ -9,6 +9,9 @@ takes the first N instead (the folders hold 100–300 problems):
   configurations default to the paper's Gemma3-12B rules (``paper-gemma3-12b``, transcribed).
 * ``difficultlogistics`` — ``dev`` at 40 s.
 * ``sokomindplus`` — ``dev_15x15``, ``dev_18x18``, ``dev_20x20`` at 40 s.
+* ``ipc`` — seven classic IPC domains (blocks, elevators, freecell, gripper, logistics, miconic,
+  transport; every task, each folder with its own ``domain.pddl``) at 30 s: domains we never
+  tuned for, with no shipped rules or model.
 """
 
 from __future__ import annotations
@@ -54,6 +57,10 @@ PRESETS = {
     "sokomindplus": Preset("sokomindplus", "sokomindplus",
                            (("dev_15x15", 40.0), ("dev_18x18", 40.0), ("dev_20x20", 40.0)),
                            description="SokomindPlus dev sets at 40 s"),
+    "ipc": Preset("ipc", "ipc",
+                  tuple((d, 30.0) for d in ("blocks", "elevators", "freecell", "gripper", "logistics", "miconic",
+                                            "transport")),
+                  description="seven classic IPC domains, every task, at 30 s", problems=None),
 }
 
 
@@ -84,9 +91,8 @@ def preset_suites(name: str, shared: Path, only: list[str] | None = None, limit:
         raise BenchError(f"unknown preset {name!r}; choose from {', '.join(PRESETS)}")
     preset = PRESETS[name]
     root = shared / "benchmarks" / preset.benchmark
-    domain = root / "domain.pddl"
-    if not domain.is_file():
-        raise BenchError(f"preset {name!r}: {domain} not found (set --shared to the folder holding benchmarks/)")
+    if not root.is_dir():
+        raise BenchError(f"preset {name!r}: {root} not found (set --shared to the folder holding benchmarks/)")
     names = [folder.removeprefix("dev_") for folder, _ in preset.suites]
     if only:
         unknown = [s for s in only if s not in names]
@@ -97,6 +103,9 @@ def preset_suites(name: str, shared: Path, only: list[str] | None = None, limit:
         if only and short not in only:
             continue
         label, group, level = _label(short)
+        domain = next((d for d in (root / folder / "domain.pddl", root / "domain.pddl") if d.is_file()), None)
+        if domain is None:
+            raise BenchError(f"preset {name!r}: no domain.pddl in {root / folder} or {root}")
         files = problem_files(root / folder)[:limit if limit is not None else preset.problems]
         out.append(Suite(short, label, domain, files, float(timeout), group, level))
     return out

@@ -33,9 +33,10 @@ def add_parser(sub) -> None:
                    help=f"wall-clock seconds, parsing included (default {DEFAULTS['timeout']:g}, as the engine's)")
     s.add_argument("--config", choices=CONFIGS, default="flax")
     s.add_argument("--rules", default="auto",
-                   help="auto (best shipped artifact), none, a shipped tag (manual) or a rule file")
+                   help="auto (the best shipped artifact, else rules analysed from the domain's actions), none, "
+                        "a shipped tag (manual) or a rule file")
     s.add_argument("--scorer", default="auto", metavar="auto|" + "|".join(scorers.SCORERS.names()),
-                   help="auto: the GNN shipped for the domain, else uniform (llm under --config full)")
+                   help="auto: the GNN shipped for the domain, else relaxed (llm under --config full)")
     s.add_argument("--scorer-model", help="a GNN model file (from llmflax train-gnn)")
     s.add_argument("--planner", default=DEFAULTS["planner"], metavar="|".join(PLANNERS.names()),
                    help="the sub-task planner (default fast-downward)")

@@ -325,6 +325,11 @@ class Task:
     def predicates_fingerprint(self) -> str:
         return predicates_fingerprint((name, len(args)) for name, args in self.predicates.items())
 
+    def domain_digest(self) -> str:
+        """A digest of the domain part (types, predicates, action schemas): the key of analyses of
+        the domain alone, shared by every problem of it."""
+        return self.per_domain(_domain_digest)
+
     # ----------------------------------------------------------------- restriction
     def restrict(self, keep: Iterable[str], name_suffix: str = "") -> "Task":
         """The sub-task on ``keep`` plus the protected objects.
@@ -372,6 +377,14 @@ def type_ancestors(t: str, parents: Mapping[str, str]) -> Iterator[str]:
 def is_subtype(sub: str, sup: str, parents: Mapping[str, str]) -> bool:
     """True if type ``sub`` equals ``sup`` or descends from it under ``parents``."""
     return sup == ROOT_TYPE or sub == sup or sup in type_ancestors(sub, parents)
+
+
+def _domain_digest(task: Task) -> str:
+    h = hashlib.sha256(repr((sorted(task.types.items()), sorted(task.predicates.items()))).encode())
+    for a in task.actions:
+        h.update(repr((a.name, a.parameters, a.preconditions, a.add_effects, a.del_effects, a.condition,
+                       a.effects, a.cost)).encode())
+    return h.hexdigest()
 
 
 def predicates_fingerprint(signature: Iterable[tuple[str, int]]) -> str:
