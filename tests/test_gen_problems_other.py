@@ -273,7 +273,7 @@ def test_cli_sokomindplus_writes_problems_and_index(tmp_path):
     (["--family", "sokomindplus", "--size", "8", "--heavy", "0.1"], "--heavy does not apply"),
     (["--family", "difficultlogistics", "--size", "8"], "--size does not apply"),
     (["--family", "sokomindplus"], "needs --size"),
-    (["--family", "blocks"], "--family must be one of"),
+    (["--family", "nosuchfamily"], "--family must be one of"),
     (["--family", "difficultlogistics", "--goals", "9,4"], "goals must satisfy"),
 ])
 def test_cli_bad_input_exits_1(tmp_path, args, message):

@@ -102,6 +102,17 @@ class LLMFlaxEngine(Engine, OneshotPlannerMixin):
     def get_credits(**kwargs) -> Optional[Credits]:
         return credits
 
+    def prepare(self, problem: "up.model.AbstractProblem") -> None:
+        """Load what ``problem``'s domain needs (rule artifact, GNN model) before any clock runs:
+        see :meth:`LLMFlaxPlanner.prepare`.  Problems we cannot take are left to ``solve``."""
+        if not self.supports(problem.kind):
+            return
+        try:
+            task, _ = task_from_up(problem)
+        except UnsupportedProblemError:
+            return
+        self._planner.prepare(task)
+
     def _solve(self, problem: "up.model.AbstractProblem",
                heuristic: Optional[Callable] = None,
                timeout: Optional[float] = None,

@@ -113,6 +113,65 @@ def _number(p: Mapping[str, Any], key: str, *, positive: bool) -> float:
     return float(value)
 
 
+#: :func:`rule_choice`'s answer for rules synthesized in-process from the domain's actions
+ANALYTIC = "analytic (in-process)"
+
+
+def rule_choice(params: Mapping[str, Any], task: Task) -> RuleSet | str | None:
+    """What the ``rules`` parameter picks for ``task``'s domain, without loading anything: None
+    (no rules), a RuleSet given as such, :data:`ANALYTIC`, or the path of a rule file.  Raises
+    :class:`RuleError` for a tag or path that names nothing."""
+    p = {**DEFAULTS, **params}
+    spec = p["rules"]
+    if p["config"] not in ("flax", "full", "paper") or str(spec) == "none":
+        return None
+    if isinstance(spec, RuleSet):
+        return spec
+    spec_s = str(spec)
+    if _is_rule_file(spec):
+        return spec_s
+    if _looks_like_path(spec_s):
+        raise RuleError(spec_s, ["no such rule file (a shipped tag has no '/' in it)"])
+    fingerprint = task.predicates_fingerprint()
+    shipped = artifacts_for(fingerprint)
+    if spec_s == "auto" and p["config"] == "full":
+        # rules a language model wrote: generated here (llm-*) or transcribed from the paper (paper-*)
+        generated = [a for a in shipped if a.tag.startswith(("llm", "paper-"))]
+        if not generated:  # "full" promises rules of a language model, never hand-written ones
+            raise RuleError("rules='auto'", [
+                f"config 'full' needs an LLM-generated rule artifact and none ships for {_domain(task)} "
+                f"(predicates {fingerprint}; shipped: {', '.join(a.tag for a in shipped) or 'none'}); make one with "
+                "llmflax rules generate domain.pddl and pass rules=PATH (or --rules PATH)"])
+        shipped = generated
+    if spec_s == "auto":
+        if not shipped:
+            return ANALYTIC
+        chosen = shipped[0]
+    else:
+        matches = [a for a in shipped if a.tag == spec_s]
+        if not matches:
+            have = ", ".join(a.tag for a in shipped) or "none"
+            raise RuleError(f"rules={spec_s!r}", [
+                f"no shipped artifact tagged '{spec_s}' for {_domain(task)} "
+                f"(predicates {fingerprint}); shipped tags for it: {have}"])
+        chosen = matches[0]
+    log.info("rules: %s", chosen.path)
+    return str(chosen.path)
+
+
+def model_choice(params: Mapping[str, Any], task: Task) -> Path | None:
+    """The GNN model file the ``scorer`` parameters pick for ``task``'s domain (None: no GNN)."""
+    p = {**DEFAULTS, **params}
+    spec = p["scorer"]
+    if p["config"] == "pure" or isinstance(spec, Scorer) or spec not in ("auto", "gnn", "combined") or \
+            (spec == "auto" and p["config"] == "full"):
+        return None
+    if p["scorer_model"] is not None:
+        return Path(p["scorer_model"])
+    shipped = models_for(task.predicates_fingerprint())
+    return shipped[0].path if shipped else None
+
+
 class LLMFlaxPlanner:
     def __init__(self, **params: Any):
         unknown = sorted(set(params) - set(DEFAULTS))
@@ -141,7 +200,11 @@ class LLMFlaxPlanner:
         self._check_llm(p)
         self._check_scorer(p)
         if _is_rule_file(p["rules"]):
-            load_rules(p["rules"])  # fail fast on a malformed file; the domain check happens per task
+            # read and check the file now (a malformed one fails here); kept under the key a task of
+            # the file's own domain looks it up by, so no solve pays for reading it again
+            path = str(p["rules"])
+            rules = load_rules(path)
+            self._rules[(path, rules.fingerprint, Path(path).stat().st_mtime_ns)] = rules
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -221,42 +284,15 @@ class LLMFlaxPlanner:
 
     # ------------------------------------------------------------------ resolution
     def rules_for(self, task: Task) -> RuleSet:
-        spec = self.params["rules"]
-        if self.params["config"] not in ("flax", "full", "paper"):
+        choice = rule_choice(self.params, task)
+        if choice is None:
             return EMPTY_RULES
-        if isinstance(spec, RuleSet):
-            return spec
+        if isinstance(choice, RuleSet):
+            return choice
+        if choice == ANALYTIC:
+            return analytic_rules(task)
         arity = {n: len(a) for n, a in task.predicates.items()}
-        fingerprint = task.predicates_fingerprint()
-        spec_s = str(spec)
-        if spec_s == "none":
-            return EMPTY_RULES
-        if _is_rule_file(spec):
-            return self._load(spec_s, arity, fingerprint)
-        if _looks_like_path(spec_s):
-            raise RuleError(spec_s, ["no such rule file (a shipped tag has no '/' in it)"])
-        shipped = artifacts_for(fingerprint)
-        if spec_s == "auto" and self.params["config"] == "full":
-            generated = [a for a in shipped if a.tag.startswith("llm")]
-            if generated:
-                shipped = generated
-            elif shipped:
-                log.warning("config 'full': no LLM-generated artifact ships for %s; using '%s'. Generate "
-                            "one with llmflax rules generate and pass rules=PATH", _domain(task), shipped[0].tag)
-        if spec_s == "auto":
-            if not shipped:
-                return analytic_rules(task)
-            chosen = shipped[0]
-        else:
-            matches = [a for a in shipped if a.tag == spec_s]
-            if not matches:
-                have = ", ".join(a.tag for a in shipped) or "none"
-                raise RuleError(f"rules={spec_s!r}", [
-                    f"no shipped artifact tagged '{spec_s}' for {_domain(task)} "
-                    f"(predicates {fingerprint}); shipped tags for it: {have}"])
-            chosen = matches[0]
-        log.info("rules: %s", chosen.path)
-        return self._load(str(chosen.path), arity, fingerprint)
+        return self._load(choice, arity, task.predicates_fingerprint())
 
     def _load(self, path: str, arity: Mapping[str, int], fingerprint: str) -> RuleSet:
         """Load and check a rule file once per domain, not on every solve."""
@@ -281,11 +317,9 @@ class LLMFlaxPlanner:
             spec = "llm"
         if spec == "llm":
             return self._scorer("llm", {"backend": self.backend(), **opts})
-        if spec in ("auto", "gnn") and model is None and task is not None:
-            shipped = models_for(task.predicates_fingerprint())
-            if shipped:
-                model = shipped[0].path
-            elif spec == "gnn":
+        if task is not None and model is None:
+            model = model_choice(self.params, task)
+            if model is None and spec == "gnn":
                 raise ConfigError(f"scorer 'gnn': no model ships for {_domain(task)} (predicates "
                                   f"{task.predicates_fingerprint()}); train one with llmflax train-gnn or pass "
                                   "scorer_model=PATH")
@@ -297,15 +331,21 @@ class LLMFlaxPlanner:
 
     def _combined(self, task: Task | None, model, opts: Mapping[str, Any]) -> Scorer:
         """The GNN (the model given or shipped for the domain, if any) and the relaxed scorer."""
-        if model is None and task is not None:
-            shipped = models_for(task.predicates_fingerprint())
-            model = shipped[0].path if shipped else None
         parts = ([self._scorer("gnn", {"model": str(model)})] if model is not None else []) + \
             [self._scorer("relaxed", dict(opts))]
         key = ("combined", tuple(id(p) for p in parts))
         if key not in self._scorers:
             self._scorers[key] = scorers.get_scorer("combined", parts=tuple(parts))
         return self._scorers[key]
+
+    def prepare(self, task: Task) -> None:
+        """Resolve and load what ``task``'s domain needs (the rule artifact, a shipped GNN model),
+        so that the next solve of a problem of that domain pays for neither; nothing is scored.
+        The bench calls it before its clock starts; solving without it gives the same results."""
+        self.rules_for(task)
+        if self.params["config"] != "pure":
+            with self._lock:
+                self.scorer_for(task)
 
     # ------------------------------------------------------------------ solving
     def _score(self, task: Task, total: float) -> tuple[Mapping[str, float], list[Attempt], str]:

@@ -25,7 +25,7 @@ log = logging.getLogger("llmflax.gen_problems")
 #: the flags of the built-in families' parameters (a family lists the ones it takes in FLAGS)
 FAMILY_FLAGS = ("size", "walls", "heavy", "light", "boxes", "goal_weights", "cities", "locations", "packages",
                 "max_height", "planes", "keys", "lock_prob", "goals", "cross_city", "goal_bottom", "extra_roads",
-                "extra_road_prob", "extra_air_prob")
+                "extra_road_prob", "extra_air_prob", "blocks", "ontable", "buried", "floors", "passengers")
 
 
 def _floats(count: int | None, what: str):
@@ -41,11 +41,14 @@ def _floats(count: int | None, what: str):
 
 
 def _ints2(text: str) -> tuple[int, int]:
+    """MIN,MAX; a single N stands for N,N."""
     try:
-        a, b = (int(x) for x in text.split(","))
+        vals = [int(x) for x in text.split(",")]
     except ValueError:
-        raise argparse.ArgumentTypeError("give two comma-separated integers MIN,MAX") from None
-    return a, b
+        vals = []
+    if len(vals) not in (1, 2):
+        raise argparse.ArgumentTypeError("give two comma-separated integers MIN,MAX (or one integer N)")
+    return vals[0], vals[-1]
 
 
 _floats3 = _floats(3, "three comma-separated seconds: EASY,MEDIUM,HARD")
@@ -54,7 +57,8 @@ def add_parser(sub) -> None:
     ap = sub.add_parser(
         "gen-problems", help="generate benchmark problems that plain Fast Downward solves",
         description="Generate MazeNamo, SokomindPlus or DifficultLogistics problems that plain "
-                    "Fast Downward solves, in the shipped benchmarks' PDDL form, with an "
+                    "Fast Downward solves, in the shipped benchmarks' PDDL form, or object-rich "
+                    "Blocks, Logistics or Miconic problems in the IPC form, with an "
                     "index.json. Same seed and parameters give the same PDDL; difficulty labels "
                     "come from FD's time on this machine.")
     ap.add_argument("--family", default="mazenamo", metavar="|".join(GENERATORS.names()),
@@ -64,7 +68,8 @@ def add_parser(sub) -> None:
     add_output(ap, "output folder", required=True, old=("--out",))
     ap.add_argument("--difficulty", choices=DIFFICULTIES, help="keep only problems of this class")
     ap.add_argument("--fd-time-limit", type=float, help="seconds per FD call (default max(30, 3 x hard threshold))")
-    ap.add_argument("--min-plan-length", type=int, default=10, help="shortest accepted FD plan (10)")
+    ap.add_argument("--min-plan-length", type=int,
+                    help="shortest accepted FD plan (default: the family's; 10, blocks/logistics/miconic 4)")
     ap.add_argument("--thresholds", type=_floats3, metavar="E,M,H",
                     help="FD seconds bounding easy/medium/hard (default: per domain and size, "
                          "e.g. MazeNamo 10x10 1.5,4,10; they depend on the machine)")
@@ -87,20 +92,33 @@ def add_parser(sub) -> None:
                    metavar="MIN,MAX", help="box count between these fractions of the cells (0.06,0.2)")
     g.add_argument("--goal-weights", type=_floats(None, "comma-separated weights"), metavar="W1,W2,..",
                    help="weights of 1, 2, ... goal boxes (0.6,0.4)")
-    g = ap.add_argument_group("difficultlogistics (defaults: the shipped dev set)")
-    g.add_argument("--cities", type=int, help="cities (5)")
-    g.add_argument("--locations", type=_ints2, metavar="MIN,MAX", help="locations per city (8,12)")
-    g.add_argument("--packages", type=_ints2, metavar="MIN,MAX", help="packages per city (6,10)")
-    g.add_argument("--max-height", type=int, help="highest initial stack (3)")
-    g.add_argument("--planes", type=int, help="airplanes (2)")
+    g = ap.add_argument_group("difficultlogistics (defaults: the shipped dev set) and logistics")
+    g.add_argument("--cities", type=int, help="cities (5; logistics 20)")
+    g.add_argument("--locations", type=_ints2, metavar="MIN,MAX",
+                   help="locations per city (8,12; logistics: besides the airport, 2,4)")
+    g.add_argument("--packages", type=_ints2, metavar="MIN,MAX", help="packages per city (6,10; logistics: in all, 150)")
+    g.add_argument("--planes", type=int, help="airplanes (2; logistics 3)")
+    g.add_argument("--cross-city", type=float, help="probability that a goal is in another city (0.34; logistics 0.5)")
+    g = ap.add_argument_group("difficultlogistics")
     g.add_argument("--keys", type=int, help="key packages (2)")
     g.add_argument("--lock-prob", type=float, help="probability that a city has a locked location (0.5)")
-    g.add_argument("--goals", type=_ints2, metavar="MIN,MAX", help="goal packages (3,5)")
-    g.add_argument("--cross-city", type=float, help="probability that a goal is in another city (0.34)")
     g.add_argument("--goal-bottom", type=float, help="probability that a goal package is a stack's bottom (0.66)")
     g.add_argument("--extra-roads", type=int, help="tries per city to add a road beyond the tree (2)")
     g.add_argument("--extra-road-prob", type=float, help="success probability of each try (0.5)")
     g.add_argument("--extra-air-prob", type=float, help="probability of each air link beyond a spanning tree (0.5)")
+    g = ap.add_argument_group("difficultlogistics, blocks, logistics and miconic")
+    g.add_argument("--goals", type=_ints2, metavar="MIN,MAX",
+                   help="goal packages, atoms or passengers (3,5; blocks, logistics, miconic 2,5)")
+    g = ap.add_argument_group("difficultlogistics and blocks")
+    g.add_argument("--max-height", type=int, help="highest initial stack (3; blocks: tower, 10)")
+    g = ap.add_argument_group("blocks (the IPC 4-operator domain)")
+    g.add_argument("--blocks", type=_ints2, metavar="MIN,MAX", help="blocks, a count or a range (150)")
+    g.add_argument("--ontable", type=float, help="probability that a goal atom is (ontable x) (0.2)")
+    g.add_argument("--buried", type=float,
+                   help="probability that a goal block is drawn among the blocks under another (0.75)")
+    g = ap.add_argument_group("miconic (the IPC STRIPS domain)")
+    g.add_argument("--floors", type=int, help="floors (150)")
+    g.add_argument("--passengers", type=_ints2, metavar="MIN,MAX", help="passengers, a count or a range (600)")
     ap.set_defaults(func=cmd_gen_problems)
 
 

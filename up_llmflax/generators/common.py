@@ -48,6 +48,26 @@ def check_probability(name: str, value: float, *, below_one: bool = False) -> No
         raise ProblemGenerationError(f"{name} must be in [0, {'1)' if below_one else '1]'}, got {value}")
 
 
+def check_at_least(name: str, value: Any, low: int) -> int:
+    """An integer parameter of at least ``low``; the error names the parameter and the value."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ProblemGenerationError(f"{name} must be an integer of at least {low}, got {value!r}")
+    return value
+
+
+def fill(items: Sequence[str], first: str, indent: str = " ", width: int = 79) -> list[str]:
+    """``first`` followed by ``items`` separated by spaces, broken into lines of at most ``width``
+    characters (the continuation lines start with ``indent``), as the IPC problem files are."""
+    lines, line = [], first
+    for item in items:
+        if len(line) + 1 + len(item) > width and line.strip():
+            lines.append(line)
+            line = indent + item
+        else:
+            line = f"{line} {item}" if line.strip() else line + item
+    return lines + [line]
+
+
 def check_range(name: str, value: Any, low: int) -> tuple[int, int]:
     """A (min, max) pair of integers with ``low <= min <= max``."""
     try:
@@ -57,6 +77,13 @@ def check_range(name: str, value: Any, low: int) -> tuple[int, int]:
     if a < low or b < a:
         raise ProblemGenerationError(f"{name} must satisfy {low} <= MIN <= MAX, got {a},{b}")
     return a, b
+
+
+def check_count(name: str, value: Any, low: int) -> tuple[int, int]:
+    """Like :func:`check_range`, but a single integer ``N`` also stands for ``N,N``."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        value = (value, value)
+    return check_range(name, value, low)
 
 
 class ProblemFamily(ABC):

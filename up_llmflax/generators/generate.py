@@ -4,7 +4,9 @@ Each domain writes problems in exactly the form of its shipped benchmarks (``ben
 the forms and the proportions measured in the shipped files are described in
 :mod:`.sokomindplus` and :mod:`.difficultlogistics`,
 and for MazeNamo in
-:mod:`.mazenamo`.
+:mod:`.mazenamo`.  The object-rich variants of classic IPC domains (hundreds of objects, a goal
+naming a few) follow the layout of the IPC tasks; see :mod:`.blocks`, :mod:`.logistics` and
+:mod:`.miconic`.
 
 Parameters per domain (CLI flags; ``--family`` picks the domain, default mazenamo; ``--domain FILE``
 overrides the shipped domain file):
@@ -20,13 +22,23 @@ overrides the shipped domain file):
   package at the bottom of its stack), ``--extra-roads 2 --extra-road-prob 0.5`` (tries per
   city to add a road beyond the spanning tree), ``--extra-air-prob 0.5``.  The defaults are
   the shipped ``dev`` set; the ``train`` set is ``--cities 2 --locations 3,5 --packages 2,4
-  --max-height 2 --lock-prob 0.24 --goals 1,2 --goal-bottom 0.9``.
+  --max-height 2 --lock-prob 0.24 --goals 1,2 --goal-bottom 0.9``;
+* ``blocks`` (IPC 4-operator blocks world): ``--blocks 150`` (a count or MIN,MAX),
+  ``--max-height 10`` (towers of 1..10 blocks), ``--goals 2,5`` (atoms), ``--ontable 0.2`` (an
+  atom is ``(ontable x)``), ``--buried 0.75`` (a goal block is drawn among those under another);
+* ``logistics`` (typed IPC logistics): ``--cities 20``, ``--locations 2,4`` (per city, besides
+  its airport), ``--planes 3``, ``--packages 150`` (in all), ``--goals 2,5``, ``--cross-city 0.5``;
+* ``miconic`` (IPC STRIPS miconic): ``--floors 150``, ``--passengers 600``, ``--goals 2,5``.
+
+The minimum plan length is the family's (``--min-plan-length`` overrides): 10, but 4 for the
+three IPC variants, whose few-atom goals can be reached in a handful of steps.
 
 Candidate ``k`` of a run is drawn from ``random.Random(derive_seed(seed, k, domain))``, so the
 same seed and parameters give byte-identical PDDL, and problem N of a run does not depend on
 ``--count``.  A candidate is kept when a cheap check finds no certain dead end (MazeNamo: the
 goal is not walled off; SokomindPlus: every goal box and goal cell is in the robot's wall-free
-component and no goal box is stuck against two perpendicular walls), plain Fast Downward
+component and no goal box is stuck against two perpendicular walls; the IPC variants need none,
+their goals are reachable by construction), plain Fast Downward
 (lama-first) solves it within the time limit, its plan validates on the full task and is at
 least ``min_plan_length`` steps long.  Its difficulty comes from FD's wall-clock time
 (:func:`classify`) with per-domain, per-size thresholds (``default_thresholds`` of each domain;
@@ -98,6 +110,8 @@ class _Settings:
             raise ProblemGenerationError(f"count must be at least 1, got {count}")
         if difficulty is not None and difficulty not in DIFFICULTIES:
             raise ProblemGenerationError(f"difficulty must be one of {', '.join(DIFFICULTIES)}, got {difficulty!r}")
+        if min_plan_length is None:
+            min_plan_length = family.min_plan_length
         if min_plan_length < 0:
             raise ProblemGenerationError(f"min_plan_length must be at least 0, got {min_plan_length}")
         thresholds = tuple(float(t) for t in (thresholds or family.default_thresholds()))
@@ -198,11 +212,13 @@ class _Run:
 
 def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed: int = 0, *,
                     difficulty: str | None = None, fd_time_limit: float | None = None,
-                    min_plan_length: int = 10, thresholds: Sequence[float] | None = None,
+                    min_plan_length: int | None = None, thresholds: Sequence[float] | None = None,
                     max_attempts: int | None = None, domain_file: str | Path | None = None,
                     planner=None, validate: Callable[[Path, str, object], str] | None = None) -> Result:
     """Draw candidates 0, 1, ... of ``family`` until ``count`` are kept or ``max_attempts`` are
     drawn; write ``out_dir/problem_N.pddl`` and ``out_dir/index.json``.
+
+    ``min_plan_length`` defaults to the family's (``ProblemFamily.min_plan_length``).
 
     ``planner`` (default ``FastDownward()``) needs ``plan(domain_text, problem_text, limit)``
     returning an outcome with ``status``, ``plan``, ``seconds``; ``validate`` defaults to
