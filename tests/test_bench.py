@@ -11,7 +11,10 @@ import pytest
 from conftest import BENCH, DATA, MAZE_DOMAIN, REPO, shared_path
 
 from up_llmflax.errors import BenchError
+from up_llmflax.results import Status
 from up_llmflax.bench.aggregate import (
+    common_table,
+    wins_table,
     baselines_table,
     delta,
     main_table,
@@ -414,12 +417,119 @@ def test_sigterm_stops_the_run_kills_its_jobs_and_keeps_finished_rows(tmp_path, 
     assert list(private_tempdir.iterdir()) == []
 
 
-def test_rows_record_the_code_version(tmp_path):
-    from up_llmflax.bench.runner import code_version
+def test_rows_record_what_they_measured_by_content(tmp_path):
+    from up_llmflax.bench.provenance import file_digest, source_digest
 
-    v = code_version()
-    assert v and v != "unknown"
     suite = two_problem_suites(tmp_path)[0]
     with Results(tmp_path / "o") as results:
         (r,) = run_all(make_jobs([resolve("pure-fd")], [suite], "doors"), results, progress=False)
-    assert r["code_version"] == v
+    assert r["code_version"] == source_digest() and r["code_version"].startswith("src-")
+    assert r["content"]["domain"] == file_digest(suite.domain)
+    assert r["content"]["problem"] == file_digest(suite.problems[0])
+    assert r["content"]["rules"] == "none" and r["commit"]
+
+
+def _copy_suite(folder: Path, domain_text: str, problem_text: str) -> Suite:
+    """A suite named "probs" in ``folder`` (same name, whatever the folder)."""
+    d = folder / "probs"
+    d.mkdir(parents=True, exist_ok=True)
+    (folder / "domain.pddl").write_text(domain_text)
+    (d / "problem.pddl").write_text(problem_text)
+    return directory_suite(folder / "domain.pddl", d, 20.0)
+
+
+def test_rows_of_another_domain_problem_or_artifact_with_the_same_names_are_not_reused(tmp_path):
+    doors_d, doors_p = (DOORS / "domain.pddl").read_text(), (DOORS / "problem.pddl").read_text()
+    a = _copy_suite(tmp_path / "a", doors_d, doors_p)
+    with Results(tmp_path / "out") as results:
+        (first,) = run_all(make_jobs([resolve("pure-fd")], [a], "x"), results, progress=False)
+        # another folder, same suite and problem names, other problem content: a new job
+        b = _copy_suite(tmp_path / "b", doors_d, doors_p.replace("(:goal", " ; another problem\n (:goal"))
+        jobs_b = make_jobs([resolve("pure-fd")], [b], "x")
+        assert jobs_b[0].base_key() == make_jobs([resolve("pure-fd")], [a], "x")[0].base_key()
+        assert jobs_b[0].key() not in results.done()
+        # the same files again: done
+        assert make_jobs([resolve("pure-fd")], [a], "x")[0].key() in results.done()
+    # a rule artifact behind the same tag whose content changed: a new job
+    rules = tmp_path / "rules.json"
+    rules.write_text((REPO / "domains" / "mazenamo" / "rules" / "manual.json").read_text())
+    maze = Suite("m", "M", MAZE_DOMAIN, (DATA / "maze3" / "problem.pddl",), 20.0)
+    spec = ConfigSpec("mine", "llmflax", "Mine", {"config": "flax", "rules": str(rules), "scorer": "uniform"})
+    before = make_jobs([spec], [maze], "x")[0]
+    data = json.loads(rules.read_text())
+    data["provenance"]["notes"] = "edited"
+    rules.write_text(json.dumps(data))
+    after = make_jobs([spec], [maze], "x")[0]
+    assert before.base_key() == after.base_key() and before.key() != after.key()
+    assert before.to_json()["content"]["rules"] != after.to_json()["content"]["rules"]
+
+
+def test_a_missing_artifact_fails_before_anything_runs(tmp_path):
+    spec = ConfigSpec("mine", "llmflax", "Mine", {"config": "flax", "rules": "no-such-tag"})
+    with pytest.raises(BenchError, match="configuration 'mine' on .*no shipped artifact tagged 'no-such-tag'"):
+        make_jobs([spec], [Suite("m", "M", MAZE_DOMAIN, (DATA / "maze3" / "problem.pddl",), 20.0)], "x")
+
+
+def test_rerun_is_only_for_harness_failures_and_is_counted(tmp_path):
+    suite = two_problem_suites(tmp_path)[0]
+    jobs = make_jobs([resolve("pure-fd")], [suite], "doors")
+    with Results(tmp_path / "o") as results:
+        with pytest.raises(BenchError, match="only error, hard-limit may run again, not timeout"):
+            run_all(jobs, results, progress=False, rerun=["timeout"])
+        (r,) = run_all(jobs, results, progress=False)
+        results.append(dict(r, status="hard-limit", solved=False))
+        run_all(jobs, results, progress=False, rerun=["hard-limit"])
+        assert results.reruns([jobs[0].key()]) == 2  # the first row and the hard-limit row were superseded
+
+
+def test_report_flags_rows_of_mixed_code_and_lists_provenance():
+    rows = [row("s", "pure-fd", True, problem="p0", code_version="src-aaa", content={"rules": "none"}),
+            row("s", "pure-fd", True, problem="p1", code_version="src-bbb", content={"rules": "none"})]
+    text = report(rows)
+    assert "**Mixed rows:** pure-fd on s has rows of 2 different code versions" in text
+    assert "## Provenance" in text and "src-aaa, src-bbb" in text
+    clean = report([row("s", "pure-fd", True, problem="p0", code_version="src-aaa")])
+    assert "Mixed rows" not in clean
+
+
+def test_common_solved_ratios_and_wins_compare_problem_by_problem():
+    rows = [row("s", "pure-fd", True, 10.0, problem="p0"), row("s", "flax", True, 1.0, problem="p0"),
+            row("s", "pure-fd", True, 4.0, problem="p1"), row("s", "flax", True, 4.2, problem="p1"),
+            row("s", "pure-fd", False, problem="p2"), row("s", "flax", True, 2.0, problem="p2"),
+            row("s", "pure-fd", True, 1.0, problem="p3"), row("s", "flax", False, problem="p3")]
+    common = common_table(rows, ["pure-fd", "flax"])
+    # common solved: p0 and p1; medians 7.0 and 2.6; per-problem ratios 0.1 and 1.05
+    assert "| s | 2 | pure-fd | 7.000 | 1.00 | 1.00 |" in common
+    assert "|  |  | flax | 2.600 | 0.37 | 0.32 |" in common
+    wins = wins_table(rows, ["pure-fd", "flax"])
+    # flax vs pure-fd: wins p0 (faster) and p2 (only it solved), ties p1 (within 10 %), loses p3
+    assert "|  | flax | 2–1–1 |  |" in wins and "| s | pure-fd |  | 1–1–2 |" in wins
+
+
+def test_a_valid_plan_past_the_timeout_is_over_time_and_an_invalid_one_never_counts():
+    from up_llmflax.bench.worker import TIME_TOLERANCE, judge
+
+    assert judge(Status.SOLVED, 10.0 + TIME_TOLERANCE / 2, True, 10.0) == Status.SOLVED
+    assert judge(Status.SOLVED, 10.0 + TIME_TOLERANCE * 2, True, 10.0) == Status.OVER_TIME
+    assert judge(Status.SOLVED, 1.0, False, 10.0) == Status.INVALID_PLAN
+    assert judge(Status.TIMEOUT, 12.0, None, 10.0) == Status.TIMEOUT
+
+
+def test_the_worker_loads_rules_and_model_before_its_clock(monkeypatch):
+    """What the bench's ``seconds`` leaves out: after ``prepare``, a solve reads no rule file and
+    loads no model."""
+    from unified_planning.io import PDDLReader
+    from unified_planning.shortcuts import OneshotPlanner
+
+    import scorers.gnn
+    import up_llmflax.planner as planner_module
+
+    problem = PDDLReader().parse_problem(str(MAZE_DOMAIN), str(DATA / "maze3" / "problem.pddl"))
+    with OneshotPlanner(name="llmflax", params={"rules": "manual", "scorer": "gnn"}) as engine:
+        engine.prepare(problem)
+        calls = []
+        monkeypatch.setattr(planner_module, "load_rules", lambda *a, **k: calls.append(a) or None)
+        real = scorers.gnn.GNNScorer.__init__
+        monkeypatch.setattr(scorers.gnn.GNNScorer, "__init__", lambda *a, **k: calls.append(a) or real(*a, **k))
+        result = engine.solve(problem, timeout=20)
+    assert result.plan is not None and calls == []

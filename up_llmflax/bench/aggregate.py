@@ -14,6 +14,13 @@ Tables (Markdown):
 * ``baselines`` — the paper's Table "baselines": every configuration per task (Pure FD / PLOI /
   Manual / LLM-Flax, and any others run), best SR and best time in bold.
 * ``detail`` — everything per (task, configuration).
+* ``common`` — times on the problems *every* configuration shown solved: the median per
+  configuration, the ratio of medians to the reference configuration (the first one), and the
+  geometric mean of the per-problem ratios; means over different solved sets compare nothing.
+* ``wins`` — per task, each configuration against each peer, problem by problem: a win is a
+  problem it solved and the peer did not, or solved more than 10 % faster (``W–T–L``).
+* ``provenance`` — per configuration, the code and the rule artifact and model its rows
+  measured (by content); a task whose rows mix them is flagged.
 """
 
 from __future__ import annotations
@@ -216,20 +223,142 @@ def cost_table(summaries: Sequence[Summary]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: a time within this factor of the other counts as a tie in the win/loss count
+TIE = 1.1
+
+
+def _solved(r: dict[str, Any]) -> bool:
+    return r.get("solved") in (True, "True", "true", 1)
+
+
+def _by_problem(rows: Iterable[dict[str, Any]]) -> dict[str, dict[str, dict[str, dict]]]:
+    """suite -> config -> problem -> row."""
+    out: dict[str, dict[str, dict[str, dict]]] = {}
+    for r in rows:
+        out.setdefault(r["suite"], {}).setdefault(r["config"], {})[str(r["problem"])] = r
+    return out
+
+
+def _configs(rows: Sequence[dict[str, Any]], order: Sequence[str] | None) -> list[str]:
+    seen = list(dict.fromkeys(r["config"] for r in rows))
+    return [c for c in (order or seen) if c in seen] + [c for c in seen if order and c not in order]
+
+
+def common_table(rows: Sequence[dict[str, Any]], order: Sequence[str] | None = None) -> str:
+    """Times on the problems solved by every configuration of the task (see the module docstring)."""
+    configs = _configs(rows, order)
+    if len(configs) < 2:
+        return ""
+    ref = configs[0]
+    labels = {r["config"]: r.get("config_label") or r["config"] for r in rows}
+    lines = [f"| Task | common solved | Config | median s | ratio of medians to {labels[ref]} | "
+             f"geo. mean of per-problem ratios |", "|---|---|---|---|---|---|"]
+    for suite, per in _by_problem(rows).items():
+        here = [c for c in configs if c in per]
+        if ref not in here or len(here) < 2:
+            continue
+        problems = set.intersection(*({p for p, r in per[c].items() if _solved(r)} for c in here))
+        label = next(iter(per[ref].values())).get("suite_label") or suite
+        if not problems:
+            lines.append(f"| {label} | 0 | — | — | — | — |")
+            continue
+        base = {p: max(float(per[ref][p]["seconds"]), 1e-3) for p in problems}
+        ref_median = statistics.median(base.values())
+        for i, c in enumerate(here):
+            t = {p: max(float(per[c][p]["seconds"]), 1e-3) for p in problems}
+            med = statistics.median(t.values())
+            geo = math.exp(statistics.fmean(math.log(t[p] / base[p]) for p in problems))
+            lines.append(f"| {label if i == 0 else ''} | {len(problems) if i == 0 else ''} | {labels[c]} | {med:.3f} | "
+                         f"{med / ref_median:.2f} | {geo:.2f} |")
+    return "\n".join(lines) + "\n" if len(lines) > 2 else ""
+
+
+def _versus(a: dict | None, b: dict | None) -> int:
+    """+1 if ``a`` beats ``b`` on a problem, -1 if it loses, 0 for a tie (see :data:`TIE`)."""
+    sa, sb = bool(a) and _solved(a), bool(b) and _solved(b)
+    if sa != sb:
+        return 1 if sa else -1
+    if not sa:
+        return 0
+    ta, tb = max(float(a["seconds"]), 1e-3), max(float(b["seconds"]), 1e-3)
+    return 1 if ta * TIE < tb else -1 if tb * TIE < ta else 0
+
+
+def wins_table(rows: Sequence[dict[str, Any]], order: Sequence[str] | None = None) -> str:
+    """Per task, W–T–L of each configuration against each peer, problem by problem."""
+    configs = _configs(rows, order)
+    if len(configs) < 2:
+        return ""
+    labels = {r["config"]: r.get("config_label") or r["config"] for r in rows}
+    lines = ["| Task | Config | " + " | ".join(f"vs {labels[c]}" for c in configs) + " |",
+             "|---|---|" + "---|" * len(configs)]
+    for suite, per in _by_problem(rows).items():
+        problems = sorted(set().union(*(per[c].keys() for c in per)))
+        label = next(iter(next(iter(per.values())).values())).get("suite_label") or suite
+        for i, a in enumerate(c for c in configs if c in per):
+            cells = []
+            for b in configs:
+                if b == a or b not in per:
+                    cells.append("")
+                    continue
+                v = [_versus(per[a].get(p), per[b].get(p)) for p in problems]
+                cells.append(f"{v.count(1)}–{v.count(0)}–{v.count(-1)}")
+            lines.append(f"| {label if i == 0 else ''} | {labels[a]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def provenance_table(rows: Sequence[dict[str, Any]]) -> tuple[str, list[str]]:
+    """(table, warnings): per configuration the code and artifacts its rows measured; a warning
+    for every task where one configuration's rows mix several."""
+    per: dict[str, dict[str, set]] = {}
+    mixed = []
+    cells: dict[tuple[str, str], set] = {}
+    for r in rows:
+        content = r.get("content") or {}
+        what = (r.get("code_version") or content.get("code") or "?", content.get("rules", "-"),
+                content.get("model", "-"))
+        d = per.setdefault(r["config"], {"code": set(), "rules": set(), "model": set(), "commit": set()})
+        d["code"].add(what[0])
+        d["rules"].add(what[1])
+        d["model"].add(what[2])
+        d["commit"].add(r.get("commit") or "-")
+        cells.setdefault((r["suite"], r["config"]), set()).add(what)
+    for (suite, config), whats in cells.items():
+        if len(whats) > 1:
+            mixed.append(f"**Mixed rows:** {config} on {suite} has rows of {len(whats)} different code versions or "
+                         f"artifacts; its numbers do not describe one system.")
+    lines = ["| Config | code (source digest) | commit | rules | model |", "|---|---|---|---|---|"]
+    for c, d in per.items():
+        lines.append(f"| {c} | {', '.join(sorted(d['code']))} | {', '.join(sorted(d['commit']))} | "
+                     f"{', '.join(sorted(d['rules']))} | {', '.join(sorted(d['model']))} |")
+    return "\n".join(lines) + "\n", mixed
+
+
 def report(rows: Sequence[dict[str, Any]], order: Sequence[str] | None = None, header: str = "",
            pair: tuple[str, str] = ("flax-manual", "llm-flax")) -> str:
-    """The Markdown report: header, Table main (if both configurations ran), baselines, detail."""
+    """The Markdown report: header, Table main (if both configurations ran), baselines, common
+    solved, wins, detail, costs, provenance."""
     summaries = summarize(rows)
     if order:
         rank = {c: i for i, c in enumerate(order)}
         suites = {suite: i for i, suite in enumerate(dict.fromkeys(r["suite"] for r in rows))}
         summaries.sort(key=lambda s: (suites[s.suite], rank.get(s.config, len(rank))))
+    provenance, mixed = provenance_table(rows)
     parts = [header] if header else []
+    parts += mixed + ([""] if mixed else [])
     main = main_table(summaries, *pair)
     if main:
         parts += ["## Table main: manual vs LLM rules", "", main]
-    parts += ["## Table baselines", "", baselines_table(summaries, order), "## Detail", "", detail_table(summaries)]
+    parts += ["## Table baselines", "", baselines_table(summaries, order)]
+    common = common_table(rows, order)
+    if common:
+        parts += ["## Times on the problems every configuration solved", "", common]
+    wins = wins_table(rows, order)
+    if wins:
+        parts += [f"## Wins, ties and losses per problem (W–T–L; a tie is within {TIE:g}× in time)", "", wins]
+    parts += ["## Detail", "", detail_table(summaries)]
     costs = cost_table(summaries)
     if costs:
         parts += ["## Cost: what the planner calls cost (means per run)", "", costs]
+    parts += ["## Provenance: what the rows measured", "", provenance]
     return "\n".join(parts)

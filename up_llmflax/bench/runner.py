@@ -8,8 +8,10 @@ killed job leaves no files behind.
 
 Rows are appended to ``rows.jsonl`` as they finish (flushed one by one), so an interrupted run
 loses at most the jobs in flight. Starting again with the same output folder skips every job
-whose key is already there: configuration name *and* fingerprint (what runs), suite, problem and
-timeout.
+whose key is already there: configuration name *and* fingerprint (what runs), suite, problem,
+timeout, and the digest of what the row measured (:mod:`.provenance`: the domain and problem
+files' contents, the rule artifact and model the configuration resolves to, the code).  A job
+whose files or code changed runs again; the old row stays in the file but no longer counts.
 
 Timing noise: each worker process runs its numerical libraries with one thread
 (``OMP_NUM_THREADS=1`` and friends), and ``pin=True`` binds worker slot *i* to CPU *i*. Use at most
@@ -37,7 +39,6 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from queue import Queue
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any, Self
 
 from tqdm import tqdm
@@ -46,11 +47,14 @@ from ..errors import BenchError
 from ..planners.reaper import REAPER
 from ..results import Status
 from .configs import ConfigSpec
+from .provenance import content_key, git_commit, job_content, source_digest
 from .suites import Suite
 
 log = logging.getLogger(__name__)
 
 HARD_LIMIT, INTERRUPTED, ERROR = Status.HARD_LIMIT, Status.INTERRUPTED, Status.ERROR
+#: the statuses ``--rerun`` may run again: failures of the harness or the machine, not of a configuration
+RERUNNABLE = (str(Status.ERROR), str(Status.HARD_LIMIT))
 DEFAULT_GRACE = 20.0  # seconds past the timeout for process start, parsing and model loading
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 
@@ -59,7 +63,8 @@ FIELDS = ["benchmark", "suite", "suite_label", "group", "level", "problem", "con
           "timeout", "seed", "status", "solved", "seconds", "wall_seconds", "plan_length", "plan_valid", "stage",
           "total_objects", "step1_objects", "step2_objects", "step3_objects", "fallback_objects", "ploi_objects",
           "recovery_objects", "attempts", "ground_operators", "translate_seconds", "search_seconds", "llm_seconds",
-          "max_rss_mb", "engine_status", "error", "fingerprint", "code_version", "finished"]
+          "max_rss_mb", "engine_status", "error", "fingerprint", "content_key", "code_version", "commit", "run",
+          "finished"]
 
 
 @dataclass(frozen=True)
@@ -69,19 +74,32 @@ class Job:
     suite: Suite
     problem: Path
     seed: int
+    #: what the row will have measured, by content (see :func:`.provenance.job_content`)
+    content: tuple[tuple[str, str], ...] = ()
+
+    def base_key(self) -> tuple:
+        """The job as named: configuration, suite, problem, timeout (no contents)."""
+        return (self.config.name, self.config.fingerprint(), self.suite.name, self.problem.stem,
+                float(self.suite.timeout))
 
     def key(self) -> tuple:
-        return row_key({"config": self.config.name, "fingerprint": self.config.fingerprint(),
-                        "suite": self.suite.name, "problem": self.problem.stem, "timeout": self.suite.timeout})
+        return self.base_key() + (content_key(dict(self.content)),)
 
     def to_json(self) -> dict[str, Any]:
         s = self.suite
         return {"config": self.config.to_json(), "benchmark": self.benchmark, "suite": s.name,
                 "suite_label": s.label, "group": s.group, "level": s.level, "domain": str(s.domain),
-                "problem": str(self.problem), "timeout": s.timeout, "seed": self.seed}
+                "problem": str(self.problem), "timeout": s.timeout, "seed": self.seed,
+                "content": dict(self.content), "content_key": content_key(dict(self.content))}
 
 
 def row_key(row: dict[str, Any]) -> tuple:
+    """A row's key: its job's :meth:`Job.key` (rows written before contents were keyed have none
+    and never match a job)."""
+    return base_key(row) + (row.get("content_key", ""),)
+
+
+def base_key(row: dict[str, Any]) -> tuple:
     return (row["config"], row["fingerprint"], row["suite"], str(row["problem"]), float(row["timeout"]))
 
 
@@ -91,8 +109,11 @@ def job_seed(base: int, config: str, suite: str, problem: str) -> int:
 
 
 def make_jobs(configs: Sequence[ConfigSpec], suites: Sequence[Suite], benchmark: str, seed: int = 0) -> list[Job]:
-    """Problem-major order: all configurations of a problem run next to each other in time."""
-    return [Job(c, benchmark, s, p, job_seed(seed, c.name, s.name, p.stem))
+    """Problem-major order: all configurations of a problem run next to each other in time.
+    Each job's contents are read now (a missing artifact fails here, before anything runs)."""
+    code = source_digest()
+    return [Job(c, benchmark, s, p, job_seed(seed, c.name, s.name, p.stem),
+                tuple(sorted(job_content(c, s.domain, p, code).items())))
             for s in suites for p in s.problems for c in configs]
 
 
@@ -162,7 +183,9 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
                                                         "timeout", "seed")}
     row.update({"problem": Path(job["problem"]).stem, "config": spec.name, "config_label": spec.label,
                 "engine": spec.engine if spec.engine != "up" else f"up:{spec.up_name}",
-                "fingerprint": spec.fingerprint()})
+                "fingerprint": spec.fingerprint(), "content": job.get("content", {}),
+                "content_key": job.get("content_key", ""),
+                "code_version": job.get("content", {}).get("code", "")})
     limit = float(job["timeout"]) + grace
     tmp = tempfile.mkdtemp(prefix="llmflax-bench-")
     REAPER.add_dir(tmp)
@@ -296,6 +319,25 @@ class Results:
                 os.fsync(f.fileno())
             self.rows.append(row)
 
+    def latest_named(self, jobs: Sequence[Job]) -> list[dict[str, Any]]:
+        """The last row of each job *as named* (whatever its contents): what ``--report-only``
+        shows; the report lists the code and artifacts behind them."""
+        last: dict[tuple, dict] = {}
+        for r in self.rows:
+            if r.get("status") != INTERRUPTED:
+                last[base_key(r)] = r
+        return [last[j.base_key()] for j in jobs if j.base_key() in last]
+
+    def reruns(self, keys: Iterable[tuple]) -> int:
+        """Rows superseded by a rerun of the same job (same contents), among ``keys``."""
+        wanted = set(keys)
+        seen: dict[tuple, int] = {}
+        for r in self.rows:
+            k = row_key(r)
+            if k in wanted and r.get("status") != INTERRUPTED:
+                seen[k] = seen.get(k, 0) + 1
+        return sum(n - 1 for n in seen.values())
+
     def latest(self, keys: Iterable[tuple] | None = None) -> list[dict[str, Any]]:
         """One row per key (the last written), optionally only for ``keys``, in file order."""
         last = self._last()
@@ -305,24 +347,6 @@ class Results:
 
 
 # ---------------------------------------------------------------------------------- many jobs
-def code_version() -> str:
-    """The code the workers run: the git commit of the checkout (``+dirty`` with local edits), or
-    the installed package's version. The workers import the package afresh for every run, so
-    editing the checkout during a run changes what the later rows measured."""
-    root = Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short=10", "HEAD"], cwd=root, capture_output=True,
-                              text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-        return head + ("+dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        try:
-            return "up-llmflax " + version("up-llmflax")
-        except PackageNotFoundError:
-            return "unknown"
-
-
 def _progress(total: int, enabled: bool):
     return tqdm(total=total, unit="run", desc="bench", file=sys.stderr, disable=not enabled or total == 0,
                 dynamic_ncols=True, smoothing=0.1)
@@ -335,25 +359,33 @@ def _describe(row: dict[str, Any]) -> str:
 
 def run_all(jobs: Sequence[Job], results: Results, *, workers: int = 1, scheduler: Any = None,
             grace: float = DEFAULT_GRACE, pin: bool = False, progress: bool = True,
-            rerun: Iterable[str] = (), on_row: Callable[[dict], None] | None = None) -> list[dict[str, Any]]:
+            rerun: Iterable[str] = (), on_row: Callable[[dict], None] | None = None,
+            run_id: str = "") -> list[dict[str, Any]]:
     """Run the jobs not yet in ``results``; returns the rows of all ``jobs`` (old and new).
 
-    ``rerun``: statuses (``error``, ``hard-limit``, ``timeout``, …) whose jobs run again; the new
-    row supersedes the old one, which stays in the file.
+    ``rerun``: statuses whose jobs run again, ``error`` and ``hard-limit`` only (a rerun of a
+    timeout would give a configuration a second try); the new row supersedes the old one, which
+    stays in the file and is counted in the report.
 
     ``scheduler``: a Dask scheduler address (``tcp://host:8786``) or a ``distributed`` cluster
     object; then Dask's workers run the jobs (each still in its own process, with the hard
     limit) and ``workers`` is ignored.
     """
+    bad = sorted(set(rerun) - set(RERUNNABLE))
+    if bad:
+        raise BenchError(f"--rerun: only {', '.join(RERUNNABLE)} may run again, not {', '.join(bad)} (a second "
+                         "try at a problem a configuration failed on would favour it)")
     done = results.done(rerun)
     todo = [j for j in jobs if j.key() not in done]
     if len(todo) < len(jobs):
         log.info("resuming: %d of %d runs already in %s", len(jobs) - len(todo), len(jobs), results.path)
     bar = _progress(len(todo), progress)
-    version = code_version()
+    code = source_digest()
+    commit = git_commit()
 
     def finished(row: dict[str, Any]) -> None:
-        row["code_version"] = version
+        row["commit"] = commit
+        row["run"] = run_id
         results.append(row)
         bar.set_postfix_str(_describe(row), refresh=False)
         bar.update(1)
@@ -368,6 +400,9 @@ def run_all(jobs: Sequence[Job], results: Results, *, workers: int = 1, schedule
             _run_local(todo, max(1, int(workers)), grace, pin, finished)
     finally:
         bar.close()
+    if source_digest() != code:
+        log.warning("the package's source changed during the run (%s -> %s): rows finished after the change "
+                    "ran other code than their key says; run again to measure one version", code, source_digest())
     return results.latest([j.key() for j in jobs])
 
 

@@ -170,12 +170,20 @@ def run(job: dict[str, Any]) -> dict[str, Any]:
     if plan is not None:
         out["plan_length"] = len(plan.actions)
         out["plan_valid"] = _validate(problem, plan)
-        if not out["plan_valid"]:
-            out["status"] = Status.INVALID_PLAN
-            out["error"] = "the plan does not pass unified-planning's SequentialPlanValidator"
-        elif out["seconds"] > timeout + TIME_TOLERANCE:
-            out["status"] = Status.OVER_TIME
+    out["status"] = judge(out["status"], out["seconds"], out["plan_valid"], timeout)
+    if out["status"] == Status.INVALID_PLAN:
+        out["error"] = "the plan does not pass unified-planning's SequentialPlanValidator"
     return out
+
+
+def judge(status: Status, seconds: float, plan_valid: bool | None, timeout: float) -> Status:
+    """The row's status: a plan counts only when UP's validator accepts it (else ``invalid-plan``)
+    and it came within the timeout plus :data:`TIME_TOLERANCE` (else ``over-time``)."""
+    if plan_valid is None:
+        return status
+    if not plan_valid:
+        return Status.INVALID_PLAN
+    return Status.OVER_TIME if seconds > timeout + TIME_TOLERANCE else status
 
 
 def _peak_rss_mb() -> float:

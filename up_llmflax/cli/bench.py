@@ -31,7 +31,7 @@ from ..bench.aggregate import report, summarize
 from ..bench.configs import CONFIGS, ConfigOptions, installed_up_planners, load_config_file, resolve
 from ..bench.experiments import EXPERIMENTS
 from ..bench.plots import pipeline_trace, result_plots
-from ..bench.runner import DEFAULT_GRACE, FIELDS, Results, make_jobs, run_all, usable_cpus
+from ..bench.runner import DEFAULT_GRACE, FIELDS, Results, make_jobs, row_key, run_all, usable_cpus
 from ..bench.suites import PRESETS, Suite, directory_suite, preset_suites
 from ..errors import BenchError
 from .common import EXIT_OK, add_llm_options, add_output, add_verbose, llm_spec
@@ -126,15 +126,47 @@ def _write_outputs(folder: Path, rows: list[dict], order: Sequence[str], header:
     return text
 
 
-def _header(args, argv: Sequence[str], suites: list[Suite], configs: Sequence[str]) -> str:
+def _record_command(folder: Path, argv: Sequence[str]) -> str:
+    """Append this invocation to ``commands.jsonl``; its run id goes into every row it writes."""
+    run_id = f"{datetime.now(UTC):%Y%m%dT%H%M%S}-{os.getpid()}"
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / "commands.jsonl", "a") as f:
+        f.write(json.dumps({"run": run_id, "command": "llmflax bench " + shlex.join(argv),
+                            "started": datetime.now(UTC).isoformat(timespec="seconds")}) + "\n")
+    return run_id
+
+
+def _commands(folder: Path, rows: Sequence[dict]) -> list[str]:
+    """The commands whose runs wrote ``rows`` (from ``commands.jsonl``), oldest first."""
+    used = {r.get("run") for r in rows}
+    path = folder / "commands.jsonl"
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            entry = json.loads(line)
+        except ValueError:
+            continue
+        if entry.get("run") in used:
+            n = sum(1 for r in rows if r.get("run") == entry["run"])
+            out.append(f"`{entry['command']}` ({entry['started']}: {n} of these rows)")
+    return out
+
+
+def _header(args, argv: Sequence[str], suites: list[Suite], configs: Sequence[str], folder: Path,
+            rows: Sequence[dict], reruns: int) -> str:
     cpus = len(usable_cpus())
     where = f"Dask cluster ({args.scheduler})" if args.scheduler else (
         f"{args.workers} worker(s){' pinned' if args.pin else ''} on {cpus} CPU(s)")
     timeouts = ", ".join(f"{s.label} {s.timeout:g} s" for s in suites)
-    return (f"# Benchmark results\n\n`llmflax bench {shlex.join(argv)}`\n\n"
+    made = _commands(folder, rows)
+    made_by = ("Rows written by:\n\n" + "\n".join(f"* {c}" for c in made) + "\n\n") if made else ""
+    return (f"# Benchmark results\n\n`llmflax bench {shlex.join(argv)}`\n\n{made_by}"
             f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC, Python {platform.python_version()}, {where}. "
             f"Configurations: {', '.join(configs)}. Timeouts: {timeouts}. SR counts valid plans (checked by "
-            "unified-planning's validator) within the timeout; times are means over solved problems.\n")
+            "unified-planning's validator) within the timeout; times are means over solved problems. "
+            f"Reruns (--rerun of error or hard-limit rows): {reruns}.\n")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -164,7 +196,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     folder = Path(folder)
     jobs = make_jobs(specs, suites, benchmark, args.seed)
     if args.report_only:
-        rows = Results(folder, writer=False).latest([j.key() for j in jobs])
+        results = Results(folder, writer=False)
+        rows = results.latest_named(jobs)  # whatever code made them: the provenance section says which
         if not rows:
             raise BenchError(f"{folder / 'rows.jsonl'}: no rows for these configurations and suites")
     else:
@@ -173,10 +206,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
         log.info("%d runs (%d configurations × %d problems) into %s", len(jobs), len(specs),
                  sum(len(s.problems) for s in suites), folder)
         with Results(folder) as results:
+            run_id = _record_command(folder, argv)
             rows = run_all(jobs, results, workers=args.workers, scheduler=args.scheduler, grace=args.grace,
                            pin=args.pin, progress=not args.no_progress,
-                           rerun=[s for s in args.rerun.split(",") if s])
-    text = _write_outputs(folder, rows, names, _header(args, argv, suites, names))
+                           rerun=[s for s in args.rerun.split(",") if s], run_id=run_id)
+    reruns = results.reruns(row_key(r) for r in rows)
+    text = _write_outputs(folder, rows, names, _header(args, argv, suites, names, folder, rows, reruns))
     print(text)
     if args.plot:
         _plots(args, rows, suites, specs, folder)
