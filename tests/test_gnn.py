@@ -152,4 +152,4 @@ def test_gnn_without_a_model_for_the_domain_is_a_clear_error():
     t = task_from_pddl(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
     with pytest.raises(ConfigError, match="no model ships for domain 'doors'"):
         LLMFlaxPlanner(scorer="gnn").scorer_for(t)
-    assert LLMFlaxPlanner().scorer_for(t).name == "uniform"
+    assert LLMFlaxPlanner().scorer_for(t).name == "relaxed"  # auto: the training-free scorer, not uniform

@@ -113,7 +113,9 @@ class Context:
     """What the steps share during one ``solve``."""
 
     task: Task
-    scores: Mapping[str, float]
+    #: object scores, or a function that makes them (with the attempts to record for it): called
+    #: on first use, so a task solved before any step needs scores never pays for scoring
+    given_scores: Mapping[str, float] | Callable[[], tuple[Mapping[str, float], Sequence[Attempt]]]
     rules: RuleSet
     planner: SubtaskPlanner
     budget: Budget
@@ -205,6 +207,19 @@ class Context:
             log.warning("%s: %s %s (exit code %s); last lines of its log:\n%s",
                         stage, name, out.status, out.exit_code, tail)
         return out
+
+    @property
+    def scores(self) -> Mapping[str, float]:
+        if callable(self.given_scores):
+            values, attempts = self.given_scores()
+            self.attempts.extend(attempts)
+            self.given_scores = values or dict.fromkeys(self.task.objects, 0.5)
+        return self.given_scores
+
+    @property
+    def scored(self) -> bool:
+        """True once the scores exist (a lazy scorer has run)."""
+        return not callable(self.given_scores)
 
     def accept(self, stage: str, steps) -> bool:
         """True if ``steps`` solves the full task; otherwise log and record why not."""
@@ -518,17 +533,19 @@ def configuration(name: str, budget: Budget, recovery: Step | None = None) -> li
 CONFIGS = ("flax", "ploi", "pure", "full", "paper")
 
 
-def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | None = None,
+def run_loop(task: Task, *, config: str = "flax",
+             scores: Mapping[str, float] | Callable[[], tuple[Mapping[str, float], Sequence[Attempt]]] | None = None,
              rules: RuleSet = EMPTY_RULES, planner: SubtaskPlanner | None = None,
              budget: Budget = Budget(), timeout: float = 60.0, start: float | None = None,
              steps: Sequence[Step] | None = None,
              clock: Callable[[], float] = time.monotonic, preface: Sequence[Attempt] = ()) -> PlanningResult:
     """Run one configuration on ``task`` within ``timeout`` seconds counted from ``start``.
 
-    ``preface`` holds attempts made before the loop (object scoring), so they appear in the
-    result's trace and metrics.
+    ``scores`` may be a function returning (scores, attempts): it is called when a step first
+    needs scores, and its attempts (object scoring) go into the trace there.  ``preface`` holds
+    attempts made before the loop, so they appear in the result's trace and metrics.
     """
-    ctx = Context(task=task, scores=scores or dict.fromkeys(task.objects, 0.5), rules=rules,
+    ctx = Context(task=task, given_scores=scores or dict.fromkeys(task.objects, 0.5), rules=rules,
                   planner=planner or FastDownward(), budget=budget,
                   start=clock() if start is None else start, timeout=timeout, clock=clock,
                   attempts=list(preface), aware=config in ("flax", "full"))
@@ -552,5 +569,6 @@ def run_loop(task: Task, *, config: str = "flax", scores: Mapping[str, float] | 
     else:
         status, message = Status.UNSOLVABLE_INCOMPLETE, "every attempted (pruned) task was unsolvable"
     return PlanningResult(status, plan, stage, tuple(ctx.attempts), seconds, len(task.objects), message,
-                          ctx.last_log, rules.source if not rules.empty else "", "", dict(ctx.scores),
+                          ctx.last_log, rules.source if not rules.empty else "", "",
+                          dict(ctx.scores) if ctx.scored else {},
                           plan_cost=ctx.plan_cost if plan is not None else None)

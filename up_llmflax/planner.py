@@ -380,15 +380,21 @@ class LLMFlaxPlanner:
             margin = total / 10
             log.warning("margin %.2fs would leave no time of the %.2fs timeout; using %.2fs", self.margin, total, margin)
         rules = self.rules_for(task)
-        scores, preface, scorer_name = self._score(task, total)
+        used: list[str] = []
+
+        def score():  # when a step first needs scores: a task solved before that is never scored
+            values, attempts, name = self._score(task, total)
+            used.append(name)
+            return values, attempts
+
         budget_time = max(0.0, total - margin)
         recovery = None
         if self.recovery_policy is not None:
             recovery = make_recovery(self.backend, self.recovery_policy)
         steps = configuration(self.params["config"], self.budget, recovery)
-        result = run_loop(task, config=self.params["config"], scores=scores, rules=rules,
+        result = run_loop(task, config=self.params["config"], scores=score, rules=rules,
                           planner=self.subtask_planner, budget=self.budget, timeout=budget_time, start=start,
-                          steps=steps, preface=preface)
+                          steps=steps)
         if result.status == Status.TIMEOUT:  # the timeout asked for, not the budget after the margin
             result = replace(result, message=f"no plan within {total:g}s")
-        return replace(result, scorer=scorer_name)
+        return replace(result, scorer=used[0] if used else "")

@@ -20,6 +20,7 @@ import logging
 import os
 import re
 import resource
+import select
 import signal
 import subprocess
 import sys
@@ -134,11 +135,8 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> tup
         _LIVE_GROUPS.add(proc.pid)
     REAPER.add_group(proc.pid)  # killed even if this process is
     _cpu_limit(proc.pid, deadline)
-    timed_out = False
     try:
-        proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-    except subprocess.TimeoutExpired:
-        timed_out = True
+        timed_out = not _wait_until(proc, deadline)
     finally:
         _kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
         proc.wait()
@@ -146,6 +144,32 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> tup
             _LIVE_GROUPS.discard(proc.pid)
         REAPER.drop_group(proc.pid)
     return (None if timed_out else proc.returncode), timed_out
+
+
+def _wait_until(proc: subprocess.Popen, deadline: float) -> bool:
+    """Wait for ``proc`` to end, at most until ``deadline``; True if it ended.  Woken by the exit
+    itself (a pidfd), not by polling: ``Popen.wait(timeout)`` sleeps up to 50 ms between looks,
+    which a translator and a search that each take 0.1 s would pay twice."""
+    try:
+        fd = os.pidfd_open(proc.pid)
+    except (AttributeError, OSError):  # not Linux 5.3+: Python's polling wait
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            return True
+        except subprocess.TimeoutExpired:
+            return False
+    try:
+        poller = select.poll()
+        poller.register(fd, select.POLLIN)
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return proc.poll() is not None
+            if poller.poll(left * 1000):
+                proc.wait()
+                return True
+    finally:
+        os.close(fd)
 
 
 def _cpu_limit(pid: int, deadline: float) -> None:
@@ -257,7 +281,8 @@ class FastDownward(SubtaskPlanner):
                 search = self.cost_search_args() if action_costs else self.search_args
                 code, timed_out, phases = self._direct(d, p, plan, tmp, log_file, deadline, search)
         text = Path(log_path).read_text(errors="replace")
-        return _outcome(code, timed_out, _read_plan(tmp, plan), time.monotonic() - start, text, phases)
+        return _outcome(code, timed_out, _read_plan(tmp, plan, complete_only=timed_out), time.monotonic() - start,
+                        text, phases)
 
     def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str]):
         """Translator, then search; (exit code, timed out, phase seconds)."""
@@ -279,16 +304,19 @@ class FastDownward(SubtaskPlanner):
         return code, timed_out, (translate, time.monotonic() - t1)
 
 
-def _read_plan(tmp: str, plan: str) -> tuple[tuple[str, ...], ...] | None:
-    """The plan file, or the last numbered one an anytime configuration wrote."""
+def _read_plan(tmp: str, plan: str, complete_only: bool = False) -> tuple[tuple[str, ...], ...] | None:
+    """The plan file, or the last numbered one an anytime configuration wrote; with ``complete_only``
+    (the search was killed) the last one FD finished writing (it ends with the plan's cost)."""
     candidates = [plan] if os.path.exists(plan) else []
     numbered = sorted((f for f in os.listdir(tmp) if f.startswith("sas_plan.")),
                       key=lambda f: int(f.rsplit(".", 1)[1]) if f.rsplit(".", 1)[1].isdigit() else -1)
     if numbered:
-        candidates = [os.path.join(tmp, numbered[-1])]
-    if not candidates:
-        return None
-    return parse_plan(Path(candidates[0]).read_text())
+        candidates = [os.path.join(tmp, f) for f in numbered]
+    for path in reversed(candidates):
+        text = Path(path).read_text()
+        if not complete_only or _PLAN_COST.search(text):
+            return parse_plan(text)
+    return None
 
 
 def parse_plan(text: str) -> tuple[tuple[str, ...], ...]:
@@ -301,6 +329,7 @@ def parse_plan(text: str) -> tuple[tuple[str, ...], ...]:
     return tuple(steps)
 
 
+_PLAN_COST = re.compile(r"^; cost = ", re.M)  # the last line FD writes to a plan file
 _OPERATORS = re.compile(r"^Translator operators: (\d+)", re.M)
 _TRANSLATED = re.compile(r"^Done! \[[\d.]+s CPU, ([\d.]+)s wall-clock\]", re.M)
 _SEARCHED = re.compile(r"\] Search time: ([\d.]+)s", re.M)
@@ -324,6 +353,8 @@ def costs(text: str, phases: tuple[float | None, float | None] | None = None) ->
 def _outcome(code, timed_out, steps, seconds, text, phases=None) -> PlanOutcome:
     extra = {**costs(text, phases), "relaxed_unsolvable": bool(_RELAXED_UNSOLVABLE.search(text))}
     if timed_out:
+        if steps is not None:  # an anytime search cut off while looking for a better plan: keep the one found
+            return PlanOutcome(Status.SOLVED, steps, seconds, None, text, **extra)
         return PlanOutcome(Status.TIMEOUT, None, seconds, None, text, **extra)
     # exit codes: https://www.fast-downward.org/ExitCodes
     if code in (0, 1, 2, 3) and steps is not None:
