@@ -10,7 +10,7 @@ from up_llmflax.shipped import artifacts_for
 from up_llmflax.task import predicates_fingerprint
 
 RULES = REPO / "domains" / "mazenamo" / "rules"
-TAGS = ["paper-gemma3-12b", "paper-qwen2.5-14b", "paper-llama3.1-8b", "paper-mistral-7b"]
+TAGS = ["paper-gemma3-12b", "paper-gemma3-12b-3comp", "paper-qwen2.5-14b", "paper-llama3.1-8b", "paper-mistral-7b"]
 
 
 def manual():
@@ -33,14 +33,27 @@ def test_gemma_matches_the_papers_description():
     assert oat == manual().complementary[0]
 
 
+def test_gemma_three_rule_variant_and_the_papers_contradiction_are_said():
+    seven = load_rules(RULES / "paper-gemma3-12b.json")
+    three = load_rules(RULES / "paper-gemma3-12b-3comp.json")
+    assert {r.predicate for r in three.complementary} == {"upon", "oat", "rat"}
+    assert [r.content_key() for r in three.relaxation[0]] == [r.content_key() for r in seven.relaxation[0]]
+    for rules in (seven, three):
+        assert "contradicts itself" in rules.provenance["notes"] and "3 complementary" in rules.provenance["notes"]
+
+
 def test_qwen_adds_clear_and_keeps_three_spatial_rules():
     q = load_rules(RULES / "paper-qwen2.5-14b.json")
     assert dict(q.relaxation[0][0].precond) == {"islight": (0,), "clear": (0,)}
     assert {r.predicate for r in q.complementary} == {"rat", "oat", "upon"}
 
 
-def test_mistral_removes_heavy_boxes_too():
+def test_mistral_reconstruction_removes_heavy_boxes_too():
+    """The paper prints no Mistral rule; it says in one sentence that its rules "remove heavy
+    obstacles as well as light ones".  The artifact is our reconstruction of that sentence, and
+    says so; this pins the reconstruction, not a rule of the paper."""
     m = load_rules(RULES / "paper-mistral-7b.json")
+    assert "Reconstructed: rule0 is the manual light-box rule and rule1 removes heavy boxes" in m.provenance["notes"]
     assert {p for r in m.relaxation[0] for p, _ in r.precond} == {"islight", "isheavy"}
 
 
