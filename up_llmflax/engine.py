@@ -11,15 +11,17 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import IO, Callable, Optional
+from typing import IO, Callable, Iterator, Optional
 
 import unified_planning as up
 from unified_planning.engines import Credits, Engine
+from unified_planning.engines.mixins.anytime_planner import AnytimeGuarantee, AnytimePlannerMixin
 from unified_planning.engines.mixins.oneshot_planner import OneshotPlannerMixin
 from unified_planning.engines.results import LogLevel, LogMessage, PlanGenerationResult
 from unified_planning.engines.results import PlanGenerationResultStatus as UPStatus
 from unified_planning.model import ProblemKind
 
+from .anytime import solutions
 from .errors import ConfigError, LLMFlaxError, RuleError, ScorerError, UnsupportedProblemError
 from .planner import LLMFlaxPlanner
 from .results import PlanningResult, Status
@@ -72,12 +74,14 @@ def _supported_kind() -> ProblemKind:
     return kind
 
 
-class LLMFlaxEngine(Engine, OneshotPlannerMixin):
-    """Flax planning loop on Fast Downward.  ``params`` are those of :class:`LLMFlaxPlanner`."""
+class LLMFlaxEngine(Engine, OneshotPlannerMixin, AnytimePlannerMixin):
+    """Flax planning loop on Fast Downward, as a OneshotPlanner and an AnytimePlanner (increasing
+    quality).  ``params`` are those of :class:`LLMFlaxPlanner`."""
 
     def __init__(self, **params):
         Engine.__init__(self)
         OneshotPlannerMixin.__init__(self)
+        AnytimePlannerMixin.__init__(self)
         self._planner = LLMFlaxPlanner(**params)
         # we answer UNSUPPORTED_PROBLEM with a reason rather than letting UP raise
         self.skip_checks = True
@@ -120,28 +124,48 @@ class LLMFlaxEngine(Engine, OneshotPlannerMixin):
         start = time.monotonic()
         if heuristic is not None:
             log.warning("llmflax ignores the heuristic argument")
+        results = self._results(problem, lambda task: [(self._planner.solve_task(task, timeout, start), True)],
+                                output_stream)
+        return next(results)
+
+    def _get_solutions(self, problem: "up.model.AbstractProblem", timeout: Optional[float] = None,
+                       output_stream: Optional[IO[str]] = None) -> Iterator[PlanGenerationResult]:
+        """Anytime: the loop's plan as soon as it has one, then strictly better ones (see
+        :mod:`up_llmflax.anytime`), each ``INTERMEDIATE``; the last result is the final answer."""
+        start = time.monotonic()
+        yield from self._results(problem, lambda task: solutions(self._planner, task, timeout, start), output_stream)
+
+    @staticmethod
+    def ensures(anytime_guarantee) -> bool:
+        return anytime_guarantee == AnytimeGuarantee.INCREASING_QUALITY
+
+    def _results(self, problem, run, output_stream: Optional[IO[str]] = None) -> Iterator[PlanGenerationResult]:
+        """``run(task)``'s ``(result, final)`` pairs as UP results (``INTERMEDIATE`` unless final);
+        problems we cannot take, and our errors, as one result that says why (errors in the user's
+        input are raised)."""
         kind = problem.kind
         if not self.supports(kind):
             extra = [f"{feature}" for feature in kind.features if feature not in _supported_kind().features]
-            return self._fail(UPStatus.UNSUPPORTED_PROBLEM,
-                              f"unsupported problem features: {', '.join(sorted(extra))}")
+            yield self._fail(UPStatus.UNSUPPORTED_PROBLEM, f"unsupported problem features: {', '.join(sorted(extra))}")
+            return
         try:
             task, mapping = task_from_up(problem)
-            result = self._planner.solve_task(task, timeout, start)
+            for result, final in run(task):
+                messages = [LogMessage(LogLevel.INFO, line) for line in result.trace()]
+                level = LogLevel.ERROR if result.status == Status.ERROR else LogLevel.INFO
+                messages.append(LogMessage(level, result.message))
+                if output_stream is not None:
+                    output_stream.write("\n".join(m.message for m in messages) + "\n")
+                plan = mapping.to_up_plan(problem, result.plan) if result.plan is not None else None
+                status = result_status(result) if final else UPStatus.INTERMEDIATE
+                yield PlanGenerationResult(status, plan, self.name, metrics=result.to_up_metrics(),
+                                           log_messages=messages)
         except UnsupportedProblemError as exc:
-            return self._fail(UPStatus.UNSUPPORTED_PROBLEM, str(exc))
+            yield self._fail(UPStatus.UNSUPPORTED_PROBLEM, str(exc))
         except (RuleError, ConfigError, ScorerError):
             raise  # the user's input is wrong: say so loudly, naming file and field
         except LLMFlaxError as exc:
-            return self._fail(UPStatus.INTERNAL_ERROR, str(exc))
-        messages = [LogMessage(LogLevel.INFO, line) for line in result.trace()]
-        level = LogLevel.ERROR if result.status == Status.ERROR else LogLevel.INFO
-        messages.append(LogMessage(level, result.message))
-        if output_stream is not None:
-            output_stream.write("\n".join(m.message for m in messages) + "\n")
-        plan = mapping.to_up_plan(problem, result.plan) if result.plan is not None else None
-        return PlanGenerationResult(result_status(result), plan, self.name,
-                                    metrics=result.to_up_metrics(), log_messages=messages)
+            yield self._fail(UPStatus.INTERNAL_ERROR, str(exc))
 
     def _fail(self, status: UPStatus, message: str) -> PlanGenerationResult:
         log.warning("llmflax: %s", message)

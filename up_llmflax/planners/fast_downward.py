@@ -17,6 +17,7 @@ import functools
 import importlib.resources
 import json
 import logging
+import math
 import os
 import re
 import resource
@@ -27,6 +28,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import ConfigError, PlannerError
@@ -122,8 +124,11 @@ def _kill_leftovers() -> None:  # pragma: no cover - only at interpreter exit
             _kill_group(pgid)
 
 
-def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> tuple[int | None, bool]:
-    """Run ``cmd`` in its own process group until ``deadline``; (exit code, timed out)."""
+def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
+         tick: Callable[[], bool] | None = None) -> tuple[int | None, bool]:
+    """Run ``cmd`` in its own process group until ``deadline``; (exit code, timed out).  ``tick``,
+    if given, is called about ten times a second while it runs; when it returns True the run is
+    stopped (and counts as timed out)."""
     try:
         proc = subprocess.Popen(cmd, cwd=cwd, stdout=log_file, stderr=subprocess.STDOUT,
                                 stdin=stdin if stdin is not None else subprocess.DEVNULL,
@@ -136,7 +141,7 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> tup
     REAPER.add_group(proc.pid)  # killed even if this process is
     _cpu_limit(proc.pid, deadline)
     try:
-        timed_out = not _wait_until(proc, deadline)
+        timed_out = not _wait_until(proc, deadline, tick)
     finally:
         _kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
         proc.wait()
@@ -146,30 +151,41 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> tup
     return (None if timed_out else proc.returncode), timed_out
 
 
-def _wait_until(proc: subprocess.Popen, deadline: float) -> bool:
-    """Wait for ``proc`` to end, at most until ``deadline``; True if it ended.  Woken by the exit
-    itself (a pidfd), not by polling: ``Popen.wait(timeout)`` sleeps up to 50 ms between looks,
-    which a translator and a search that each take 0.1 s would pay twice."""
+def _wait_until(proc: subprocess.Popen, deadline: float, tick: Callable[[], bool] | None = None) -> bool:
+    """Wait for ``proc`` to end, at most until ``deadline`` (or until ``tick()`` says stop); True
+    if it ended.  Woken by the exit itself (a pidfd), not by polling: ``Popen.wait(timeout)``
+    sleeps up to 50 ms between looks, which a translator and a search that each take 0.1 s would
+    pay twice."""
+    step = TICK_SECONDS if tick is not None else math.inf
     try:
         fd = os.pidfd_open(proc.pid)
     except (AttributeError, OSError):  # not Linux 5.3+: Python's polling wait
-        try:
-            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            return True
-        except subprocess.TimeoutExpired:
-            return False
+        fd = None
     try:
-        poller = select.poll()
-        poller.register(fd, select.POLLIN)
+        poller = None
+        if fd is not None:
+            poller = select.poll()
+            poller.register(fd, select.POLLIN)
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
                 return proc.poll() is not None
-            if poller.poll(left * 1000):
-                proc.wait()
-                return True
+            wait = min(left, step)
+            if poller is not None:
+                if poller.poll(wait * 1000):
+                    proc.wait()
+                    return True
+            else:
+                try:
+                    proc.wait(timeout=wait)
+                    return True
+                except subprocess.TimeoutExpired:
+                    pass
+            if tick is not None and tick():
+                return proc.poll() is not None
     finally:
-        os.close(fd)
+        if fd is not None:
+            os.close(fd)
 
 
 def _cpu_limit(pid: int, deadline: float) -> None:
@@ -245,6 +261,41 @@ class FastDownward(SubtaskPlanner):
     def solve(self, task: Task, time_limit: float) -> PlanOutcome:
         return self.plan(domain_pddl(task), problem_pddl(task), time_limit, action_costs=task.has_costs)
 
+    def improve(self, task: Task, time_limit: float, on_plan: Callable[[tuple], None],
+                stop: threading.Event | None = None) -> PlanOutcome:
+        """Anytime planning on ``task``: Fast Downward's :data:`ANYTIME_ALIAS`, each plan it writes
+        handed to ``on_plan`` as soon as the file is complete; returns when the configuration has
+        finished, the time is up or ``stop`` is set (the last plan, if any, in the outcome)."""
+        start = time.monotonic()
+        if time_limit < MIN_CALL_SECONDS:
+            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
+        with tempfile.TemporaryDirectory(prefix="llmflax-fd-") as tmp:
+            REAPER.add_dir(tmp)
+            try:
+                d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
+                Path(d).write_text(domain_pddl(task))
+                Path(p).write_text(problem_pddl(task))
+                seen: list[str] = []
+
+                def tick() -> bool:
+                    for f in _numbered_plans(tmp)[len(seen):]:
+                        text = Path(f).read_text(errors="replace")
+                        if not _PLAN_COST.search(text):  # FD writes the cost line last: not complete yet
+                            break
+                        seen.append(f)
+                        on_plan(parse_plan(text))
+                    return stop is not None and stop.is_set()
+
+                cmd = [self.python, str(self.driver), "--plan-file", plan, "--alias", ANYTIME_ALIAS, d, p,
+                       *(["--translate-options", *self.translate_options] if self.translate_options else [])]
+                with open(os.path.join(tmp, "fd.log"), "wb") as log_file:
+                    code, timed_out = _run(cmd, tmp, log_file, start + time_limit, tick=tick)
+                tick()
+                text = Path(os.path.join(tmp, "fd.log")).read_text(errors="replace")
+                return _outcome(code, timed_out, _read_plan(tmp, plan), time.monotonic() - start, text)
+            finally:
+                REAPER.drop_dir(tmp)
+
     def cost_search_args(self) -> list[str] | None:
         """The search arguments for a task with action costs: an alias that plans with unit costs
         (``cost_type=one``, as lama-first does) plans with each cost plus one instead, as LAMA does on
@@ -302,6 +353,19 @@ class FastDownward(SubtaskPlanner):
             code, timed_out = _run([str(self.search_binary), *search, "--internal-plan-file", plan],
                                    tmp, log_file, deadline, stdin=sas)
         return code, timed_out, (translate, time.monotonic() - t1)
+
+
+#: how often an anytime run looks for new plan files
+TICK_SECONDS = 0.1
+#: Fast Downward's anytime configuration: LAMA 2011 (greedy first, then weighted A* with falling
+#: weights, each bounded by the best plan's cost)
+ANYTIME_ALIAS = "seq-sat-lama-2011"
+
+
+def _numbered_plans(tmp: str) -> list[str]:
+    """``sas_plan.N`` files of an anytime run, in the order they were written."""
+    names = [f for f in os.listdir(tmp) if f.startswith("sas_plan.") and f.rsplit(".", 1)[1].isdigit()]
+    return [os.path.join(tmp, f) for f in sorted(names, key=lambda f: int(f.rsplit(".", 1)[1]))]
 
 
 def _read_plan(tmp: str, plan: str, complete_only: bool = False) -> tuple[tuple[str, ...], ...] | None:
