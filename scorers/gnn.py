@@ -37,9 +37,9 @@ FORMAT_VERSION = 1
 def _torch():
     try:
         import torch
-    except ImportError as exc:  # pragma: no cover - torch is a core dependency
-        raise ScorerError("the gnn scorer needs torch: pip install torch==2.13.0 (the CPU build), "
-                          "then pip install -e .") from exc
+    except ImportError as exc:
+        raise ScorerError("training a GNN needs torch (planning does not): pip install torch==2.13.0 (the CPU "
+                          "build), then pip install 'up-llmflax[train]'") from exc
     return torch
 
 

@@ -153,15 +153,16 @@ def test_bad_params_and_bad_rule_files_fail_loudly(tmp_path):
 
 
 def test_timeout_is_honoured_on_a_15x15_problem_without_leftovers():
+    # neither plain FD nor flax with uniform scores solves this problem within 60 s (measured), so
+    # 2 s certainly end in TIMEOUT
     p = up_problem(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_15x15_hard", "problem_0.pddl"))
     for config in ("pure", "flax"):
         t0 = time.monotonic()
         res = solve(p, timeout=2, config=config, scorer="uniform")
         elapsed = time.monotonic() - t0
         assert elapsed < 2.5, (config, elapsed)
-        assert res.status in (Status.TIMEOUT, Status.SOLVED_SATISFICING)
-        if res.status == Status.SOLVED_SATISFICING:
-            assert up_validate(p, res.plan)
+        assert res.status == Status.TIMEOUT and res.plan is None, (config, [m.message for m in res.log_messages])
+        assert res.metrics["status"] == "timeout" and res.metrics["stage"] == "None", config
     assert fd_processes() == []
     assert fd_temp_dirs() == []
 

@@ -12,6 +12,7 @@ from up_llmflax.results import Status
 from up_llmflax.errors import ConfigError, PlannerError
 from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
+from up_llmflax.task.validate import check_plan
 
 
 def texts(domain, problem):
@@ -66,10 +67,23 @@ def test_search_configuration_and_anytime_plans(tmp_path):
     d, p = texts(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
     out = fd.FastDownward(alias=None, search="astar(blind())").plan(d, p, 20)
     assert out.status == Status.SOLVED and len(out.plan) == 4
-    out = fd.FastDownward(alias="lama").plan(d, p, 5)  # anytime: numbered plan files, or timeout
-    assert out.status in (Status.SOLVED, Status.TIMEOUT)
-    if out.status == Status.SOLVED:
-        assert len(out.plan) == 4
+    # anytime: on a task this small lama runs all its searches to the end within a second, leaving
+    # numbered plan files, of which the last (best) is read
+    out = fd.FastDownward(alias="lama").plan(d, p, 20)
+    assert out.status == Status.SOLVED and out.exit_code == 0 and len(out.plan) == 4
+
+
+def test_an_anytime_search_cut_off_by_the_limit_returns_the_plan_it_found():
+    # lama finds a first plan of this logistics task within half a second and then searches for
+    # cheaper ones for minutes (still searching after 150 s when measured): 5 s certainly cuts it off
+    task = task_from_pddl(shared_path("benchmarks", "ipc", "logistics", "domain.pddl"),
+                          shared_path("benchmarks", "ipc", "logistics", "task28.pddl"))
+    out = fd.FastDownward(alias="lama").plan(domain_pddl(task), problem_pddl(task), 5.0)
+    assert out.exit_code is None and out.seconds >= 5.0  # cut off by the limit, not finished
+    assert "Solution found - keep searching" in out.log
+    assert out.status == Status.SOLVED and out.plan and check_plan(task, out.plan).valid
+    assert fd_processes() == []
+    assert fd_temp_dirs() == []
 
 
 def test_parse_plan_ignores_comments_and_case():

@@ -103,20 +103,43 @@ def test_ranked_prompt_fits_every_fact_of_a_15x15_problem_where_the_paper_shows_
     assert p["facts_shown"] == 80
 
 
-def test_full_config_uses_llm_scorer_recovery_and_rules(llm_server, maze3):
+def test_full_config_uses_llm_scorer_recovery_and_rules(llm_server):
+    """Config full on a 10x10 MazeNamo problem: the LLM ranks all objects but ten (``top_k`` lets it),
+    and from an initial threshold below every ranked score Step 1's first set is all of them: predicted
+    to take seconds, it cannot finish in Step 1's 0.6 s (2 % of T), so recovery asks the LLM which
+    excluded objects block the plan and replans with them; the rules are the LLM-written artifact."""
+    task = task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_10x10_medium", "problem_0.pddl"))
+    left_out = sorted(o for o in task.objects if o not in task.goal_objects)[-10:]
+
     def answer(body):
         prompt = body["messages"][0]["content"]
         if "Rank the" in prompt:
-            return json.dumps({"ranking": ["p6", "p3", "o1"]})
-        return json.dumps({"objects": ["o1"]})
+            return json.dumps({"ranking": sorted(o for o in task.objects if o not in task.goal_objects
+                                                 and o not in left_out)})
+        assert "EXCLUDED CANDIDATES" in prompt
+        return json.dumps({"objects": body["format"]["properties"]["objects"]["items"]["enum"][:3]})
 
-    fake = llm_server("ollama", [answer] * 4)
-    planner = LLMFlaxPlanner(config="full", rules="manual", llm={"backend": "ollama", "url": fake.url,
-                                                                  "model": "gemma3:12b"})
-    res = planner.solve_task(maze3, timeout=40)
-    assert res.plan is not None and check_plan(maze3, res.plan).valid
-    assert any("Rank the" in b["messages"][0]["content"] for b in fake.requests)
-    assert planner.scorer_for(maze3).name == "llm"
+    fake = llm_server("ollama", default=answer)
+    planner = LLMFlaxPlanner(config="full", llm={"backend": "ollama", "url": fake.url, "model": "gemma3:12b"},
+                             scorer_options={"top_k": 400}, initial_threshold=0.52, step1_fraction=0.02)
+    res = planner.solve_task(task, timeout=30)
+    trace = res.trace()
+    assert res.plan is not None and check_plan(task, res.plan).valid, trace
+    # the rules: the LLM-written artifact that config full picks for MazeNamo
+    assert res.rules.endswith("paper-gemma3-12b.json"), res.rules
+    assert any(a.stage == "step2" and "relaxed away" in a.detail for a in res.attempts), trace
+    # the llm scorer ran: a scoring attempt that waited for the model
+    scoring = res.attempts[0]
+    assert res.scorer == "llm" and scoring.stage == "scoring" and scoring.status == "scored", trace
+    assert "mode=ranked" in scoring.detail and f"scored={len(task.objects) - len(task.goal_objects) - 10}" \
+        in scoring.detail and scoring.llm_seconds > 0, trace
+    # Step 1 did not finish its set, so recovery asked the model and replanned with its answer
+    step1 = [a for a in res.attempts if a.stage == "step1"]
+    assert step1 and step1[-1].status in ("skipped", "timeout") and step1[-1].objects == len(task.objects) - 10, trace
+    recovery = [a for a in res.attempts if a.stage == "recovery"]
+    assert [a.status for a in recovery[:1]] == ["advised"] and "3 object(s) proposed" in recovery[0].detail, trace
+    assert len(recovery) == 2 and recovery[1].objects == len(task.objects) - 10 + 3, trace  # the replan
+    assert [b["messages"][0]["content"].startswith("A planner will keep") for b in fake.requests] == [True, False]
 
 
 def test_llm_scorer_needs_a_backend():
@@ -130,8 +153,10 @@ def test_llm_scorer_needs_a_backend():
 
 def test_scoring_shows_in_the_trace_with_its_latency(llm_server, maze3):
     fake = llm_server("ollama", [json.dumps({"ranking": ["p6", "p3", "o1"]})])
-    planner = LLMFlaxPlanner(rules="manual", scorer="llm", llm={"backend": "ollama", "url": fake.url,
-                                                                 "model": "gemma3:12b"})
+    # maze3 is tiny: without full_first_seconds=0 the cheap full-task try solves it before any step needs
+    # scores, and scoring is lazy
+    planner = LLMFlaxPlanner(rules="manual", scorer="llm", full_first_seconds=0,
+                             llm={"backend": "ollama", "url": fake.url, "model": "gemma3:12b"})
     res = planner.solve_task(maze3, timeout=20)
     first = res.attempts[0]
     assert first.stage == "scoring" and first.status == "scored" and "mode=ranked" in first.detail

@@ -20,7 +20,8 @@ STEPS = Budget(full_first_seconds=0)
 
 
 class ScriptedPlanner(SubtaskPlanner):
-    """Answers from a script keyed by the number of objects; advances the fake clock."""
+    """Answers from a script keyed by the number of objects (the plan too, when ``plan`` is a
+    function of it); advances the fake clock."""
 
     name = "scripted"
 
@@ -37,7 +38,8 @@ class ScriptedPlanner(SubtaskPlanner):
             return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "")
         self.clock.now += self.cost
         if status == Status.SOLVED:
-            return PlanOutcome(Status.SOLVED, self.plan_steps, self.cost, 0, "")
+            steps = self.plan_steps(n) if callable(self.plan_steps) else self.plan_steps
+            return PlanOutcome(Status.SOLVED, steps, self.cost, 0, "")
         return PlanOutcome(status, None, self.cost, 12 if status == Status.UNSOLVABLE_INCOMPLETE else 1, "")
 
 
@@ -59,20 +61,25 @@ def test_decay_sets_grow_and_end_with_everything(maze3):
     assert sets[0][0] == 0.81
 
 
-def test_step1_is_capped_at_a_sixth_then_step2_and_step3_follow(maze3):
+@pytest.mark.parametrize("rough_solves,stages", [(True, ["step1", "step2"]), (False, ["step1", "step2", "step3"])])
+def test_step1_is_capped_at_a_sixth_then_step2_and_step3_follow(maze3, rough_solves, stages):
     clock = FakeClock()
     n_all = len(maze3.objects)
+    # Step 2's relaxed task (the light box relaxed away: all objects but one) gets the known plan, which
+    # solves the full task too, or the known plan cut short, a rough plan the full task refuses; then
+    # Step 3 plans on the rough plan's objects and gets the known plan
+    plan = known_plan() if rough_solves else known_plan()[:-1]
     planner = ScriptedPlanner(clock, lambda n: (Status.UNSOLVABLE_INCOMPLETE if n < 4 else Status.TIMEOUT if n == n_all
                                                 else Status.SOLVED),
-                              plan=known_plan())
+                              plan=lambda n: plan if n == n_all - 1 else known_plan())
     scores = dict.fromkeys(maze3.objects, 0.5)
     res = run_loop(maze3, config="flax", scores=scores, rules=load_rules(MAZE_RULES), planner=planner,
                    timeout=12.0, clock=clock, budget=STEPS)
-    assert res.status == Status.SOLVED and res.stage in ("step2", "step3")
+    assert res.status == Status.SOLVED and res.stage == stages[-1], res.trace()
+    assert check_plan(maze3, res.plan).valid
     first = planner.calls[0]
     assert first[2] <= 12.0 / 6 + 1e-9
-    stages = [a.stage for a in res.attempts]
-    assert stages[0] == "step1" and "step2" in stages
+    assert [a.stage for a in res.attempts] == stages, res.trace()
     step2 = [c for c, a in zip(planner.calls, res.attempts) if a.stage == "step2"][0]
     assert step2[1] + step2[2] <= 12.0 / 2 + 1e-9  # the rough plan's deadline is T/2
 

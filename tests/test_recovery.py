@@ -99,7 +99,8 @@ def run(maze3, timeout, model, design="gated", **policy):
 
 def step2_limits(res, planner):
     """Time limits Fast Downward got in Step 2 (one per call)."""
-    stages = [a.stage for a in res.attempts if a.status != "skipped"]
+    stages = [a.stage for a in res.attempts if a.kept is not None]  # the attempts that called the planner
+    assert len(stages) == len(planner.calls)
     return [limit for (objs, start, limit), stage in zip(planner.calls, stages) if stage == "step2"]
 
 
@@ -152,12 +153,18 @@ def test_slow_model_never_starves_step2_under_the_gated_policy(maze3):
     assert limits and limits[0] >= 5.0 - 1e-9
 
 
-@pytest.mark.parametrize("design", ["shared", "capped"])
-def test_the_papers_unsafe_designs_do_starve_step2(maze3, design):
-    model = FakeModel(FakeClock(), 12.0, {"objects": ["o2"]})
+# Step 1 times out at T/6 = 6.7 s; the Step 2 deadline is T/2 = 20 s.  shared: the answer comes at
+# 19.5 s, too late to replan, so Step 2 gets the 0.5 s left; capped: the answer comes at 10.7 s, the
+# replan takes its 15 % of T (6 s), so Step 2 gets 3.3 s
+@pytest.mark.parametrize("design,latency", [("shared", 12.8), ("capped", 4.0)])
+def test_the_papers_unsafe_designs_do_starve_step2(maze3, design, latency):
+    model = FakeModel(FakeClock(), latency, {"objects": ["o2"]})
     res, planner = run(maze3, 40.0, model, design=design)
     limits = step2_limits(res, planner)
-    assert not limits or limits[0] < 5.0  # Step 2 got less than the gated policy guarantees
+    assert limits, res.trace()  # Step 2 ran ...
+    assert limits[0] < 5.0, res.trace()  # ... with less than the gated policy guarantees
+    gated, gated_planner = run(maze3, 40.0, FakeModel(FakeClock(), latency, {"objects": ["o2"]}))
+    assert step2_limits(gated, gated_planner)[0] >= 5.0 - 1e-9  # the same model under the gate
 
 
 def test_step2_keeps_its_minimum_even_past_its_deadline(maze3):

@@ -1,5 +1,11 @@
 """``llmflax rules validate|import|generate|tune``: rule files, from checking them to making them.
 
+``rules validate`` checks each FILE (artifact or plain Flax JSON), with ``--domain`` against that
+domain's predicates and fingerprint.  ``--format text`` (the default) prints ``ok``/``FAIL`` lines;
+``--format json`` prints one JSON document on stdout for CI (:data:`VALIDATE_JSON`, and
+``docs/RULES_IN_CI.md``).  Exit codes: 0 every file valid, 1 some file invalid or unreadable (or a
+``--domain`` that cannot be read), 64 usage error.
+
 ``rules generate`` (Stage 1) writes the artifact (``llm-<model>.json`` or ``analytic.json`` in
 DIR, or FILE.json), for the LLM source its generation report as JSON and Markdown next to it, and
 prints the rules in words.  Exit codes: 0 artifact written, 1 bad input, 2 no valid rules (the
@@ -21,11 +27,11 @@ from rulegen import RULE_SOURCES
 from rulegen.analytic import critique
 from rulegen.tune import resolve_rules, sample_problems, structure_groups, tune
 
-from ..errors import (GenerationFailed, LLMError, LLMMissingExtra, LLMModelNotFound, LLMUnavailable, PDDLParseError,
-                      RuleError, TuneError)
+from ..errors import (GenerationFailed, LLMError, LLMFlaxError, LLMMissingExtra, LLMModelNotFound, LLMUnavailable,
+                      PDDLParseError, RuleError, TuneError)
 from ..llm import make_backend
 from ..planner import LLMFlaxPlanner
-from ..rules import artifact_from_flax, load_rules, save_artifact
+from ..rules import RuleIssue, artifact_from_flax, load_rules, save_artifact
 from ..rules.describe import describe_complementary, describe_relaxation
 from ..task import predicates_fingerprint
 from ..task.from_pddl import domain_arities, domain_signature, task_from_pddl
@@ -57,10 +63,33 @@ def add_parser(sub) -> None:
 
 
 # ----------------------------------------------------------------------------- validate
+VALIDATE_JSON = """--format json prints one JSON document on stdout (version 1):
+  {"version": 1, "ok": BOOL, "domain": PATH or null,
+   "files":    [{"file": PATH, "ok": BOOL, "relaxation_rules": N, "levels": N,
+                 "complementary_rules": N, "checked": "domain"|"header"|"format", "problems": N}, ...],
+   "problems": [{"file": PATH, "rule": NAME or null, "field": WHERE or null,
+                 "kind": KIND, "message": LINE}, ...]}
+  one "files" entry per FILE in the order given (counts and "checked" are null for an invalid file);
+  one "problems" entry per problem found; "message" is the line the text format prints, "field"
+  where in the file it is (relaxation[0].rule0.precond.onground, domain.predicates_fingerprint),
+  "kind" one of unreadable, not-json, format, unknown-predicate, duplicate, fingerprint (domain: the
+  --domain file cannot be read; then "files" is empty).  With --explain-rules a valid file's entry
+  also has "rules" (each rule in words), with --explain and --domain "notes" (the critique).
+
+exit codes: 0 every file valid, 1 some file invalid or unreadable (or --domain cannot be read),
+  64 usage error.
+"""
+
+
 def _add_validate(rsub) -> None:
-    v = rsub.add_parser("validate", help="check rule files (artifacts or plain Flax JSON)")
-    v.add_argument("files", nargs="+")
+    v = rsub.add_parser("validate", help="check rule files (artifacts or plain Flax JSON)",
+                        description="Check rule files (artifacts or plain Flax JSON): their format, and with\n"
+                                    "--domain their predicates and an artifact's fingerprint against the domain.",
+                        epilog=VALIDATE_JSON, formatter_class=argparse.RawDescriptionHelpFormatter)
+    v.add_argument("files", nargs="+", metavar="FILE", help="rule artifact or plain Flax rule file")
     v.add_argument("--domain", help="also check predicate names and arities against this domain")
+    v.add_argument("--format", choices=("text", "json"), default="text",
+                   help="text (default): a line per file; json: one JSON document for CI (see below)")
     v.add_argument("--explain-rules", action="store_true", help="print each rule in words")
     v.add_argument("--explain", action="store_true",
                    help="print each rule in words and, with --domain, what an analysis of the domain's actions "
@@ -77,34 +106,85 @@ def _is_artifact(path: str) -> bool:
     return isinstance(data, dict) and "format" in data
 
 
-def print_rules(rules, signatures, indent: str = "", numbered: bool = True) -> None:
+def rule_lines(rules, signatures, numbered: bool = True) -> list[str]:
     """Every rule in words (the one renderer), a line each."""
+    out = []
     for li, level in enumerate(rules.relaxation):
         for r in level:
             where = f"level {li} " if numbered and len(rules.relaxation) > 1 else ""
-            print(f"{indent}relaxation {where}{r.name}: {describe_relaxation(r, signatures)}")
+            out.append(f"relaxation {where}{r.name}: {describe_relaxation(r, signatures)}")
     for r in rules.complementary:
-        print(f"{indent}complementary {r.predicate}: {describe_complementary(r, signatures)}")
+        out.append(f"complementary {r.predicate}: {describe_complementary(r, signatures)}")
+    return out
+
+
+def print_rules(rules, signatures, indent: str = "", numbered: bool = True) -> None:
+    """Every rule in words, a line each."""
+    for line in rule_lines(rules, signatures, numbered):
+        print(f"{indent}{line}")
+
+
+def _problem(file: str, issue: str) -> dict:
+    """The JSON record of one problem; a line that is not a :class:`RuleIssue` has no rule or field."""
+    if isinstance(issue, RuleIssue):
+        return {"file": file, "rule": issue.rule or None, "field": issue.field or None, "kind": issue.kind,
+                "message": issue.message}
+    return {"file": file, "rule": None, "field": None, "kind": "format", "message": str(issue)}
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
+    """Check every FILE; text lines or, with ``--format json``, one document (:data:`VALIDATE_JSON`).
+
+    Returns 0 when every file is valid, 1 when some file is invalid or unreadable (every file is
+    still checked and reported).  In JSON mode a ``--domain`` that cannot be read is reported as a
+    problem of kind ``domain`` (exit 1) instead of the usual one-line error.
+    """
+    as_json = args.format == "json"
     preds = fingerprint = None
     signatures: dict = {}
     if args.domain:
-        _, signatures = domain_signature(args.domain)
+        try:
+            _, signatures = domain_signature(args.domain)
+        except LLMFlaxError as exc:  # PDDLParseError, UnsupportedProblemError
+            if not as_json:
+                raise
+            print(f"llmflax: error: {exc}", file=sys.stderr)
+            message = str(exc).removeprefix(f"{args.domain}: ")
+            print(json.dumps({"version": 1, "ok": False, "domain": args.domain, "files": [], "problems": [
+                {"file": args.domain, "rule": None, "field": None, "kind": "domain", "message": message}]},
+                indent=2))
+            return EXIT_ERROR
         preds = {p: len(t) for p, t in signatures.items()}
         fingerprint = predicates_fingerprint(preds.items())
     failed = 0
+    files: list[dict] = []
+    problems: list[dict] = []
     for f in args.files:
         try:
             rs = load_rules(f, preds, fingerprint if _is_artifact(f) else None)
         except RuleError as exc:
             failed += 1
-            print(f"FAIL {exc}")
+            if as_json:
+                found = [_problem(f, i) for i in exc.issues] or [_problem(f, str(exc))]
+                problems += found
+                files.append({"file": f, "ok": False, "relaxation_rules": None, "levels": None,
+                              "complementary_rules": None, "checked": None, "problems": len(found)})
+            else:
+                print(f"FAIL {exc}")
             continue
         n_relax = sum(len(level) for level in rs.relaxation)
-        checked = "against the domain" if preds is not None else (
-            "against the header's predicates" if rs.predicates else "format only (give --domain)")
+        checked = "domain" if preds is not None else "header" if rs.predicates else "format"
+        if as_json:
+            entry = {"file": f, "ok": True, "relaxation_rules": n_relax, "levels": len(rs.relaxation),
+                     "complementary_rules": len(rs.complementary), "checked": checked, "problems": 0}
+            if args.explain_rules or args.explain:
+                entry["rules"] = rule_lines(rs, signatures)
+            if args.explain and args.domain:
+                entry["notes"] = critique(rs, args.domain)
+            files.append(entry)
+            continue
+        checked = {"domain": "against the domain", "header": "against the header's predicates",
+                   "format": "format only (give --domain)"}[checked]
         print(f"ok   {f}: {n_relax} relaxation rule(s) in {len(rs.relaxation)} level(s), "
               f"{len(rs.complementary)} complementary rule(s); checked {checked}")
         if args.explain_rules or args.explain:
@@ -118,6 +198,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
                     print(f"  note {line}")
                 if not findings:
                     print("       the action analysis finds nothing unsafe or pointless")
+    if as_json:
+        print(json.dumps({"version": 1, "ok": not failed, "domain": args.domain, "files": files,
+                          "problems": problems}, indent=2))
     return EXIT_ERROR if failed else EXIT_OK
 
 

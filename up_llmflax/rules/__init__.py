@@ -6,8 +6,9 @@
 * :mod:`.describe` — rules in words.
 """
 
-from .artifact import artifact_from_flax, check_rules, load_rules, rule_issues, rules_from_json, save_artifact
+from .artifact import (RuleIssue, artifact_from_flax, check_rules, load_rules, rule_issues, rules_from_json,
+                       save_artifact)
 from .model import EMPTY_RULES, ComplementaryRule, RelaxationRule, RuleSet
 
-__all__ = ["EMPTY_RULES", "ComplementaryRule", "RelaxationRule", "RuleSet", "artifact_from_flax", "check_rules",
-           "load_rules", "rule_issues", "rules_from_json", "save_artifact"]
+__all__ = ["EMPTY_RULES", "ComplementaryRule", "RelaxationRule", "RuleIssue", "RuleSet", "artifact_from_flax",
+           "check_rules", "load_rules", "rule_issues", "rules_from_json", "save_artifact"]

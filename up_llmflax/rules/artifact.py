@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping
@@ -39,6 +38,11 @@ def schema() -> dict:
 
 def schema_errors(data: Any, sub: str | None) -> list[str]:
     """JSON Schema errors of ``data`` (an artifact, or the ``$defs`` entry ``sub``), one line each."""
+    return [i.message for i in schema_issues(data, sub)]
+
+
+def schema_issues(data: Any, sub: str | None) -> list[RuleIssue]:
+    """:func:`schema_errors` as :class:`RuleIssue` (kind ``format``), each with its rule and field."""
     full = schema()
     target = full if sub is None else {"$defs": full["$defs"], "$ref": f"#/$defs/{sub}"}
     # JSON Schema counts 1.0 as an integer; rule indices must be written as integers
@@ -55,8 +59,21 @@ def schema_errors(data: Any, sub: str | None) -> list[str]:
             msg = f"index {err.instance!r} is not an integer"
         elif err.validator == "additionalProperties":
             msg = f"unknown field(s): {msg.split('(')[-1].rstrip(')')}" if "(" in msg else msg
-        out.append(f"{where}: {msg}" if where else msg)
+        out.append(RuleIssue("format", _rule_at(list(err.absolute_path), sub), f"{where}: {msg}" if where else msg,
+                             where or None))
     return out
+
+
+def _rule_at(parts: list, sub: str | None) -> str | None:
+    """The rule a schema error's path points into: ``relaxation[i].NAME...``, ``complementary.PRED...`` in an
+    artifact, ``NAME...`` in a plain rule set; None for the header or the whole file."""
+    if sub is None and len(parts) >= 3 and parts[0] == "relaxation":
+        return str(parts[2])
+    if sub is None and len(parts) >= 2 and parts[0] == "complementary":
+        return str(parts[1])
+    if sub in ("relaxation_set", "complementary_set") and parts:
+        return str(parts[0])
+    return None
 
 
 def _path(parts) -> str:
@@ -114,21 +131,23 @@ def _read_json(path: Path) -> Any:
         with open(path, "rb") as f:
             raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
-        raise RuleError(str(path), [f"cannot read file: {exc.strerror}"]) from exc
+        raise RuleError(str(path), [_file_issue("unreadable", f"cannot read file: {exc.strerror}")]) from exc
     if len(raw) > MAX_FILE_BYTES:
-        raise RuleError(str(path), [f"file larger than {MAX_FILE_BYTES // 1024} KiB; a rule file is a few KB "
-                                    "(is this the right file?)"])
+        raise RuleError(str(path), [_file_issue("unreadable", f"file larger than {MAX_FILE_BYTES // 1024} KiB; a "
+                                                              "rule file is a few KB (is this the right file?)")])
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise RuleError(str(path), [f"not UTF-8 text: byte {raw[exc.start]:#04x} at offset {exc.start} "
-                                    "cannot be decoded"]) from None
+        raise RuleError(str(path), [_file_issue("unreadable", f"not UTF-8 text: byte {raw[exc.start]:#04x} at "
+                                                              f"offset {exc.start} cannot be decoded")]) from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise RuleError(str(path), [f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"]) from exc
+        raise RuleError(str(path), [_file_issue("not-json", f"not valid JSON: {exc.msg} at line {exc.lineno}, "
+                                                            f"column {exc.colno}")]) from exc
     except RecursionError:
-        raise RuleError(str(path), ["not a rule file: JSON nested too deeply to read"]) from None
+        raise RuleError(str(path), [_file_issue("not-json", "not a rule file: JSON nested too deeply to read")]) \
+            from None
 
 
 def load_rules(path: str | Path, predicates: Mapping[str, int] | None = None,
@@ -146,7 +165,7 @@ def load_rules(path: str | Path, predicates: Mapping[str, int] | None = None,
 def rules_from_json(data: Any, source: str, predicates: Mapping[str, int] | None = None,
                     fingerprint: str | None = None) -> RuleSet:
     if isinstance(data, dict) and "format" in data or isinstance(data, dict) and "schema_version" in data:
-        errors = schema_errors(data, None) or _pairing_errors(data["complementary"])
+        errors = schema_issues(data, None) or _pairing_issues(data["complementary"])
         if errors:
             raise RuleError(source, errors)
         rules = RuleSet(
@@ -160,23 +179,26 @@ def rules_from_json(data: Any, source: str, predicates: Mapping[str, int] | None
         if rules.predicates is not None:
             own = predicates_fingerprint(rules.predicates.items())
             if own != rules.fingerprint:
-                raise RuleError(source, [f"domain.predicates: these predicates give fingerprint {own}, "
-                                         f"but the header says {rules.fingerprint}"])
+                raise RuleError(source, [RuleIssue("fingerprint", None, f"domain.predicates: these predicates give "
+                                                   f"fingerprint {own}, but the header says {rules.fingerprint}",
+                                                   "domain.predicates")])
             if predicates is None:
                 predicates = rules.predicates
         if fingerprint is not None and rules.fingerprint != fingerprint:
-            raise RuleError(source, [
-                f"domain.predicates_fingerprint: the file was written for domain '{rules.domain_name}' "
-                f"with predicates {rules.fingerprint}, but this domain's predicates give {fingerprint}"])
+            raise RuleError(source, [RuleIssue(
+                "fingerprint", None, f"domain.predicates_fingerprint: the file was written for domain "
+                f"'{rules.domain_name}' with predicates {rules.fingerprint}, but this domain's predicates give "
+                f"{fingerprint}", "domain.predicates_fingerprint")])
     else:
         kind = classify_plain(data)
         if kind is None:
-            raise RuleError(source, ["neither a rule artifact (no 'format' field) nor a plain Flax "
-                                     "relaxation/complementary rule file (no 'precond' or 'cond' entries)"])
+            raise RuleError(source, [_file_issue("format", "neither a rule artifact (no 'format' field) nor a plain "
+                                                           "Flax relaxation/complementary rule file (no 'precond' or "
+                                                           "'cond' entries)")])
         sub = "relaxation_set" if kind == "relaxation" else "complementary_set"
-        errors = schema_errors(data, sub)
+        errors = schema_issues(data, sub)
         if not errors and kind == "complementary":
-            errors = _pairing_errors(data)
+            errors = _pairing_issues(data)
         if errors:
             raise RuleError(source, errors)
         if kind == "relaxation":
@@ -185,27 +207,58 @@ def rules_from_json(data: Any, source: str, predicates: Mapping[str, int] | None
         else:
             rules = RuleSet(complementary=parse_complementary_set(data), source=source,
                             provenance={"method": "plain-flax", "source": source})
-    errors = check_rules(rules, predicates)
+    errors = rule_issues(rules, predicates)
     if errors:
         raise RuleError(source, errors)
     return rules
 
 
-@dataclass(frozen=True)
-class RuleIssue:
-    """One problem found in a rule set.
+class RuleIssue(str):
+    """One problem found in a rule file: the line that names it, and where it is.
 
-    ``kind`` is ``"format"`` (shape, arity, unbound variables), ``"unknown-predicate"`` (a name the
-    domain lacks, often a typo) or ``"duplicate"`` (same content as an earlier rule); ``rule``
-    is the rule's key (relaxation rule name or complementary predicate).
+    A ``str``, the very line ``llmflax rules validate`` prints and :class:`RuleError` lists (so
+    ``RuleError.issues`` still reads, compares and joins as lines), that also carries:
+
+    * ``kind``: ``"unreadable"`` (missing, unreadable, over 1 MiB, not UTF-8), ``"not-json"``,
+      ``"format"`` (shape, arity, unbound variables, pairing), ``"unknown-predicate"`` (a name the
+      domain lacks, often a typo), ``"duplicate"`` (same content as an earlier rule) or
+      ``"fingerprint"`` (an artifact of another domain, or a header whose predicates do not give
+      its fingerprint);
+    * ``rule``: the rule's key (relaxation rule name or complementary predicate), None (or ``""``)
+      for a problem of the header or of the whole file;
+    * ``field``: where in the file, as the line spells it before its ``": "``
+      (``relaxation[0].rule0.precond.onground``, ``domain.predicates_fingerprint``), None for a
+      problem of the whole file.
+
+    ``message`` is the line as a plain ``str``.  Issues compare and hash as their line.
     """
 
     kind: str
-    rule: str
-    message: str
+    rule: str | None
+    field: str | None
 
-    def __str__(self) -> str:
-        return self.message
+    def __new__(cls, kind: str, rule: str | None, message: str, field: str | None = None) -> "RuleIssue":
+        self = super().__new__(cls, message)
+        self.__dict__.update(kind=kind, rule=rule, field=field)
+        return self
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"RuleIssue is immutable (cannot set {name!r})")
+
+    @property
+    def message(self) -> str:
+        return str.__str__(self)
+
+    def __repr__(self) -> str:
+        return f"RuleIssue(kind={self.kind!r}, rule={self.rule!r}, message={self.message!r}, field={self.field!r})"
+
+    def __reduce__(self):
+        return RuleIssue, (self.kind, self.rule, self.message, self.field)
+
+
+def _file_issue(kind: str, message: str) -> RuleIssue:
+    """A problem of the whole file (no rule, no field)."""
+    return RuleIssue(kind, None, message)
 
 
 def check_rules(rules: RuleSet, predicates: Mapping[str, int] | None = None) -> list[str]:
@@ -221,22 +274,23 @@ class _Issues:
         self.issues: list[RuleIssue] = []
         self.rule = ""
 
-    def add(self, kind: str, message: str) -> None:
-        self.issues.append(RuleIssue(kind, self.rule, message))
+    def add(self, kind: str, where: str, what: str) -> None:
+        """The issue ``where: what`` about the current rule (``where`` is its field)."""
+        self.issues.append(RuleIssue(kind, self.rule, f"{where}: {what}", where))
 
     def literal(self, where: str, pred: str, idx: tuple[int, ...]) -> None:
         if self.preds is None:
             return
         if pred not in self.preds:
-            self.add("unknown-predicate",
-                     f"{where}: unknown predicate '{pred}' (the domain has: {', '.join(sorted(self.preds))})")
+            self.add("unknown-predicate", where,
+                     f"unknown predicate '{pred}' (the domain has: {', '.join(sorted(self.preds))})")
         elif len(idx) != self.preds[pred]:
-            self.add("format", f"{where}: predicate '{pred}' takes {self.preds[pred]} argument(s), got {len(idx)} "
-                               f"index(es) {list(idx)}")
+            self.add("format", where, f"predicate '{pred}' takes {self.preds[pred]} argument(s), got {len(idx)} "
+                                      f"index(es) {list(idx)}")
 
     def relaxation(self, r: RelaxationRule, base: str) -> None:
         if not r.precond:
-            self.add("format", f"{base}.precond: empty; a rule needs at least one precondition literal to bind x0")
+            self.add("format", f"{base}.precond", "empty; a rule needs at least one precondition literal to bind x0")
         bound: set[int] = set()
         for p, idx in r.precond:
             self.literal(f"{base}.precond.{p}", p, idx)
@@ -244,33 +298,33 @@ class _Issues:
         for p, (i, j) in r.pre_compute:
             self.literal(f"{base}.pre_compute.{p}", p, (i, j))
             if i not in bound:
-                self.add("format", f"{base}.pre_compute.{p}: looks up from x{i}, which no precond (or earlier "
-                                   "pre_compute) binds")
+                self.add("format", f"{base}.pre_compute.{p}", f"looks up from x{i}, which no precond (or earlier "
+                                                              "pre_compute) binds")
             bound.add(j)
         for i in r.delete_objects:
             if i not in bound:
-                self.add("format", f"{base}.delete_objects: x{i} is not bound by precond or pre_compute")
+                self.add("format", f"{base}.delete_objects", f"x{i} is not bound by precond or pre_compute")
         for fieldname, items in (("delete_effects", r.delete_effects), ("add_effects", r.add_effects)):
             for p, idx in items:
                 self.literal(f"{base}.{fieldname}.{p}", p, idx)
                 unbound = [i for i in idx if i not in bound]
                 if unbound:
-                    self.add("format", f"{base}.{fieldname}.{p}: variable(s) {', '.join(f'x{i}' for i in unbound)} "
-                                       "not bound by precond or pre_compute")
+                    self.add("format", f"{base}.{fieldname}.{p}",
+                             f"variable(s) {', '.join(f'x{i}' for i in unbound)} not bound by precond or pre_compute")
 
     def complementary(self, r: ComplementaryRule) -> None:
         base = f"complementary.{r.predicate}"
         arity = self.preds.get(r.predicate) if self.preds is not None else None
         if self.preds is not None and r.predicate not in self.preds:
-            self.add("unknown-predicate",
-                     f"{base}: unknown predicate '{r.predicate}' (the domain has: {', '.join(sorted(self.preds))})")
+            self.add("unknown-predicate", base,
+                     f"unknown predicate '{r.predicate}' (the domain has: {', '.join(sorted(self.preds))})")
         for n, (c, m) in enumerate(r.pairs):
             for fieldname, idx in (("cond", c), ("cmpl", m)):
                 if not idx:
-                    self.add("format", f"{base}.{fieldname}[{n}]: empty index list")
+                    self.add("format", f"{base}.{fieldname}[{n}]", "empty index list")
                 if arity is not None and any(i >= arity for i in idx):
-                    self.add("format", f"{base}.{fieldname}[{n}]: index out of range for '{r.predicate}' of arity "
-                                       f"{arity}: {list(idx)}")
+                    self.add("format", f"{base}.{fieldname}[{n}]",
+                             f"index out of range for '{r.predicate}' of arity {arity}: {list(idx)}")
 
 
 def rule_issues(rules: RuleSet, predicates: Mapping[str, int] | None = None,
@@ -285,7 +339,7 @@ def rule_issues(rules: RuleSet, predicates: Mapping[str, int] | None = None,
             found.relaxation(r, base)
             key = r.content_key()
             if key in seen:
-                found.add("duplicate", f"{base}: duplicate of {seen[key]} (same content under another name)")
+                found.add("duplicate", base, f"duplicate of {seen[key]} (same content under another name)")
             else:
                 seen[key] = r.name
     for r in rules.complementary:
@@ -294,8 +348,9 @@ def rule_issues(rules: RuleSet, predicates: Mapping[str, int] | None = None,
     return found.issues
 
 
-def _pairing_errors(data: Mapping[str, Any]) -> list[str]:
-    return [f"complementary.{p}: cond has {len(r['cond'])} entries but cmpl has {len(r['cmpl'])}; they pair up one to one"
+def _pairing_issues(data: Mapping[str, Any]) -> list[RuleIssue]:
+    return [RuleIssue("format", p, f"complementary.{p}: cond has {len(r['cond'])} entries but cmpl has "
+                                   f"{len(r['cmpl'])}; they pair up one to one", f"complementary.{p}")
             for p, r in data.items() if len(r["cond"]) != len(r["cmpl"])]
 
 
@@ -348,13 +403,15 @@ def artifact_from_flax(relaxation_files: list[str | Path], complementary_file: s
     for f in relaxation_files:
         rs = read(f)
         if not rs.relaxation:
-            raise RuleError(str(f), ["expected a relaxation rule file, found complementary rules"])
+            raise RuleError(str(f), [_file_issue("format", "expected a relaxation rule file, found complementary "
+                                                           "rules")])
         levels.append(rs.relaxation[0])
     comp: tuple[ComplementaryRule, ...] = ()
     if complementary_file is not None:
         rs = read(complementary_file)
         if rs.relaxation:
-            raise RuleError(str(complementary_file), ["expected a complementary rule file, found relaxation rules"])
+            raise RuleError(str(complementary_file), [_file_issue("format", "expected a complementary rule file, "
+                                                                            "found relaxation rules")])
         comp = rs.complementary
     if renames:
         notes = (notes + " " if notes else "") + "Predicates renamed: " + ", ".join(
@@ -367,7 +424,7 @@ def artifact_from_flax(relaxation_files: list[str | Path], complementary_file: s
         provenance={"author": author, "method": method, "created": now_iso(), "source": source, "notes": notes},
         predicates={k.lower(): v for k, v in predicates.items()},
     )
-    errors = check_rules(rules, predicates)
+    errors = rule_issues(rules, predicates)
     if errors:
         raise RuleError(", ".join(map(str, [*relaxation_files, complementary_file])), errors)
     return rules

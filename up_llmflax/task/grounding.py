@@ -120,13 +120,17 @@ def _count(shape: _SchemaShape, domain: dict[str, list[str]], facts: dict[str, l
     bound: set[str] = set()
     for pred, terms in literals:
         key_pos = tuple(k for k, t in enumerate(terms) if not t.startswith("?") or t in bound)
+        free_pos = tuple((k, t) for k, t in enumerate(terms) if t.startswith("?") and t not in bound)
         index: dict[tuple, list[tuple[str, ...]]] = {}
         for args in facts.get(pred, ()):
-            if len(args) == len(terms):
+            # rows whose new arguments a parameter cannot take never join: left out here, once
+            if len(args) == len(terms) and all(args[k] in allowed[t] for k, t in free_pos):
                 index.setdefault(tuple(args[k] for k in key_pos), []).append(args)
-        free_pos = tuple((k, t) for k, t in enumerate(terms) if t.startswith("?") and t not in bound)
         steps.append((terms, key_pos, index, free_pos))
         bound |= {t for _, t in free_pos}
+    # the last step can be counted instead of walked when no parameter repeats in its literal
+    last_terms = steps[-1][3]
+    countable = len({t for _, t in last_terms}) == len(last_terms)
     count = 0
 
     def join(i: int, binding: dict[str, str]) -> None:
@@ -138,6 +142,9 @@ def _count(shape: _SchemaShape, domain: dict[str, list[str]], facts: dict[str, l
             return
         terms, key_pos, index, free_pos = steps[i]
         key = tuple(binding[terms[k]] if terms[k].startswith("?") else terms[k] for k in key_pos)
+        if countable and i == len(steps) - 1:
+            count += len(index.get(key, ()))
+            return
         for args in index.get(key, ()):
             new = []
             for k, t in free_pos:

@@ -26,6 +26,7 @@ pruned task failed (:mod:`up_llmflax.diagnosis`).  Pure Python, no dependencies.
 from __future__ import annotations
 
 import heapq
+import operator
 import logging
 import math
 import threading
@@ -419,17 +420,34 @@ class RelaxedExploration:
             if ok:
                 self._join(s, plan, 0, b, c, [])
 
+    def _insert_static(self, facts: list[tuple]) -> None:
+        """:meth:`_insert` of every static fact at cost 0, predicate by predicate and pattern by
+        pattern (the initial state of an object-rich task is mostly static: a complete ``above``
+        order over 150 floors is 11 000 facts)."""
+        by_pred: dict[str, list[tuple]] = {}
+        for f in facts:
+            self.cost[f] = 0.0
+            by_pred.setdefault(f[0], []).append(f[1:])
+        for pred, rows in by_pred.items():
+            for pattern, table in self.index.get(pred, {}).items():
+                if not pattern:
+                    table.setdefault((), []).extend((args, 0.0) for args in rows)
+                    continue
+                key = operator.itemgetter(*pattern)
+                one = len(pattern) == 1
+                for args in rows:
+                    k = key(args)
+                    table.setdefault((k,) if one else k, []).append((args, 0.0))
+
     def run(self, goal_facts: Iterable[tuple]) -> None:
         t0 = time.perf_counter()
         pending = {f for f in goal_facts if f[0] not in self.static}  # static goal facts hold or never will
-        for f in sorted(self.init):
-            if f[0] in self.static:
-                self.cost[f] = 0.0
-                self._insert(f, 0.0)
+        ordered = sorted(self.init)
+        self._insert_static([f for f in ordered if f[0] in self.static])
         for s in self.schemas:
             if s.untriggered is not None and self.live[s.index]:
                 self._join(s, s.untriggered, 0, list(s.template), 0.0, [])
-        for f in sorted(self.init):
+        for f in ordered:
             if f[0] not in self.static:
                 self._push(f, 0.0, None)
         while self.heap and pending:
