@@ -74,7 +74,10 @@ def test_a_scorer_from_another_package_is_found_by_its_entry_point(tmp_path):
         assert "toy" in scorers.SCORERS.names(), scorers.SCORERS.names()
         task = task_from_pddl({str(REPO / 'domains/mazenamo/domain.pddl')!r},
                               {str(REPO / 'tests/data/maze3/problem.pddl')!r})
-        res = LLMFlaxPlanner(scorer="toy", scorer_options={{"scale": 0.2}}, rules="manual").solve_task(task, 30)
+        # full_first_seconds=0: maze3 is so small that the cheap full-task try solves it before any step
+        # asks for scores (scoring is lazy), and this test is about the scorer
+        res = LLMFlaxPlanner(scorer="toy", scorer_options={{"scale": 0.2}}, rules="manual",
+                             full_first_seconds=0).solve_task(task, 30)
         assert res.scorer == "toy" and res.plan is not None and check_plan(task, res.plan).valid, res.trace()
         assert "scale=0.2" in res.attempts[0].detail
         print("ok")

@@ -141,6 +141,11 @@ class Context:
     #: the last pruned set tried, and how its attempt ended
     last: frozenset[str] = frozenset()
     last_outcome: PlanOutcome | None = None
+    #: True while another process plans on the full task beside the loop (``parallel``): the loop
+    #: then keeps no time for the full task and makes no full-task attempt of its own
+    full_elsewhere: Callable[[], bool] | None = None
+    #: True once the loop must end (the run beside it has answered): no time is left from then on
+    stop: Callable[[], bool] | None = None
     _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -159,13 +164,18 @@ class Context:
         return min(self.deadline, self.start + fraction * self.timeout)
 
     def time_left(self, until: float | None = None) -> float:
+        if self.stop is not None and self.stop():
+            return 0.0
         return min(until or self.deadline, self.deadline) - self.clock()
+
+    def full_is_elsewhere(self) -> bool:
+        return self.full_elsewhere is not None and self.full_elsewhere()
 
     # ------------------------------------------------------------------ the cost model's advice
     def full_reserve(self) -> float:
         """Seconds kept for the full task: its predicted cost (with a margin) when that fits in the
         time left, else nothing (then it only gets what is left at the end)."""
-        if not self.aware or self.tried.get(self.everything) == float("inf"):
+        if not self.aware or self.tried.get(self.everything) == float("inf") or self.full_is_elsewhere():
             return 0.0
         need = RESERVE_FACTOR * self.cost.predict(self.everything)
         return need if need <= self.time_left() else 0.0
@@ -236,6 +246,9 @@ class Context:
         sub = self.task.restrict(keep, name_suffix="_pruned")
         kept = frozenset(sub.objects)
         full = len(kept) == len(self.task.objects)
+        if full and self.full_is_elsewhere():
+            self.record(stage, len(kept), Status.SKIPPED, 0.0, "the full task runs beside the loop")
+            return _SKIPPED, None
         if not full:
             until = self.pruned_until(until)
         if self.tried.get(kept, -1.0) >= self.time_left(until) - 0.5:
@@ -505,6 +518,9 @@ class Grow(Step):
             return worth[0]
         if fitting:
             return fitting[-1]
+        pruned = [s for s in candidates if s != everything]
+        if pruned and ctx.full_is_elsewhere():  # the full task is planned beside the loop: the cheapest set
+            return pruned[0]
         return everything
 
     @staticmethod
@@ -538,17 +554,21 @@ def run_loop(task: Task, *, config: str = "flax",
              rules: RuleSet = EMPTY_RULES, planner: SubtaskPlanner | None = None,
              budget: Budget = Budget(), timeout: float = 60.0, start: float | None = None,
              steps: Sequence[Step] | None = None,
-             clock: Callable[[], float] = time.monotonic, preface: Sequence[Attempt] = ()) -> PlanningResult:
+             clock: Callable[[], float] = time.monotonic, preface: Sequence[Attempt] = (),
+             full_elsewhere: Callable[[], bool] | None = None,
+             stop: Callable[[], bool] | None = None) -> PlanningResult:
     """Run one configuration on ``task`` within ``timeout`` seconds counted from ``start``.
 
     ``scores`` may be a function returning (scores, attempts): it is called when a step first
     needs scores, and its attempts (object scoring) go into the trace there.  ``preface`` holds
     attempts made before the loop, so they appear in the result's trace and metrics.
+    ``full_elsewhere`` and ``stop`` are for a run beside the loop (see :class:`Context`).
     """
     ctx = Context(task=task, given_scores=scores or dict.fromkeys(task.objects, 0.5), rules=rules,
                   planner=planner or FastDownward(), budget=budget,
                   start=clock() if start is None else start, timeout=timeout, clock=clock,
-                  attempts=list(preface), aware=config in ("flax", "full"))
+                  attempts=list(preface), aware=config in ("flax", "full"), full_elsewhere=full_elsewhere,
+                  stop=stop)
     plan, stage = None, None
     for step in steps if steps is not None else configuration(config, budget):
         if ctx.time_left() < MIN_CALL_SECONDS or ctx.proven_unsolvable:

@@ -24,7 +24,9 @@ from scorers.base import Scorer
 from .errors import ConfigError, LLMError, RuleError
 from .llm import BACKENDS, DEFAULT_BACKEND, make_backend
 from .loop import CONFIGS, Budget, configuration, run_loop
+from .parallel import STAGE, FullTaskRun, StoppableSubtasks, check_parallel
 from .planners import PLANNERS
+from .planners.fast_downward import FastDownward
 from .recovery import RECOVERY, RecoveryPolicy, make_recovery
 from .results import Attempt, PlanningResult, Status
 from .rules import EMPTY_RULES, RuleSet, load_rules
@@ -49,6 +51,8 @@ DEFAULTS: dict[str, Any] = {
     "fd_translate_options": (),
     "seed": 0,              # the LLM's sampling seed unless llm gives one
     "margin": 0.3,          # seconds kept back from the timeout to build the result
+    # 2: plain Fast Downward on the full task beside the loop (a second core), the first answer wins
+    "parallel": 1,
     # ---- the LLM stages (config "full" turns them all on)
     "llm": None,            # {"backend": "ollama" (default) | "openai" | "llama-cpp", "model": ..., "url": ..., ...}
     "recovery": None,       # Stage 2: False | True (= "gated") | a design of RECOVERY; None: on for "full"
@@ -185,6 +189,7 @@ class LLMFlaxPlanner:
         self.margin = _number(p, "margin", positive=False)
         if isinstance(p["seed"], bool) or not isinstance(p["seed"], int):
             raise ConfigError(f"seed: must be an integer, got {p['seed']!r}")
+        check_parallel(p["parallel"])
         self.params = p
         self.budget = Budget(**{f.name: (bool if f.type in (bool, "bool") else float)(p[f.name])
                                 for f in fields(Budget)})
@@ -366,6 +371,36 @@ class LLMFlaxPlanner:
                                    llm_seconds=scores.llm_seconds))
         return scores.values, preface, scorer.name
 
+    def _race(self, task: Task, score, rules: RuleSet, steps, budget_time: float, start: float) -> PlanningResult:
+        """The loop and, beside it, plain Fast Downward on the full task (``parallel=2``, see
+        :mod:`.parallel`): the first valid plan (or proof of unsolvability) wins."""
+        sub = self.subtask_planner
+        beside = sub if isinstance(sub, FastDownward) else FastDownward(alias=self.params["fd_alias"])
+        run = FullTaskRun(task, beside, budget_time - (time.monotonic() - start)).start()
+        try:
+            result = run_loop(task, config=self.params["config"], scores=score, rules=rules,
+                              planner=StoppableSubtasks(sub, run.won), budget=self.budget, timeout=budget_time,
+                              start=start, steps=steps, full_elsewhere=lambda: run.running, stop=run.won.is_set)
+            if result.plan is None and not run.won.is_set():
+                run.wait(start + budget_time)  # the loop gave up first: the full task may still answer
+        finally:
+            run.finish()
+        loop_won = result.plan is not None
+        attempts = (*result.attempts, run.attempt(stopped_by_loop=loop_won))
+        if loop_won:
+            return replace(result, attempts=attempts)
+        seconds = time.monotonic() - start
+        if run.plan is not None:
+            log.info("%s: solved by plain Fast Downward beside the loop after %.2fs", STAGE, seconds)
+            return replace(result, status=Status.SOLVED, plan=run.plan, stage=STAGE, attempts=attempts,
+                           seconds=seconds, message=f"solved by {STAGE}", plan_cost=run.plan_cost)
+        if run.outcome.status == Status.UNSOLVABLE_PROVEN:
+            return replace(result, status=Status.UNSOLVABLE_PROVEN, attempts=attempts, seconds=seconds,
+                           message=f"{beside.name} proved the full task unsolvable")
+        if run.outcome.status == Status.TIMEOUT:  # neither answered in time
+            return replace(result, status=Status.TIMEOUT, attempts=attempts, seconds=seconds)
+        return replace(result, attempts=attempts, seconds=seconds)
+
     def solve_task(self, task: Task, timeout: float | None = None, start: float | None = None) -> PlanningResult:
         start = time.monotonic() if start is None else start
         try:
@@ -392,9 +427,12 @@ class LLMFlaxPlanner:
         if self.recovery_policy is not None:
             recovery = make_recovery(self.backend, self.recovery_policy)
         steps = configuration(self.params["config"], self.budget, recovery)
-        result = run_loop(task, config=self.params["config"], scores=score, rules=rules,
-                          planner=self.subtask_planner, budget=self.budget, timeout=budget_time, start=start,
-                          steps=steps)
+        if self.params["parallel"] >= 2 and self.params["config"] != "pure":
+            result = self._race(task, score, rules, steps, budget_time, start)
+        else:
+            result = run_loop(task, config=self.params["config"], scores=score, rules=rules,
+                              planner=self.subtask_planner, budget=self.budget, timeout=budget_time, start=start,
+                              steps=steps)
         if result.status == Status.TIMEOUT:  # the timeout asked for, not the budget after the margin
             result = replace(result, message=f"no plan within {total:g}s")
         return replace(result, scorer=used[0] if used else "")

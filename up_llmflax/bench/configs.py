@@ -5,6 +5,8 @@ A configuration is what one column of the paper's tables stands for. Each name r
 unified-planning OneshotPlanner, or Mimir) and the label the tables print.
 
 =====================  ==========================================================================
+``default``            ``LLMFlaxPlanner()`` as it is (rules and scorer ``auto``), one core
+``default-parallel``   the same with ``parallel=2``: plain FD on the full task beside the loop (two cores)
 ``pure-fd``            Fast Downward (``lama-first``) alone on the full problem
 ``ploi``               threshold decay on GNN scores, no rules (PLOI)
 ``flax-manual``        Flax: GNN scores + the hand-written rules (the paper's "Manual"), our loop
@@ -80,7 +82,7 @@ class ConfigOptions:
 
 
 #: label of each named configuration (the paper's row names)
-LABELS = {"default": "Default", "pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "flax-paper": "Manual (paper's loop)",
+LABELS = {"default": "Default", "default-parallel": "Default, parallel=2 (two cores)", "pure-fd": "Pure FD", "ploi": "PLOI", "flax-manual": "Manual", "flax-paper": "Manual (paper's loop)",
           "llm-flax": "LLM-Flax",
           "llm-flax+recovery": "LLM-Flax + recovery", "full-llm-flax": "Full LLM-Flax",
           "flax-analytic": "Analytic", "flax-relaxed": "Manual (relaxed scorer)",
@@ -90,6 +92,7 @@ LABELS = {"default": "Default", "pure-fd": "Pure FD", "ploi": "PLOI", "flax-manu
 #: the llmflax parameters of the configurations that take no options
 FIXED = {
     "default": {},  # LLMFlaxPlanner() as it is: rules and scorer "auto" (shipped, else analytic and relaxed)
+    "default-parallel": {"parallel": 2},  # uses two cores: never compare it with single-core rows as a peer
     "pure-fd": {"config": "pure"},
     "ploi": {"config": "ploi", "scorer": "gnn"},
     "flax-manual": {"config": "flax", "scorer": "gnn", "rules": "manual"},

@@ -41,6 +41,9 @@ def add_parser(sub) -> None:
     s.add_argument("--planner", default=DEFAULTS["planner"], metavar="|".join(PLANNERS.names()),
                    help="the sub-task planner (default fast-downward)")
     s.add_argument("--fd-alias", default=DEFAULTS["fd_alias"], help="Fast Downward alias (default lama-first)")
+    s.add_argument("--parallel", type=int, choices=(1, 2), default=DEFAULTS["parallel"],
+                   help="2: plain Fast Downward on the full task beside the loop, on a second core; the first "
+                        "valid plan wins (default 1)")
     s.add_argument("--recovery", default=None, metavar="off|" + "|".join(RECOVERY.names()),
                    help="Stage 2 LLM recovery after a Step 1 timeout (default: gated under --config full, else off)")
     add_llm_options(s)
@@ -79,7 +82,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     start = time.monotonic()
     _check_output(args.output)
     params = {"config": args.config, "rules": args.rules, "scorer": args.scorer, "fd_alias": args.fd_alias,
-              "scorer_model": args.scorer_model, "planner": args.planner}
+              "scorer_model": args.scorer_model, "planner": args.planner, "parallel": args.parallel}
     if args.recovery is not None:
         params["recovery"] = False if args.recovery == "off" else args.recovery
     if args.llm_backend or args.llm_model or args.llm_url:

@@ -258,8 +258,9 @@ class FastDownward(SubtaskPlanner):
             cmd += ["--search-options", "--search", self.search]
         return cmd
 
-    def solve(self, task: Task, time_limit: float) -> PlanOutcome:
-        return self.plan(domain_pddl(task), problem_pddl(task), time_limit, action_costs=task.has_costs)
+    def solve(self, task: Task, time_limit: float, stop: threading.Event | None = None) -> PlanOutcome:
+        """Plan for ``task``; a set ``stop`` ends the call at once (it then counts as timed out)."""
+        return self.plan(domain_pddl(task), problem_pddl(task), time_limit, action_costs=task.has_costs, stop=stop)
 
     def improve(self, task: Task, time_limit: float, on_plan: Callable[[tuple], None],
                 stop: threading.Event | None = None) -> PlanOutcome:
@@ -304,42 +305,46 @@ class FastDownward(SubtaskPlanner):
             return self.search_args
         return [a.replace("cost_type=one", "cost_type=plusone") for a in self.search_args]
 
-    def plan(self, domain_text: str, problem_text: str, time_limit: float, action_costs: bool = False) -> PlanOutcome:
+    def plan(self, domain_text: str, problem_text: str, time_limit: float, action_costs: bool = False,
+             stop: threading.Event | None = None) -> PlanOutcome:
         """Plan on the given PDDL text within ``time_limit`` wall-clock seconds (``action_costs``:
-        the task has action costs, which the search then takes into account)."""
+        the task has action costs, which the search then takes into account).  A set ``stop`` ends
+        the call within :data:`TICK_SECONDS` (it then counts as timed out)."""
         start = time.monotonic()
-        if time_limit < MIN_CALL_SECONDS:
+        if time_limit < MIN_CALL_SECONDS or (stop is not None and stop.is_set()):
             return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
         deadline = start + time_limit
         with tempfile.TemporaryDirectory(prefix="llmflax-fd-") as tmp:
             REAPER.add_dir(tmp)
             try:
-                return self._plan_in(tmp, domain_text, problem_text, start, deadline, action_costs)
+                return self._plan_in(tmp, domain_text, problem_text, start, deadline, action_costs,
+                                     None if stop is None else stop.is_set)
             finally:
                 REAPER.drop_dir(tmp)
 
     def _plan_in(self, tmp: str, domain_text: str, problem_text: str, start: float, deadline: float,
-                 action_costs: bool = False) -> PlanOutcome:
+                 action_costs: bool = False, tick: Callable[[], bool] | None = None) -> PlanOutcome:
         d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
         Path(d).write_text(domain_text)
         Path(p).write_text(problem_text)
         log_path = os.path.join(tmp, "fd.log")
         with open(log_path, "wb") as log_file:
             if self.search_args is None:
-                code, timed_out = _run(self.command(d, p, plan), tmp, log_file, deadline)
+                code, timed_out = _run(self.command(d, p, plan), tmp, log_file, deadline, tick=tick)
                 phases = None
             else:
                 search = self.cost_search_args() if action_costs else self.search_args
-                code, timed_out, phases = self._direct(d, p, plan, tmp, log_file, deadline, search)
+                code, timed_out, phases = self._direct(d, p, plan, tmp, log_file, deadline, search, tick)
         text = Path(log_path).read_text(errors="replace")
         return _outcome(code, timed_out, _read_plan(tmp, plan, complete_only=timed_out), time.monotonic() - start,
                         text, phases)
 
-    def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str]):
+    def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str],
+                tick: Callable[[], bool] | None = None):
         """Translator, then search; (exit code, timed out, phase seconds)."""
         t0 = time.monotonic()
         code, timed_out = _run([self.python, "-m", "fast_downward.translate", d, p, "--sas-file", "output.sas",
-                                *self.translate_options], tmp, log_file, deadline)
+                                *self.translate_options], tmp, log_file, deadline, tick=tick)
         translate = time.monotonic() - t0
         if timed_out:
             return None, True, (translate, None)
@@ -351,7 +356,7 @@ class FastDownward(SubtaskPlanner):
         t1 = time.monotonic()
         with open(os.path.join(tmp, "output.sas"), "rb") as sas:
             code, timed_out = _run([str(self.search_binary), *search, "--internal-plan-file", plan],
-                                   tmp, log_file, deadline, stdin=sas)
+                                   tmp, log_file, deadline, stdin=sas, tick=tick)
         return code, timed_out, (translate, time.monotonic() - t1)
 
 
