@@ -60,7 +60,10 @@ def solutions(planner: LLMFlaxPlanner, task: Task, timeout: float | None = None,
               start: float | None = None) -> Iterator[tuple[PlanningResult, bool]]:
     """``(result, final)`` pairs: the loop's result as soon as it is there, then one per strictly
     better plan, then the best again with every attempt in its trace as the final answer; until
-    ``timeout`` from ``start``.  Closing the iterator stops the search in progress."""
+    ``timeout`` from ``start``.  Closing the iterator stops the search in progress.
+
+    One generator: its phases (loop, anytime search on the plan's set, a grown set, the full task)
+    share the best plan and the deadline, and a generator cannot hand its yields to helpers cheaply."""
     start = time.monotonic() if start is None else start
     total = planner.timeout if timeout is None else float(timeout)
     first = planner.solve_task(task, total, start)

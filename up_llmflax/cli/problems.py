@@ -54,6 +54,7 @@ def _ints2(text: str) -> tuple[int, int]:
 _floats3 = _floats(3, "three comma-separated seconds: EASY,MEDIUM,HARD")
 
 def add_parser(sub) -> None:
+    """The ``gen-problems`` options (declarations only: long because the command has many)."""
     ap = sub.add_parser(
         "gen-problems", help="generate benchmark problems that plain Fast Downward solves",
         description="Generate MazeNamo, SokomindPlus or DifficultLogistics problems that plain "

@@ -183,25 +183,31 @@ def cmd_validate(args: argparse.Namespace) -> int:
                 entry["notes"] = critique(rs, args.domain)
             files.append(entry)
             continue
-        checked = {"domain": "against the domain", "header": "against the header's predicates",
-                   "format": "format only (give --domain)"}[checked]
-        print(f"ok   {f}: {n_relax} relaxation rule(s) in {len(rs.relaxation)} level(s), "
-              f"{len(rs.complementary)} complementary rule(s); checked {checked}")
-        if args.explain_rules or args.explain:
-            print_rules(rs, signatures, indent="       ")
-        if args.explain:
-            if not args.domain:
-                print("       (give --domain to have the rules critiqued against the domain's actions)")
-            else:
-                findings = critique(rs, args.domain)
-                for line in findings:
-                    print(f"  note {line}")
-                if not findings:
-                    print("       the action analysis finds nothing unsafe or pointless")
+        _print_valid(args, f, rs, signatures, checked)
     if as_json:
         print(json.dumps({"version": 1, "ok": not failed, "domain": args.domain, "files": files,
                           "problems": problems}, indent=2))
     return EXIT_ERROR if failed else EXIT_OK
+
+
+def _print_valid(args: argparse.Namespace, f: str, rs, signatures: dict, checked: str) -> None:
+    """The text format's lines for a valid file (with ``--explain``/``--explain-rules``, its rules and notes)."""
+    n_relax = sum(len(level) for level in rs.relaxation)
+    checked = {"domain": "against the domain", "header": "against the header's predicates",
+               "format": "format only (give --domain)"}[checked]
+    print(f"ok   {f}: {n_relax} relaxation rule(s) in {len(rs.relaxation)} level(s), "
+          f"{len(rs.complementary)} complementary rule(s); checked {checked}")
+    if args.explain_rules or args.explain:
+        print_rules(rs, signatures, indent="       ")
+    if args.explain:
+        if not args.domain:
+            print("       (give --domain to have the rules critiqued against the domain's actions)")
+        else:
+            findings = critique(rs, args.domain)
+            for line in findings:
+                print(f"  note {line}")
+            if not findings:
+                print("       the action analysis finds nothing unsafe or pointless")
 
 
 # ----------------------------------------------------------------------------- import

@@ -103,7 +103,9 @@ def estimate_ground_actions(task: Task, keep: Iterable[str] | None = None, cap: 
 
 def _count(shape: _SchemaShape, domain: dict[str, list[str]], facts: dict[str, list[tuple[str, ...]]],
            cap: int) -> int:
-    """Bindings of ``shape``'s parameters that satisfy its static literals, times the free domains."""
+    """Bindings of ``shape``'s parameters that satisfy its static literals, times the free domains.
+
+    One function: a join whose index, filter and counting phases share the tables they build."""
     constrained = {t for _, terms in shape.static for t in terms if t.startswith("?")}
     free = 1
     for pname, _ in shape.params:

@@ -137,6 +137,8 @@ class _Schema:
         literal with most bound arguments (static first); a check step wherever effects become
         ground, so bindings that cannot improve any fact are cut early.
 
+        Long because it is one greedy ordering loop whose cases share its state.
+
         One function: a single greedy loop over the sets of bound slots and pending literals; run
         once per (schema, trigger) per domain."""
         n = self.nparams
