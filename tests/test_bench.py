@@ -338,6 +338,21 @@ def test_cli_bad_input_exits_1_with_the_reason(tmp_path):
 
 
 # ------------------------------------------------------------------------------ plots
+def assert_real_png(path):
+    """A PNG of a real figure: the magic bytes, a figure-sized canvas, and not one flat colour."""
+    import matplotlib.image
+
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", path
+    pixels = matplotlib.image.imread(str(path))
+    height, width = pixels.shape[:2]
+    assert width >= 300 and height >= 200, (path, pixels.shape)
+    colours = pixels.reshape(-1, pixels.shape[-1])
+    assert (colours.max(axis=0) - colours.min(axis=0)).max() > 0.2, f"{path} is blank"
+    # more than a frame: a good share of the canvas differs from its most common colour (the background)
+    background = colours[0]
+    assert (abs(colours - background).max(axis=1) > 0.05).mean() > 0.01, f"{path} holds almost nothing"
+
+
 def test_result_plots_are_pngs(tmp_path):
     from up_llmflax.bench.plots import result_plots
 
@@ -346,7 +361,20 @@ def test_result_plots_are_pngs(tmp_path):
             for i, ok in enumerate((True, False))]
     paths = result_plots(rows, tmp_path)
     assert [p.name for p in paths] == ["sr_heatmap.png", "sr_vs_difficulty.png", "time_distributions.png"]
-    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+    for p in paths:
+        assert_real_png(p)
+
+
+def test_a_blank_figure_is_not_taken_for_a_real_one(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(6, 4))
+    fig.savefig(tmp_path / "blank.png")
+    plt.close(fig)
+    with pytest.raises(AssertionError, match="blank"):
+        assert_real_png(tmp_path / "blank.png")
 
 
 def test_maze_of_reads_the_grid_of_a_generated_problem():
@@ -365,7 +393,7 @@ def test_pipeline_trace_figure(tmp_path):
     problem = REPO / "domains" / "mazenamo" / "problems" / "10x10_easy_problem_0.pddl"
     out = pipeline_trace(MAZE_DOMAIN, problem, {"config": "flax", "scorer": "gnn", "rules": "manual"}, 20.0,
                          tmp_path / "trace.png")
-    assert out.read_bytes()[:4] == b"\x89PNG"
+    assert_real_png(out)
 
 
 def test_plot_cli(tmp_path):

@@ -53,11 +53,17 @@ def test_gen_rules_with_the_embedded_model_ends_in_an_artifact_or_a_report(tmp_p
     report = json.loads(reports[0].read_text())
     attempts = [a for k in report["kinds"].values() for a in k["attempts"]]
     assert attempts and all(a["llm"]["completion_tokens"] for a in attempts)
+    artifacts = [p for p in (tmp_path / "out").glob("*.json") if not p.name.endswith(".report.json")]
+    accepted = [k for k in report["kinds"].values() if k["accepted_attempt"] is not None]
+    # the exit code must say what the report says: an artifact exactly when some kind kept an answer
     if out.returncode == 2:
-        assert "no valid rules" in out.stderr
-        return
-    artifact = next(p for p in (tmp_path / "out").glob("*.json") if not p.name.endswith(".report.json"))
-    assert_artifact_plans(artifact, timeout=30)
+        assert "no valid rules" in out.stderr and not artifacts and not accepted, out.stderr
+        # every kind ended with the reason its answers were refused, and each refused answer with its issues
+        assert all(k["failure"] for k in report["kinds"].values()), report["kinds"]
+        assert all(a["issues"] for k in report["kinds"].values() for a in k["attempts"]), attempts
+    else:
+        assert out.returncode == 0 and accepted and len(artifacts) == 1, out.stderr
+        assert_artifact_plans(artifacts[0], timeout=30)
 
 
 def test_full_config_with_the_embedded_model_honours_the_timeout():
