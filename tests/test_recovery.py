@@ -252,3 +252,43 @@ def test_server_down_falls_through(maze3):
 def test_bad_llm_backend_is_a_config_error():
     with pytest.raises(ConfigError, match="llm.backend: unknown backend 'gpt'"):
         LLMFlaxPlanner(llm={"backend": "gpt"})
+
+
+# ----------------------------------------------------------------------------- diagnosis (no model)
+def run_diagnosis(maze3, timeout, **policy):
+    from up_llmflax.recovery import DiagnosisRecovery
+
+    clock = FakeClock()
+    planner = ByObjects(clock, frozenset(maze3.objects))
+    rec = DiagnosisRecovery(None, RecoveryPolicy(design="diagnosis", **policy))
+    res = run_loop(maze3, config=PAPER, scores=scores_for(maze3), rules=RULES, planner=planner, timeout=timeout,
+                   steps=configuration(PAPER, Budget(), rec), clock=clock)
+    return res, planner
+
+
+def test_diagnosis_adds_what_a_relaxed_plan_of_the_full_task_needs_and_replans(maze3):
+    res, planner = run_diagnosis(maze3, 40.0)
+    assert res.status == Status.SOLVED and res.stage == "recovery", res.trace()
+    assert check_plan(maze3, res.plan).valid
+    advised = [a for a in res.attempts if a.stage == "recovery" and a.status == Status.ADVISED]
+    assert len(advised) == 1 and "o1" in advised[0].detail and advised[0].llm_seconds == 0, res.trace()
+    replan = [a for a in res.attempts if a.stage == "recovery" and a.kept is not None]
+    assert len(replan) == 1 and NEEDED <= replan[0].kept < frozenset(maze3.objects)
+    # the box Step 1 lacked was found by the relaxation, not by a model: without it the set's own
+    # relaxation cannot reach the goal (the robot has to push it out of its way)
+    assert advised[0].detail.endswith("the set's relaxation cannot reach the goal without them: o1")
+
+
+def test_diagnosis_keeps_step2_its_guaranteed_time(maze3):
+    # T = 12 s: Step 1 times out at T/6 = 2 s, Step 2's deadline is 6 s: 4 s < t_replan_min + t_step2_min
+    res, planner = run_diagnosis(maze3, 12.0)
+    rec = [a for a in res.attempts if a.stage == "recovery"]
+    assert [a.status for a in rec] == [Status.SKIPPED] and "t_replan_min + t_step2_min" in rec[0].detail
+    assert step2_limits(res, planner)[0] >= 5.0 - 1e-9
+
+
+def test_diagnosis_needs_no_llm_through_the_planner():
+    planner = LLMFlaxPlanner(recovery="diagnosis", rules="manual")  # no llm given, no server asked
+    task = task_from_pddl(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
+    res = planner.solve_task(task, timeout=20)
+    assert res.plan is not None and check_plan(task, res.plan).valid

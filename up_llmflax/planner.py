@@ -240,7 +240,8 @@ class LLMFlaxPlanner:
 
     def _uses_llm(self) -> bool:
         p = self.params
-        return self.recovery_policy is not None or p["scorer"] == "llm" or p["config"] == "full"
+        return (self.recovery_policy is not None and self.recovery_policy.design != "diagnosis") or \
+            p["scorer"] == "llm" or p["config"] == "full"
 
     def _check_llm(self, p: Mapping[str, Any]) -> None:
         if p["llm"] is not None:

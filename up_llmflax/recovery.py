@@ -22,6 +22,10 @@ benchmark can show why only the third is safe:
 
 Every decision is logged and recorded as an attempt of stage ``recovery`` (skipped: why;
 called: latency, objects added, outcome).
+
+A fourth design asks no model: ``diagnosis`` (:class:`DiagnosisRecovery`) adds the excluded
+objects the delete relaxation says the goal needs — those a relaxed plan of the full task uses
+that the set lacks — under the ``gated`` budget, so the two can be measured side by side.
 """
 
 from __future__ import annotations
@@ -32,9 +36,11 @@ from dataclasses import dataclass
 from .errors import ConfigError, LLMError
 from .llm import Message
 from .loop import Context, Step
+from .rules.apply import complementary_expand
 from .planners import MIN_CALL_SECONDS
 from .registry import Registry
 from .results import Status
+from .task.relaxed import missing_objects
 from .task.text import facts_about, facts_text, goal_text, names_from_answer, names_schema, objects_text
 
 log = logging.getLogger(__name__)
@@ -42,7 +48,8 @@ log = logging.getLogger(__name__)
 #: recovery designs by name (entry-point group ``llmflax.recovery``): ``factory(backend_factory, policy)``
 #: gives the Step that runs between Step 1 and Step 2
 RECOVERY = Registry("recovery", {"gated": "up_llmflax.recovery:Recovery", "capped": "up_llmflax.recovery:Recovery",
-                                 "shared": "up_llmflax.recovery:Recovery"}, what="recovery design")
+                                 "shared": "up_llmflax.recovery:Recovery",
+                                 "diagnosis": "up_llmflax.recovery:DiagnosisRecovery"}, what="recovery design")
 LLM_DESIGNS = ("gated", "capped", "shared")
 
 
@@ -187,4 +194,52 @@ class Recovery(Step):
         ctx.record(self.name, len(included), Status.ADVISED, latency, detail + f": {', '.join(advice.names[:10])}",
                    llm_seconds=latency)
         out, plan = ctx.subtask_attempt(self.name, keep, until, f"replan with {len(advice.names)} added")
+        return plan
+
+
+class DiagnosisRecovery(Step):
+    """``diagnosis``: Stage 2 without a model.  When Step 1 timed out, add to the set it timed out
+    on the excluded objects a relaxed plan of the full task needs: first those without which the
+    set's own relaxation cannot reach the goal, else (the set is relaxed-solvable, so it failed
+    beyond the relaxation) those a relaxed plan of the full task uses that the set lacks; the
+    complementary rules are applied, and the task is replanned once under the ``gated`` budget
+    (the gate needs no model latency: ``t_replan_min + t_step2_min``)."""
+
+    name = "recovery"
+
+    def __init__(self, backend_factory=None, policy: RecoveryPolicy = RecoveryPolicy(design="diagnosis")):
+        self.policy = policy
+
+    def run(self, ctx: Context):
+        p = self.policy
+        ctx.step2_min_seconds = max(ctx.step2_min_seconds, p.t_step2_min)
+        if not ctx.step1_timed_out:
+            return ctx.record(self.name, len(ctx.objects), Status.SKIPPED, 0.0, "Step 1 did not time out")
+        step2_deadline = ctx.at_fraction(ctx.budget.step2_deadline_fraction)
+        gate = p.t_replan_min + p.t_step2_min
+        if step2_deadline - ctx.clock() < gate:
+            return ctx.record(self.name, len(ctx.objects), Status.SKIPPED, 0.0,
+                              f"{step2_deadline - ctx.clock():.1f}s left before the Step 2 deadline < t_replan_min + "
+                              f"t_step2_min = {gate:.1f}s")
+        included = ctx.step1_timed_out | ctx.task.protected_objects
+        t0 = ctx.clock()
+        limit = max(0.1, min(2.0, (step2_deadline - t0) / 10))
+        needed, _ = missing_objects(ctx.task, included, limit)
+        how = "the set's relaxation cannot reach the goal without them"
+        if not needed:
+            used, reachable = missing_objects(ctx.task, frozenset(), limit)
+            needed = used - included
+            how = "a relaxed plan of the full task uses them" if reachable else "the full task is relaxed-unsolvable"
+        seconds = ctx.clock() - t0
+        if not needed:
+            return ctx.record(self.name, len(included), Status.NO_ADVICE, seconds, f"no excluded object found ({how})")
+        keep = complementary_expand(ctx.task, included | needed, ctx.rules.complementary)
+        now = ctx.clock()
+        until = min(now + p.replan_cap_fraction * ctx.timeout, step2_deadline - p.t_step2_min, ctx.deadline)
+        names = sorted(needed)
+        ctx.record(self.name, len(included), Status.ADVISED, seconds,
+                   f"diagnosis: {len(names)} object(s), {how}: {', '.join(names[:10])}")
+        if until - now < max(p.t_replan_min, MIN_CALL_SECONDS):
+            return ctx.record(self.name, len(keep), Status.SKIPPED, 0.0, f"only {until - now:.1f}s left to replan")
+        out, plan = ctx.subtask_attempt(self.name, keep, until, f"replan with {len(keep) - len(included)} added")
         return plan

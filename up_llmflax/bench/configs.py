@@ -16,6 +16,7 @@ unified-planning OneshotPlanner, or Mimir) and the label the tables print.
 ``full-llm-flax``      ``config="full"``: LLM rules, the LLM scorer and recovery
 ``flax-analytic``      Flax: GNN + the rules of ``rules generate --source analytic``
 ``flax-relaxed``       Flax: the training-free relaxed-plan scorer + the hand-written rules
+``flax-diagnosis``     ``flax-manual`` with Stage 2 recovery by diagnosis (no model: the delete relaxation)
 ``flax-uniform``       Flax: no scorer (every object 0.5) + the hand-written rules
 ``up:<engine>``        any installed unified-planning OneshotPlanner (``up:fast-downward``, …)
 ``mimir``              Mimir (PyPI ``pymimir``): lifted GBFS with the FF heuristic
@@ -87,7 +88,7 @@ LABELS = {"default": "Default", "default-parallel": "Default, parallel=2 (two co
           "llm-flax+recovery": "LLM-Flax + recovery", "full-llm-flax": "Full LLM-Flax",
           "flax-analytic": "Analytic", "flax-relaxed": "Manual (relaxed scorer)",
           "flax-combined": "Manual (GNN and relaxed scorer)",
-          "flax-uniform": "Manual (no scorer)", "mimir": "Mimir"}
+          "flax-uniform": "Manual (no scorer)", "flax-diagnosis": "Manual + recovery by diagnosis", "mimir": "Mimir"}
 
 #: the llmflax parameters of the configurations that take no options
 FIXED = {
@@ -101,6 +102,7 @@ FIXED = {
     "flax-relaxed": {"config": "flax", "scorer": "relaxed", "rules": "manual"},
     "flax-combined": {"config": "flax", "scorer": "combined", "rules": "manual"},
     "flax-uniform": {"config": "flax", "scorer": "uniform", "rules": "manual"},
+    "flax-diagnosis": {"config": "flax", "scorer": "gnn", "rules": "manual", "recovery": "diagnosis"},
 }
 
 
