@@ -1,14 +1,38 @@
 """Sub-task planners (floor 1): what the loop hands its pruned and relaxed tasks to.
 
 :data:`PLANNERS` is the registry (entry-point group ``llmflax.planners``); ``fast-downward``
-(the bundled Fast Downward of ``up-fast-downward``, ``lama-first`` by default) is the default.
+(the bundled Fast Downward of ``up-fast-downward``, ``lama-first`` by default) is the default,
+``mimir`` is Mimir's lifted GBFS with FF (the optional extra ``mimir``, GPL-3).
+:func:`make_planner` builds any of them by name, and ``up:<engine>`` for any installed
+unified-planning OneshotPlanner (:mod:`.up_engine`).
 """
+
+from typing import Any
 
 from ..errors import ConfigError
 from ..registry import Registry
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
+from .up_engine import UP_PREFIX, UPEnginePlanner, installed_oneshot_planners
 
-PLANNERS = Registry("planners", {"fast-downward": "up_llmflax.planners.fast_downward:FastDownward"},
+PLANNERS = Registry("planners", {"fast-downward": "up_llmflax.planners.fast_downward:FastDownward",
+                                 "mimir": "up_llmflax.planners.mimir:MimirPlanner"},
                     what="sub-task planner", error=ConfigError)
 
-__all__ = ["MIN_CALL_SECONDS", "PLANNERS", "PlanOutcome", "SubtaskPlanner"]
+
+def make_planner(name: str, /, **options: Any) -> SubtaskPlanner:
+    """The sub-task planner called ``name`` built with ``options``: ``up:<engine>`` is the
+    installed unified-planning OneshotPlanner ``engine`` (option ``params``, the engine's own),
+    any other name one of :data:`PLANNERS`."""
+    if not isinstance(name, str):
+        raise ConfigError(f"planner: expected a planner's name, got {name!r}")
+    if name.startswith(UP_PREFIX):
+        return UPEnginePlanner(name[len(UP_PREFIX):], **options)
+    if name not in PLANNERS:
+        installed = [UP_PREFIX + n for n in installed_oneshot_planners() if n != "llmflax"]
+        raise ConfigError(f"planner: unknown sub-task planner {name!r}; choose one of: {', '.join(PLANNERS.names())}, "
+                          f"or up:<engine> for an installed unified-planning OneshotPlanner "
+                          f"({', '.join(installed) or 'none installed'})")
+    return PLANNERS.create(name, **options)
+
+
+__all__ = ["MIN_CALL_SECONDS", "PLANNERS", "PlanOutcome", "SubtaskPlanner", "UPEnginePlanner", "make_planner"]
