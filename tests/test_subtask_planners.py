@@ -23,7 +23,7 @@ import pytest
 from conftest import DATA, MAZE_DOMAIN, REPO, fd_processes, shared_path, up_problem, up_validate
 from up_llmflax.errors import ConfigError
 from up_llmflax.planners import PLANNERS, UPEnginePlanner, make_planner
-from up_llmflax.planners import up_engine
+from up_llmflax.planners import child, up_engine
 from up_llmflax.planners.fast_downward import FastDownward, parse_plan
 from up_llmflax.results import Status
 from up_llmflax.task.from_pddl import task_from_pddl
@@ -197,7 +197,7 @@ def test_an_exception_in_the_caller_during_the_call_kills_the_child(name, hard_t
         time.sleep(0.3)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(up_engine, "_wait_for", interrupted)
+    monkeypatch.setattr(child, "wait_pid", interrupted)
     with pytest.raises(KeyboardInterrupt):
         planner.solve(hard_task, 30)
     assert started and not psutil.pid_exists(started[0])
@@ -217,7 +217,7 @@ def test_a_crashing_or_raising_mimir_child_is_an_error_with_its_log(monkeypatch)
 
     monkeypatch.setattr(mimir, "_search", raises)
     out = planner.solve(fixture_task("doors"), 30)
-    assert out.status == Status.ERROR and out.exit_code == up_engine.WORK_FAILED
+    assert out.status == Status.ERROR and out.exit_code == child.WORK_FAILED
     assert "RuntimeError: mimir could not parse this" in out.log and "about to fail" in out.log
 
     monkeypatch.setattr(mimir, "_search", lambda *args: os.kill(os.getpid(), signal.SIGSEGV))
@@ -229,15 +229,15 @@ def test_a_crashing_or_raising_mimir_child_is_an_error_with_its_log(monkeypatch)
 
 def test_run_forked_reports_exit_codes_results_and_kills_what_the_work_started(tmp_path):
     before = live_children()
-    run = up_engine.run_forked(lambda: {"answer": 42}, str(tmp_path), time.monotonic() + 10)
+    run = child.run_forked(lambda: {"answer": 42}, str(tmp_path), time.monotonic() + 10)
     assert run.result == {"answer": 42} and run.exit_code == 0 and not run.timed_out
 
     def leaves_a_grandchild():  # a process in the child's group that would outlive it
         return {"pid": subprocess.Popen(["sleep", "60"]).pid}
 
-    run = up_engine.run_forked(leaves_a_grandchild, str(tmp_path), time.monotonic() + 10)
+    run = child.run_forked(leaves_a_grandchild, str(tmp_path), time.monotonic() + 10)
     assert run.exit_code == 0 and gone(run.result["pid"])
-    run = up_engine.run_forked(lambda: time.sleep(60) or {}, str(tmp_path), time.monotonic() + 0.3)
+    run = child.run_forked(lambda: time.sleep(60) or {}, str(tmp_path), time.monotonic() + 0.3)
     assert run.timed_out and run.result is None and run.exit_code is None and run.seconds < 1.0
     assert live_children() - before == set()
 
@@ -250,7 +250,7 @@ def test_the_up_child_keeps_a_new_session_asked_for_in_its_own_group(tmp_path):
         proc = subprocess.Popen(["sleep", "60"], start_new_session=True)
         return {"same_group": os.getpgid(proc.pid) == os.getpgid(0), "pid": proc.pid}
 
-    run = up_engine.run_forked(work, str(tmp_path), time.monotonic() + 10)
+    run = child.run_forked(work, str(tmp_path), time.monotonic() + 10)
     assert run.result["same_group"] is True and gone(run.result["pid"])
 
 

@@ -206,7 +206,11 @@ class Context:
     def plan_on(self, stage: str, task: Task, until: float, detail: str = "") -> PlanOutcome:
         """Run the sub-task planner on ``task`` until the absolute time ``until``."""
         t0 = self.clock()
-        out = self.planner.solve(task, self.time_left(until))
+        limit = self.time_left(until)
+        if limit < MIN_CALL_SECONDS:  # a planner is never handed a limit it cannot start with
+            out = PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
+        else:
+            out = self.planner.solve(task, limit)
         self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects),
                     outcome=out)
         if out.status in (Status.ERROR, Status.MEMOUT):

@@ -108,8 +108,9 @@ class FullTaskRun:
 
 
 class StoppableSubtasks(SubtaskPlanner):
-    """The loop's sub-task planner, whose call in flight ends when ``stop`` is set (Fast Downward
-    through its ``stop`` event; another planner runs its call out, and the loop then stops)."""
+    """The loop's sub-task planner, whose call in flight ends when ``stop`` is set (a planner that
+    is :attr:`~.planners.SubtaskPlanner.stoppable` through its ``stop`` event; another runs its
+    call out, and the loop then stops)."""
 
     def __init__(self, inner: SubtaskPlanner, stop: threading.Event):
         self.inner = inner
@@ -117,7 +118,7 @@ class StoppableSubtasks(SubtaskPlanner):
         self.name = inner.name
 
     def solve(self, task: Task, time_limit: float) -> PlanOutcome:
-        if isinstance(self.inner, FastDownward):
+        if self.inner.stoppable:
             return self.inner.solve(task, time_limit, stop=self.stop)
         return self.inner.solve(task, time_limit)
 

@@ -25,7 +25,7 @@ from .errors import ConfigError, LLMError, RuleError
 from .llm import BACKENDS, DEFAULT_BACKEND, make_backend
 from .loop import CONFIGS, Budget, configuration, run_loop
 from .parallel import STAGE, FullTaskRun, StoppableSubtasks, check_parallel
-from .planners import PLANNERS
+from .planners import PLANNERS, make_planner
 from .planners.fast_downward import FastDownward
 from .recovery import RECOVERY, RecoveryPolicy, make_recovery
 from .results import Attempt, PlanningResult, Status
@@ -218,7 +218,7 @@ class LLMFlaxPlanner:
         if name == "fast-downward":
             return PLANNERS.create(name, alias=None if p["fd_search"] else p["fd_alias"], search=p["fd_search"],
                                    translate_options=tuple(p["fd_translate_options"] or ()))
-        return PLANNERS.create(name)
+        return make_planner(name)
 
     @staticmethod
     def _recovery_policy(p: Mapping[str, Any]) -> RecoveryPolicy | None:

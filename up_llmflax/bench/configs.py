@@ -39,11 +39,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from unified_planning.engines.mixins.oneshot_planner import OneshotPlannerMixin
-from unified_planning.environment import get_environment
 
 from ..errors import BenchError
 from ..llm import DEFAULT_BACKEND
+from ..planners import installed_oneshot_planners
 from ..registry import Registry
 
 log = logging.getLogger(__name__)
@@ -195,30 +194,15 @@ def resolve(name: str, options: ConfigOptions = ConfigOptions()) -> ConfigSpec:
         return ConfigSpec(name, engine, d.get("label", name), dict(d.get("params", {})), d.get("up_name", ""))
     if name.startswith("up:"):
         engine = name[3:]
-        installed = installed_up_planners()
+        installed = installed_oneshot_planners()
         if engine not in installed:
             raise BenchError(f"configuration {name!r}: no unified-planning OneshotPlanner named {engine!r} is "
                              f"installed; installed: {', '.join(installed) or 'none'}")
         return ConfigSpec(name, "up", f"UP {engine}", {}, engine)
     if name not in CONFIGS:
         raise BenchError(f"unknown configuration {name!r}; choose from {', '.join(CONFIGS.names())}, up:<engine> "
-                         f"(installed: {', '.join(installed_up_planners())}) or a name from --config-file")
+                         f"(installed: {', '.join(installed_oneshot_planners())}) or a name from --config-file")
     return CONFIGS.get(name)(name, options)
-
-
-def installed_up_planners() -> list[str]:
-    """Names of the unified-planning engines that can act as a OneshotPlanner here."""
-    factory = get_environment().factory
-    out = []
-    for name in factory.engines:
-        try:
-            cls = factory.engine(name)
-        except Exception as exc:  # noqa: BLE001 - a broken plug-in is simply not offered
-            log.debug("UP engine %s cannot be loaded: %s", name, exc)
-            continue
-        if "[" not in name and isinstance(cls, type) and issubclass(cls, OneshotPlannerMixin):
-            out.append(name)
-    return sorted(out)
 
 
 def load_config_file(path: str | Path) -> dict[str, dict]:

@@ -22,18 +22,18 @@ import logging
 import os
 import platform
 import shlex
-import sys
 from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 
 from ..bench.aggregate import report, summarize
-from ..bench.configs import CONFIGS, ConfigOptions, installed_up_planners, load_config_file, resolve
+from ..bench.configs import CONFIGS, ConfigOptions, load_config_file, resolve
 from ..bench.experiments import EXPERIMENTS
 from ..bench.plots import pipeline_trace, result_plots
 from ..bench.runner import DEFAULT_GRACE, FIELDS, Results, make_jobs, row_key, run_all, usable_cpus
 from ..bench.suites import PRESETS, Suite, directory_suite, preset_suites
 from ..errors import BenchError
+from ..planners import installed_oneshot_planners
 from .common import EXIT_OK, add_llm_options, add_output, add_verbose, llm_spec
 
 log = logging.getLogger("llmflax.bench")
@@ -173,7 +173,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     argv = getattr(args, "argv", [])
     if args.list:
         print("configurations:", ", ".join(CONFIGS.names()), "+ up:<engine>")
-        print("UP OneshotPlanners installed:", ", ".join(installed_up_planners()))
+        print("UP OneshotPlanners installed:", ", ".join(installed_oneshot_planners()))
         for p in PRESETS.values():
             print(f"preset {p.name}: {p.description}")
         for name, exp in EXPERIMENTS.items():

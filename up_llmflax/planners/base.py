@@ -46,6 +46,9 @@ class SubtaskPlanner(ABC):
     """A planner the loop can hand (sub-)tasks to; registered in :data:`up_llmflax.planners.PLANNERS`."""
 
     name = "planner"
+    #: True when :meth:`solve` also takes ``stop`` (a :class:`threading.Event`; set, it ends the
+    #: call at once, which then counts as timed out), as ``parallel=2`` uses
+    stoppable = False
 
     @abstractmethod
     def solve(self, task: Task, time_limit: float) -> PlanOutcome:

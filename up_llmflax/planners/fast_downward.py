@@ -17,12 +17,9 @@ import functools
 import importlib.resources
 import json
 import logging
-import math
 import os
 import re
 import resource
-import select
-import signal
 import subprocess
 import sys
 import tempfile
@@ -36,6 +33,7 @@ from ..results import Status
 from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
+from .child import kill_group, wait_pid
 from .reaper import REAPER
 
 log = logging.getLogger(__name__)
@@ -110,18 +108,11 @@ end_operator
 """
 
 
-def _kill_group(pgid: int) -> None:
-    try:
-        os.killpg(pgid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
-
-
 @atexit.register
 def _kill_leftovers() -> None:  # pragma: no cover - only at interpreter exit
     with _LIVE_LOCK:
         for pgid in list(_LIVE_GROUPS):
-            _kill_group(pgid)
+            kill_group(pgid)
 
 
 def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
@@ -143,7 +134,7 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
     try:
         timed_out = not _wait_until(proc, deadline, tick)
     finally:
-        _kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
+        kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
         proc.wait()
         with _LIVE_LOCK:
             _LIVE_GROUPS.discard(proc.pid)
@@ -152,40 +143,12 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
 
 
 def _wait_until(proc: subprocess.Popen, deadline: float, tick: Callable[[], bool] | None = None) -> bool:
-    """Wait for ``proc`` to end, at most until ``deadline`` (or until ``tick()`` says stop); True
-    if it ended.  Woken by the exit itself (a pidfd), not by polling: ``Popen.wait(timeout)``
-    sleeps up to 50 ms between looks, which a translator and a search that each take 0.1 s would
-    pay twice."""
-    step = TICK_SECONDS if tick is not None else math.inf
-    try:
-        fd = os.pidfd_open(proc.pid)
-    except (AttributeError, OSError):  # not Linux 5.3+: Python's polling wait
-        fd = None
-    try:
-        poller = None
-        if fd is not None:
-            poller = select.poll()
-            poller.register(fd, select.POLLIN)
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return proc.poll() is not None
-            wait = min(left, step)
-            if poller is not None:
-                if poller.poll(wait * 1000):
-                    proc.wait()
-                    return True
-            else:
-                try:
-                    proc.wait(timeout=wait)
-                    return True
-                except subprocess.TimeoutExpired:
-                    pass
-            if tick is not None and tick():
-                return proc.poll() is not None
-    finally:
-        if fd is not None:
-            os.close(fd)
+    """Wait for ``proc`` to end, at most until ``deadline`` (or until ``tick()``, called about every
+    :data:`TICK_SECONDS`, says stop); True if it ended (see :func:`.child.wait_pid`)."""
+    if wait_pid(proc.pid, deadline, tick, TICK_SECONDS):
+        proc.wait()
+        return True
+    return proc.poll() is not None
 
 
 def _cpu_limit(pid: int, deadline: float) -> None:
@@ -202,6 +165,7 @@ class FastDownward(SubtaskPlanner):
     """A configured Fast Downward: an alias (default ``lama-first``) or a search string."""
 
     name = "fast-downward"
+    stoppable = True
 
     def __init__(self, alias: str | None = "lama-first", search: str | None = None,
                  translate_options: tuple[str, ...] = (), python: str | None = None):

@@ -9,7 +9,7 @@ that grounding takes milliseconds; on a full 15x15 MazeNamo task (367 objects, 5
 actions) it took over three minutes, longer than Fast Downward's translator.
 ``translate_seconds`` holds Mimir's parse and that grounding, ``search_seconds`` the search.
 
-Each call runs in a forked child (:func:`~.up_engine.run_forked`): Mimir's C++ search cannot be
+Each call runs in a forked child (:func:`~.child.run_forked`): Mimir's C++ search cannot be
 interrupted from Python, and its grounder prints every reachable atom on C++'s standard output.
 The child's search gets the call's limit as its own ``max_time_seconds``; the child is killed
 :data:`KILL_GRACE` seconds after the limit if it has not finished (a parse or grounding runs
@@ -34,9 +34,9 @@ from ..results import Status
 from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
+from .child import ChildRun, child_failure, run_forked
 from .fast_downward import parse_plan
 from .reaper import REAPER
-from .up_engine import ChildRun, child_failure, run_forked
 
 #: the searches offered (pymimir's functions of the same names)
 SEARCHES = {"gbfs-lazy": "gbfs_lazy", "gbfs-eager": "gbfs_eager"}
@@ -95,6 +95,7 @@ class MimirPlanner(SubtaskPlanner):
     """Mimir's lifted GBFS with FF (``search``: ``gbfs-lazy``, the default, or ``gbfs-eager``)."""
 
     name = "mimir"
+    stoppable = True
 
     def __init__(self, search: str = "gbfs-lazy"):
         if search not in SEARCHES:
