@@ -96,8 +96,6 @@ def test_a_plan_file_that_cannot_be_written_is_refused_before_solving(tmp_path, 
 
 
 def test_a_plan_that_cannot_be_written_after_solving_goes_to_stdout(tmp_path, monkeypatch):
-    import argparse
-
     from up_llmflax.cli import solve
 
     target = tmp_path / "plan.txt"
@@ -110,9 +108,9 @@ def test_a_plan_that_cannot_be_written_after_solving_goes_to_stdout(tmp_path, mo
         return original(self, *a, **k)
 
     monkeypatch.setattr(solve.Path, "write_text", refuse)
-    args = argparse.Namespace(domain=str(MAZE_DOMAIN), problem=str(MAZE3), timeout=20.0, config="flax", rules="auto",
-                              scorer="auto", scorer_model=None, planner="fast-downward", fd_alias="lama-first",
-                              recovery=None, llm_backend=None, llm_model=None, llm_url=None, output=str(target))
+    from up_llmflax.cli import build_parser
+
+    args = build_parser().parse_args(["solve", str(MAZE_DOMAIN), str(MAZE3), "--timeout", "20", "-o", str(target)])
     assert solve.cmd_solve(args) == 0  # the plan is printed instead of lost
 
 
