@@ -132,7 +132,7 @@ def test_the_wheel_installs_outside_the_checkout_and_solves_with_the_shipped_gnn
     deps = subprocess.run([sys.executable, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                           capture_output=True, text=True, check=True).stdout.strip()
     Path(site, "dependencies.pth").write_text(deps + "\n")  # torch & co from the test environment, not our code
-    out = subprocess.run([str(vpy), "-m", "pip", "install", "--no-deps", "-q", str(wheel)], capture_output=True,
+    out = subprocess.run([str(vpy), "-m", "pip", "install", "--no-deps", "--force-reinstall", "-q", str(wheel)], capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
