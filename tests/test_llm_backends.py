@@ -227,3 +227,224 @@ def test_unknown_backend_and_bad_option():
         make_backend("ollama", timeout=0)
     # raised at planning time too (Stages 2 and 3): under the one root, not under rule generation's
     assert issubclass(LLMError, LLMFlaxError) and not issubclass(LLMError, RuleGenError)
+
+
+# ----------------------------------------------------------------------------- thinking models (Ollama)
+def test_ollama_sends_think_false_by_default_so_a_thinking_model_answers_in_content(llm_server):
+    fake = llm_server("ollama", ['{"a": 1}'], thinking_model=True)
+    b = make_backend("ollama", model="gemma3:12b", url=fake.url)
+    reply = b.chat(MSGS)
+    assert fake.requests[0]["think"] is False
+    assert reply.text == '{"a": 1}' and reply.answer_from == "content" and reply.thinking is None
+    assert b.calls[-1]["answer_from"] == "content" and b.describe()["think"] is False
+
+
+@pytest.mark.parametrize("think", [None, True])
+def test_ollama_reads_thinking_when_the_content_is_empty_and_says_so(llm_server, think):
+    fake = llm_server("ollama", ['{"a": 1}'], thinking_model=True)
+    b = make_backend("ollama", model="gemma3:12b", url=fake.url, think=think)
+    reply = b.chat(MSGS, schema={"type": "object"})
+    sent = fake.requests[0]
+    assert ("think" not in sent) if think is None else (sent["think"] is True)
+    assert reply.text == '{"a": 1}' and reply.answer_from == "thinking" and reply.thinking == '{"a": 1}'
+    acc = b.calls[-1]
+    assert acc["answer_from"] == "thinking" and acc["thinking_chars"] == 8
+    assert any("taken from message.thinking" in n for n in acc["notes"])
+
+
+def test_ollama_keeps_content_and_records_the_thinking_beside_it(llm_server):
+    body = json.dumps({"model": "qwen3:8b", "message": {"role": "assistant", "content": '{"a": 2}',
+                                                        "thinking": "The user wants a."},
+                       "done": True, "done_reason": "stop", "prompt_eval_count": 9, "eval_count": 30})
+    fake = llm_server("ollama", [Fault(body=body)])
+    reply = make_backend("ollama", model="qwen3:8b", url=fake.url, think=True).chat(MSGS)
+    assert reply.text == '{"a": 2}' and reply.answer_from == "content" and reply.thinking == "The user wants a."
+
+
+def test_ollama_model_without_thinking_refusing_think_false_is_asked_again_without_it(llm_server):
+    refusal = Fault(400, body=json.dumps({"error": '"gemma3:12b" does not support thinking'}))
+    fake = llm_server("ollama", [refusal, '{"a": 1}', '{"b": 2}'])
+    b = make_backend("ollama", model="gemma3:12b", url=fake.url)
+    reply = b.chat(MSGS)
+    assert [r.get("think", "absent") for r in fake.requests] == [False, "absent"]
+    assert reply.text == '{"a": 1}' and reply.http_attempts == 2 and "refused think=false" in reply.notes[0]
+    b.chat(MSGS)  # remembered: the next call does not send think at all
+    assert "think" not in fake.requests[2]
+
+
+def test_ollama_think_true_refused_is_an_error_not_silently_dropped(llm_server):
+    fake = llm_server("ollama", [Fault(400, body=json.dumps({"error": '"gemma3:12b" does not support thinking'}))])
+    with pytest.raises(LLMServerError, match="does not support thinking"):
+        make_backend("ollama", model="gemma3:12b", url=fake.url, think=True).chat(MSGS)
+    assert len(fake.requests) == 1
+
+
+def test_think_option_is_checked_and_reaches_the_backend_through_the_llm_dict():
+    from up_llmflax.planner import LLMFlaxPlanner
+
+    with pytest.raises(ConfigError, match="think must be"):
+        make_backend("ollama", think="yes")
+    assert make_backend("ollama", think="high").think == "high"
+    planner = LLMFlaxPlanner(scorer="uniform", llm={"backend": "ollama", "think": None})
+    assert planner.backend().think is None
+    planner = LLMFlaxPlanner(scorer="uniform", llm={"backend": "openai", "json_mode": "none"})
+    assert planner.backend().json_mode == "none"
+
+
+# ----------------------------------------------------------------------------- servers fail open
+SCHEMA = {"type": "object", "required": ["objects"],
+          "properties": {"objects": {"type": "array", "items": {"type": "string"}, "maxItems": 2}}}
+
+
+@pytest.mark.parametrize("api", ["ollama", "openai"])
+def test_a_server_that_ignores_the_schema_is_caught_locally(llm_server, api, caplog):
+    # the stand-in, like a server that fails open, answers 200 whatever schema it was sent
+    fake = llm_server(api, ['{"objects": "o1", "extra": 1}'], models=("m",))
+    b = make_backend(api, model="m", url=fake.url)
+    with caplog.at_level("WARNING", logger="up_llmflax.llm.base"):
+        reply = b.chat(MSGS, schema=SCHEMA)
+    assert reply.schema_issues == ("$.objects: 'o1' is not of type 'array'",)
+    assert b.calls[-1]["schema_ok"] is False and b.calls[-1]["schema_issues"] == list(reply.schema_issues)
+    assert "does not match the JSON schema" in caplog.text and "did not enforce it" in caplog.text
+
+
+def test_chat_json_names_the_violation_and_strict_raises(llm_server):
+    from up_llmflax.llm import LLMSchemaError
+
+    fake = llm_server("openai", ['{"objects": ["a", "b", 3]}'] * 2, models=("m",))
+    b = make_backend("openai", model="m", url=fake.url)
+    data, why, reply = b.chat_json(MSGS, schema=SCHEMA)
+    assert data == {"objects": ["a", "b", 3]}  # kept for callers that keep the valid part (names dropped, counted)
+    assert why.startswith("the answer does not match the schema: ")
+    assert "$.objects: ['a', 'b', 3] is too long" in why and "$.objects[2]: 3 is not of type 'string'" in why
+    with pytest.raises(LLMSchemaError, match=r"\$\.objects\[2\]: 3 is not of type 'string'") as err:
+        b.chat_json(MSGS, schema=SCHEMA, strict=True)
+    assert isinstance(err.value, LLMResponseError) and len(err.value.issues) == 2
+
+
+def test_an_answer_that_matches_is_marked_ok_and_no_schema_means_no_check(llm_server):
+    fake = llm_server("ollama", ['{"objects": ["o1"]}', "{}"])
+    b = make_backend("ollama", model="gemma3:12b", url=fake.url)
+    assert b.chat(MSGS, schema=SCHEMA).schema_issues == () and b.calls[-1]["schema_ok"] is True
+    reply = b.chat(MSGS)
+    assert not reply.schema_checked and "schema_ok" not in b.calls[-1]
+
+
+def test_schema_violations_reach_rule_generation_as_format_errors(llm_server):
+    """Stage 1's own validation is the schema's local check: a fail-open server's violating answer
+    becomes the correction turn's error list, never an accepted rule."""
+    from conftest import MAZE_DOMAIN
+    from rulegen.generate import generate_rules
+    from up_llmflax.errors import GenerationFailed
+
+    bad = json.dumps({"rule0": {"precond": {"islight": ["x0"]}, "pre_compute": {}, "delete_objects": [0],
+                                "delete_effects": {}, "add_effects": {}}})
+    fake = llm_server("ollama").by_kind([bad, bad], [])
+    b = make_backend("ollama", model="gemma3:12b", url=fake.url)
+    with pytest.raises(GenerationFailed) as err:
+        generate_rules(MAZE_DOMAIN, b, attempts=2, kinds=("relaxation",))
+    attempts = err.value.report.kinds["relaxation"].attempts
+    assert [a.counts["format_ok"] for a in attempts] == [False, False]
+    assert all(a.llm["schema_ok"] is False for a in attempts)
+    assert any("'x0' is not of type 'integer'" in i for i in attempts[0].llm["schema_issues"])
+    correction = fake.requests[1]["messages"][-1]["content"]
+    assert "x0" in correction
+
+
+# ----------------------------------------------------------------------------- response_format (OpenAI API)
+LMSTUDIO_REFUSAL = Fault(400, body=json.dumps({"error": "'response_format.type' must be 'json_schema' or 'text'"}))
+LLAMA_CPP_PYTHON_REFUSAL = Fault(500, body=json.dumps({"error": {
+    "message": "1 validation error:\n  {'type': 'literal_error', 'loc': ('body', 'response_format', 'type'), "
+               "'msg': \"Input should be 'text' or 'json_object'\", 'input': 'json_schema'}",
+    "type": "internal_server_error", "param": None, "code": None}}))
+
+
+def test_openai_default_sends_a_permissive_json_schema_when_there_is_no_schema(llm_server):
+    fake = llm_server("openai", ["{}"], models=("m",))
+    reply = make_backend("openai", model="m", url=fake.url).chat(MSGS)
+    assert fake.requests[0]["response_format"] == {"type": "json_schema",
+                                                   "json_schema": {"name": "answer", "schema": {"type": "object"}}}
+    assert reply.constraint == "json_schema (any object)"
+
+
+@pytest.mark.parametrize("mode,schema,expected", [
+    ("json_object", None, {"type": "json_object"}),
+    ("json_object", SCHEMA, {"type": "json_object", "schema": SCHEMA}),
+    ("json_schema", SCHEMA, {"type": "json_schema", "json_schema": {"name": "answer", "schema": SCHEMA}}),
+    ("none", SCHEMA, None),
+])
+def test_openai_json_modes(llm_server, mode, schema, expected):
+    fake = llm_server("openai", ['{"objects": []}'], models=("m",))
+    make_backend("openai", model="m", url=fake.url, json_mode=mode).chat(MSGS, schema=schema)
+    assert fake.requests[0].get("response_format") == expected
+
+
+def test_lm_studio_refusing_json_object_gets_json_schema_once_and_from_then_on(llm_server, caplog):
+    fake = llm_server("openai", ["{}", "{}"], models=("m",), refuse_formats={"json_object": LMSTUDIO_REFUSAL})
+    b = make_backend("openai", model="m", url=fake.url, json_mode="json_object", retries=2)
+    with caplog.at_level("WARNING", logger="up_llmflax.llm.openai_compat"):
+        reply = b.chat(MSGS)
+    assert [r["response_format"]["type"] for r in fake.requests] == ["json_object", "json_schema"]
+    assert reply.http_attempts == 2 and "refused response_format json_object (HTTP 400); sent json_schema" in reply.notes[0]
+    assert "must be 'json_schema' or 'text'" in caplog.text
+    b.chat(MSGS)
+    assert fake.requests[2]["response_format"]["type"] == "json_schema"  # remembered, not refused again
+    assert b.describe()["json_mode"] == "json_object" and b.describe()["json_mode_used"] == "json_schema"
+
+
+def test_a_500_refusing_json_schema_is_not_retried_and_falls_back_to_json_object_with_the_schema(llm_server):
+    fake = llm_server("openai", ['{"objects": []}'], models=("m",),
+                      refuse_formats={"json_schema": LLAMA_CPP_PYTHON_REFUSAL})
+    reply = make_backend("openai", model="m", url=fake.url, retries=3, backoff=0.5).chat(MSGS, schema=SCHEMA)
+    assert [r["response_format"] for r in fake.requests] == [
+        {"type": "json_schema", "json_schema": {"name": "answer", "schema": SCHEMA}},
+        {"type": "json_object", "schema": SCHEMA}]
+    assert reply.constraint == "json_object+schema" and reply.schema_issues == ()
+
+
+def test_a_server_refusing_every_format_gets_none_and_the_answer_is_still_checked(llm_server):
+    fake = llm_server("openai", ['{"objects": 5}'], models=("m",),
+                      refuse_formats={"json_schema": LLAMA_CPP_PYTHON_REFUSAL, "json_object": LMSTUDIO_REFUSAL})
+    reply = make_backend("openai", model="m", url=fake.url).chat(MSGS, schema=SCHEMA)
+    assert [r.get("response_format", {}).get("type") for r in fake.requests] == ["json_schema", "json_object", None]
+    assert reply.constraint == "none" and reply.schema_issues == ("$.objects: 5 is not of type 'array'",)
+
+
+def test_other_errors_do_not_trigger_a_fallback(llm_server):
+    fake = llm_server("openai", [Fault(400, body=json.dumps({"error": {"message": "temperature must be <= 2"}}))] +
+                      [Fault(500, body=json.dumps({"error": {"message": "CUDA out of memory"}}))] * 3, models=("m",))
+    b = make_backend("openai", model="m", url=fake.url, retries=2, backoff=0.01)
+    with pytest.raises(LLMServerError, match="temperature"):
+        b.chat(MSGS)
+    with pytest.raises(LLMServerError, match="CUDA out of memory"):
+        b.chat(MSGS)
+    assert len(fake.requests) == 4 and all(r["response_format"]["type"] == "json_schema" for r in fake.requests)
+    with pytest.raises(ConfigError, match="json_mode must be one of json_schema, json_object, none"):
+        make_backend("openai", json_mode="guided_json")
+
+
+def test_openai_reasoning_field_is_read_when_content_is_null(llm_server):
+    fake = llm_server("openai", ['{"a": 1}'], models=("m",), thinking_model=True)
+    reply = make_backend("openai", model="m", url=fake.url).chat(MSGS)
+    assert fake.requests[0]["messages"] and reply.text == '{"a": 1}' and reply.answer_from == "thinking"
+
+
+# ----------------------------------------------------------------------------- progress of a long call
+def test_a_slow_call_logs_progress_with_elapsed_time_then_tokens(llm_server, caplog):
+    fake = llm_server("ollama", [Fault(delay=1.3, body=json.dumps({
+        "message": {"role": "assistant", "content": '{"a": 1}'}, "done": True, "done_reason": "stop",
+        "prompt_eval_count": 12, "eval_count": 5}))])
+    b = make_backend("ollama", model="gemma3:12b", url=fake.url, progress_every=0.4)
+    with caplog.at_level("INFO", logger="up_llmflax.llm.base"):
+        b.chat(MSGS)
+    waiting = [r.getMessage() for r in caplog.records if "waiting for the answer" in r.getMessage()]
+    assert 2 <= len(waiting) <= 4 and waiting[0].startswith("ollama gemma3:12b: waiting for the answer: 0s of 120s")
+    done = [r.getMessage() for r in caplog.records if "answered in" in r.getMessage()]
+    assert len(done) == 1 and "12 prompt + 5 completion tokens" in done[0] and "finish stop" in done[0]
+    time.sleep(0.6)
+    caplog.clear()
+    with caplog.at_level("INFO", logger="up_llmflax.llm.base"):
+        time.sleep(0.5)  # the heartbeat stopped with the call
+    assert not caplog.records
+    with pytest.raises(ConfigError, match="progress_every"):
+        make_backend("ollama", progress_every=-1)

@@ -12,6 +12,14 @@ delay, raw body, content type, bytes trickled one by one), or a callable ``(requ
 that answers by the request's content.  When the script is exhausted, ``default`` answers (a
 callable or a text), else a 500.  Every request body and its headers are kept in ``requests`` and
 ``headers``.  ``latency`` delays every chat answer.
+
+Two server conventions can be switched on.  ``thinking_model=True`` answers as a thinking model
+does: unless the request says ``"think": false``, the text goes to ``message.thinking`` (Ollama)
+or ``message.reasoning`` (OpenAI API, content null) and the content is empty.
+``refuse_formats={"json_object": Fault(400, body=...)}`` answers a request whose
+``response_format.type`` is a key (``"none"``: no ``response_format``) with that fault instead,
+without using up a script entry, as LM Studio refuses ``json_object`` and llama-cpp-python's server
+``json_schema``.
 """
 
 from __future__ import annotations
@@ -35,7 +43,8 @@ class Fault:
 
 class StandInLLM:
     def __init__(self, api: str = "ollama", script=None, models=("gemma3:12b",), *,
-                 prompt_eval_count: Callable[[dict], int] | None = None, latency: float = 0.0, default=None):
+                 prompt_eval_count: Callable[[dict], int] | None = None, latency: float = 0.0, default=None,
+                 thinking_model: bool = False, refuse_formats: dict[str, Fault] | None = None):
         if api not in ("ollama", "openai"):
             raise ValueError(f"api must be 'ollama' or 'openai', got {api!r}")
         self.api = api
@@ -44,6 +53,8 @@ class StandInLLM:
         self.prompt_eval_count = prompt_eval_count
         self.latency = latency
         self.default = default
+        self.thinking_model = thinking_model
+        self.refuse_formats = dict(refuse_formats or {})
         self.requests: list[dict] = []
         self.headers: list[dict] = []
         self._lock = threading.Lock()
@@ -101,6 +112,14 @@ class StandInLLM:
     # ------------------------------------------------------------------ answers
     def _reply(self, body: dict) -> tuple[int, str, str | bytes | None, float, Fault]:
         """(status, content type, body, delay, fault) for one chat request."""
+        if self.api == "openai" and self.refuse_formats:
+            fmt = body.get("response_format")
+            kind = fmt.get("type", "?") if isinstance(fmt, dict) else "none"
+            if kind in self.refuse_formats:
+                with self._lock:
+                    self.requests.append(body)
+                refusal = self.refuse_formats[kind]
+                return refusal.status, refusal.content_type, refusal.body or "", self.latency + refusal.delay, refusal
         entry = self._next(body)
         fault = entry if isinstance(entry, Fault) else Fault()
         delay = self.latency + fault.delay
@@ -113,14 +132,19 @@ class StandInLLM:
             err = {"error": msg} if self.api == "ollama" else {"error": {"message": msg, "type": "NotFoundError"}}
             return 404, "application/json", json.dumps(err), delay, fault
         prompt_chars = sum(len(m.get("content", "")) for m in body.get("messages", []))
+        thinks = self.thinking_model and body.get("think") is not False
         if self.api == "ollama":
             count = self.prompt_eval_count(body) if self.prompt_eval_count else prompt_chars // 4
-            data = {"model": model, "message": {"role": "assistant", "content": text}, "done": True,
+            message = {"role": "assistant", "content": "", "thinking": text} if thinks else \
+                {"role": "assistant", "content": text}
+            data = {"model": model, "message": message, "done": True,
                     "done_reason": "stop", "prompt_eval_count": count, "eval_count": max(1, len(text) // 4),
                     "total_duration": 1000}
         else:
+            message = {"role": "assistant", "content": None, "reasoning": text} if thinks else \
+                {"role": "assistant", "content": text}
             data = {"id": "x", "object": "chat.completion", "model": model,
-                    "choices": [{"index": 0, "message": {"role": "assistant", "content": text}, "finish_reason": "stop"}],
+                    "choices": [{"index": 0, "message": message, "finish_reason": "stop"}],
                     "usage": {"prompt_tokens": prompt_chars // 4, "completion_tokens": max(1, len(text) // 4)}}
         return fault.status, "application/json", json.dumps(data), delay, fault
 

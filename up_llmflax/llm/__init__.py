@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from ..errors import ConfigError
 from ..registry import Registry
-from .base import LLMBackend, LLMReply, Message, estimate_tokens
+from .base import LLMBackend, LLMReply, LLMSchemaError, Message, estimate_tokens
 
 #: the backend used when none is named (engine, command line, bench): an Ollama server at OLLAMA_HOST
 #: or 127.0.0.1:11434; ``llama-cpp`` runs the embedded Gemma 3 270M in-process with no server (weak)
@@ -32,4 +32,5 @@ def make_backend(name: str, model: str | None = None, url: str | None = None, **
         raise ConfigError(f"LLM backend '{name}': bad option: {exc}") from exc
 
 
-__all__ = ["BACKENDS", "DEFAULT_BACKEND", "LLMBackend", "LLMReply", "Message", "make_backend", "estimate_tokens"]
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "LLMBackend", "LLMReply", "LLMSchemaError", "Message", "make_backend",
+           "estimate_tokens"]

@@ -13,6 +13,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
+import jsonschema
+
 _FENCE = re.compile(r"```(?:json|JSON)?\s*\n?(.*?)```", re.S)
 
 
@@ -142,3 +144,34 @@ def extract_json(text: str) -> Extracted:
     if stripped.startswith("["):
         return Extracted(None, "the answer is a JSON list; answer with one JSON object mapping names to rules", notes)
     return Extracted(None, "the answer contains no JSON object", notes)
+
+
+def _path(parts) -> str:
+    out = "$"
+    for p in parts:
+        out += f"[{p}]" if isinstance(p, int) else f".{p}"
+    return out
+
+
+def schema_issues(data: Any, schema: Any, limit: int = 5) -> list[str]:
+    """What is wrong with ``data`` against the JSON ``schema``: ``"$.path: message"`` lines, at most
+    ``limit`` of them (the last line counts the rest); empty when it matches.
+
+    Servers fail open: one may accept a schema with HTTP 200 and not enforce it, so every answer
+    is checked here, whatever the server promised.  Long messages (an enum of 500 object names)
+    are cut.  A schema that is itself invalid gives one line saying so instead of an exception.
+    """
+    try:
+        validator_cls = jsonschema.validators.validator_for(schema, default=jsonschema.Draft202012Validator)
+        validator_cls.check_schema(schema)
+        errors = sorted(validator_cls(schema).iter_errors(data), key=lambda e: (list(map(str, e.absolute_path)),
+                                                                                e.message))
+    except jsonschema.exceptions.SchemaError as exc:
+        return [f"the schema itself is invalid, so the answer could not be checked: {exc.message[:200]}"]
+    lines = []
+    for err in errors[:limit]:
+        message = err.message if len(err.message) <= 200 else err.message[:197] + "..."
+        lines.append(f"{_path(err.absolute_path)}: {message}")
+    if len(errors) > limit:
+        lines.append(f"... and {len(errors) - limit} more")
+    return lines

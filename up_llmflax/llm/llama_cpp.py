@@ -151,7 +151,8 @@ class LlamaCppBackend(LLMBackend):
         return LLMReply(text=text, backend=self.name, model=self.model, seconds=time.monotonic() - start,
                         prompt_tokens=usage.get("prompt_tokens", prompt_tokens),
                         completion_tokens=usage.get("completion_tokens"), finish_reason=choice.get("finish_reason"),
-                        raw={"prompt_seconds": round(read_seconds, 3), "cached_prompt_tokens": reused})
+                        raw={"prompt_seconds": round(read_seconds, 3), "cached_prompt_tokens": reused},
+                        constraint="grammar (schema)" if schema else "grammar (json)")
 
     def _read_prompt(self, llm, tokens: list[int], deadline: float, timeout: float) -> int:
         """Evaluate all but the last prompt token in batches of 64, checking the deadline between them.

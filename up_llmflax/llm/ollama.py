@@ -6,19 +6,32 @@ backend (1) sends ``num_ctx`` explicitly, (2) refuses before sending a prompt wh
 does not fit, and (3) after the answer compares ``prompt_eval_count`` with the smallest token count
 the prompt can have: fewer tokens seen than that means the server dropped part of the prompt.
 A small count far below the window is prompt caching, not truncation, and is not flagged.
+
+Thinking models (Qwen 3, DeepSeek-R1, gpt-oss, ...) write into ``message.thinking`` and, with a
+``format``, often leave ``message.content`` empty unless ``"think": false`` is sent.  The backend
+sends ``think`` from its option of that name: ``False`` by default, ``True`` or a level (``"low"``,
+``"medium"``, ``"high"``, for gpt-oss) to have the model think, ``None`` to send nothing (the
+model's own default).  When the content is empty and the thinking is not, the answer is taken from
+the thinking, and the reply says so (``answer_from="thinking"``, in every report's accounting).
+A server that refuses ``think: false`` for a model without thinking gets the request again without it.
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import time
 from urllib.parse import urlsplit
 
-from ..errors import LLMContextOverflow, LLMModelNotFound, LLMResponseError
-from .base import LLMBackend, LLMReply, Message, estimate_tokens
+from ..errors import LLMContextOverflow, LLMModelNotFound, LLMResponseError, LLMServerError, LLMTimeout
+from .base import LLMBackend, LLMReply, Message, estimate_tokens, pick_answer
 from .transport import request_json
+
+log = logging.getLogger(__name__)
 
 DEFAULT_HOST = "http://127.0.0.1:11434"
 DEFAULT_MODEL = "gemma3:12b"
+THINK_LEVELS = ("low", "medium", "high")
 
 
 def ollama_url(value: str | None = None) -> str:
@@ -60,8 +73,24 @@ def _truncated(seen: int, prompt_chars: int, num_ctx: int) -> bool:
 class OllamaBackend(LLMBackend):
     name = "ollama"
 
-    def __init__(self, model: str | None = None, url: str | None = None, **options):
+    def __init__(self, model: str | None = None, url: str | None = None, *, think: bool | str | None = False,
+                 **options):
+        if not (think is None or isinstance(think, bool) or think in THINK_LEVELS):
+            raise ValueError(f"think must be true, false, null or one of {', '.join(THINK_LEVELS)}; got {think!r}")
         super().__init__(model or DEFAULT_MODEL, ollama_url(url), **options)
+        self.think = think
+
+    def payload(self, messages: list[Message], schema, max_tokens: int, temperature: float) -> dict:
+        """The body of one ``/api/chat`` request (what the contract tests pin per server)."""
+        payload = {
+            "model": self.model, "messages": [m.to_json() for m in messages], "stream": False,
+            "format": dict(schema) if schema else "json",
+            "options": {"temperature": temperature, "seed": self.seed, "num_ctx": self.num_ctx,
+                        "num_predict": max_tokens},
+        }
+        if self.think is not None:
+            payload["think"] = self.think
+        return payload
 
     def _chat(self, messages: list[Message], schema, timeout: float, max_tokens: int,
               temperature: float) -> LLMReply:
@@ -72,29 +101,52 @@ class OllamaBackend(LLMBackend):
                 f"the prompt (about {estimate} tokens) plus the answer ({max_tokens} tokens) does not fit the "
                 f"context window num_ctx={self.num_ctx}; raise num_ctx (the model must support it)",
                 backend=self.name, url=self.url)
-        payload = {
-            "model": self.model, "messages": [m.to_json() for m in messages], "stream": False,
-            "format": dict(schema) if schema else "json",
-            "options": {"temperature": temperature, "seed": self.seed, "num_ctx": self.num_ctx,
-                        "num_predict": max_tokens},
-        }
-        http = request_json("POST", self.endpoint + "/api/chat", payload=payload, timeout=timeout,
-                            retries=self.retries, backoff=self.backoff, backend=self.name, what="chat",
-                            not_found_hint=f"pull it first: ollama pull {self.model}")
+        t0 = time.monotonic()
+        deadline = t0 + timeout
+        notes: list[str] = []
+        attempts = 0
+        while True:
+            payload = self.payload(messages, schema, max_tokens, temperature)
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise LLMTimeout(f"chat: no answer within {timeout:.1f}s", backend=self.name, url=self.url)
+            try:
+                http = request_json("POST", self.endpoint + "/api/chat", payload=payload, timeout=left,
+                                    retries=self.retries, backoff=self.backoff, backend=self.name, what="chat",
+                                    not_found_hint=f"pull it first: ollama pull {self.model}")
+            except LLMServerError as exc:
+                attempts += 1
+                if self.think is False and exc.status == 400 and "support thinking" in str(exc):
+                    note = f"the server refused think=false for {self.model} ({exc}); sent again without think"
+                    log.warning("%s", note)
+                    notes.append(note)
+                    self.think = None  # this model has no thinking to turn off: later calls do not send it
+                    continue
+                raise
+            break
         data = http.data
-        if not isinstance(data, dict) or not isinstance(data.get("message"), dict) \
-                or not isinstance(data["message"].get("content"), str):
+        message = data.get("message") if isinstance(data, dict) else None
+        if not isinstance(message, dict) or not (isinstance(message.get("content"), str)
+                                                 or isinstance(message.get("thinking"), str)):
             raise LLMResponseError(f"chat: the answer has no message.content: {str(data)[:200]}",
                                    backend=self.name, url=self.url)
+        text, answer_from, thinking = pick_answer(message.get("content"), message.get("thinking"))
+        if answer_from == "thinking":
+            note = ("message.content was empty: the answer was taken from message.thinking (think="
+                    f"{'not sent' if 'think' not in payload else payload['think']})")
+            log.info("%s %s: %s", self.name, self.model, note)
+            notes.append(note)
         seen = data.get("prompt_eval_count")
         if isinstance(seen, int) and _truncated(seen, prompt_chars, self.num_ctx):
             raise LLMContextOverflow(
                 f"the server read only {seen} prompt tokens of a prompt of at least {prompt_chars // 8} tokens: it truncated "
                 f"the prompt to its context window; raise num_ctx (now {self.num_ctx})",
                 backend=self.name, url=self.url)
-        return LLMReply(text=data["message"]["content"], backend=self.name, model=self.model,
-                        seconds=http.seconds, prompt_tokens=seen, completion_tokens=data.get("eval_count"),
-                        http_attempts=http.attempts, finish_reason=data.get("done_reason"), raw=data)
+        return LLMReply(text=text, backend=self.name, model=self.model,
+                        seconds=time.monotonic() - t0 if attempts else http.seconds, prompt_tokens=seen, completion_tokens=data.get("eval_count"),
+                        http_attempts=attempts + http.attempts, finish_reason=data.get("done_reason"), raw=data,
+                        answer_from=answer_from, thinking=thinking,
+                        constraint="format=schema" if schema else "format=json", notes=tuple(notes))
 
     def check(self, timeout: float = 5.0) -> str:
         version = request_json("GET", self.endpoint + "/api/version", timeout=timeout, retries=0,
@@ -107,3 +159,6 @@ class OllamaBackend(LLMBackend):
             raise LLMModelNotFound(f"model '{self.model}' is not pulled (have: {', '.join(names) or 'none'}); "
                                    f"run: ollama pull {self.model}", backend=self.name, url=self.url)
         return f"Ollama {version.get('version', '?') if isinstance(version, dict) else '?'}, model {self.model}"
+
+    def describe(self) -> dict:
+        return {**super().describe(), "think": self.think}

@@ -7,7 +7,9 @@ Every backend call goes through :func:`request_json`, which
   chunks against a deadline instead);
 * retries connection failures and 5xx answers only, at most ``retries`` times, with exponential
   backoff, never past the deadline (a read timeout is not retried: a hanging server would
-  otherwise cost the timeout several times over);
+  otherwise cost the timeout several times over; nor is a 5xx that ``no_retry`` recognises as a
+  refusal of the request itself, such as a server that answers 500 to a ``response_format`` it
+  does not know);
 * maps every failure to an :class:`~rulegen.errors.LLMError` subclass with the server's own
   message (``{"error": "..."}`` as Ollama writes it, ``{"error": {"message": ...}}`` as
   OpenAI-compatible servers do);
@@ -23,7 +25,7 @@ import re
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 from urllib.parse import urlsplit, urlunsplit
 
 import requests
@@ -148,7 +150,7 @@ def _parse(body: bytes, content_type: str, what: str, backend: str, url: str) ->
 def request_json(method: str, url: str, *, payload: Mapping[str, Any] | None = None, timeout: float,
                  retries: int = 2, backoff: float = 0.5, headers: Mapping[str, str] | None = None,
                  backend: str = "", what: str = "request", session: requests.Session | None = None,
-                 not_found_hint: str = "") -> HTTPReply:
+                 not_found_hint: str = "", no_retry: Callable[[int, str], bool] | None = None) -> HTTPReply:
     """``method url`` with a JSON body; the decoded JSON answer.  See the module docstring.
 
     Credentials in ``url`` (``user:pass@``) go to the server as HTTP basic authentication and
@@ -159,7 +161,7 @@ def request_json(method: str, url: str, *, payload: Mapping[str, Any] | None = N
     try:
         return _request(method, url, shown, secrets, payload=payload, timeout=timeout, retries=retries,
                         backoff=backoff, headers=headers, backend=backend, what=what, session=session,
-                        not_found_hint=not_found_hint)
+                        not_found_hint=not_found_hint, no_retry=no_retry)
     except LLMError as exc:
         message = redact(str(exc), secrets)
         if message != str(exc):
@@ -168,7 +170,7 @@ def request_json(method: str, url: str, *, payload: Mapping[str, Any] | None = N
 
 
 def _request(method: str, url: str, shown: str, secrets, *, payload, timeout: float, retries: int, backoff: float,
-             headers, backend: str, what: str, session, not_found_hint: str) -> HTTPReply:
+             headers, backend: str, what: str, session, not_found_hint: str, no_retry=None) -> HTTPReply:
     start = time.monotonic()
     deadline = start + timeout
     http = session or requests
@@ -182,7 +184,11 @@ def _request(method: str, url: str, shown: str, secrets, *, payload, timeout: fl
             with http.request(method, url, json=payload, headers=dict(headers or {}), stream=True,
                               timeout=(min(CONNECT_TIMEOUT, left), left)) as resp:
                 if resp.status_code >= 500:
-                    raise _Retryable(resp.status_code, server_message(_read_body(resp, deadline, what, backend, shown)))
+                    msg = server_message(_read_body(resp, deadline, what, backend, shown))
+                    if no_retry is not None and no_retry(resp.status_code, msg):
+                        raise LLMServerError(f"{what}: HTTP {resp.status_code}: {msg}", backend=backend, url=shown,
+                                             status=resp.status_code)
+                    raise _Retryable(resp.status_code, msg)
                 if resp.status_code >= 400:
                     msg = server_message(_read_body(resp, deadline, what, backend, shown))
                     cls = LLMModelNotFound if resp.status_code == 404 else LLMServerError
