@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import inspect
 import json
 import logging
 from collections.abc import Mapping
@@ -39,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from scorers.llm import LLMScorer
 
 from ..errors import BenchError
 from ..llm import DEFAULT_BACKEND
@@ -155,10 +157,6 @@ def _llm_flax_recovery(name: str, options: ConfigOptions) -> ConfigSpec:
 
 def _llm_scorer_mode() -> str:
     """The llm scorer's default mode (the paper's own prompt is mode "paper")."""
-    import inspect
-
-    from scorers.llm import LLMScorer
-
     return inspect.signature(LLMScorer.__init__).parameters["mode"].default
 
 

@@ -21,6 +21,7 @@ The child-process runner is :func:`.child.run_forked`, shared with :mod:`.mimir`
 from __future__ import annotations
 
 import logging
+import subprocess
 import tempfile
 import threading
 import time
@@ -75,8 +76,6 @@ def installed_oneshot_planners() -> list[str]:
 def _keep_children_in_our_group() -> None:
     """In the child: every process started through :class:`subprocess.Popen` stays in the child's
     process group, so that killing the group kills it (UP's PDDL planners ask for a new session)."""
-    import subprocess
-
     base = subprocess.Popen
 
     class SameGroupPopen(base):  # type: ignore[misc, valid-type]

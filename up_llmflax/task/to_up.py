@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from unified_planning.io import PDDLReader
+
 from ..errors import PDDLParseError
 from .from_pddl import task_from_pddl
 from .to_pddl import domain_pddl, problem_pddl
@@ -21,8 +23,6 @@ def read_pddl(domain_file: str | Path, problem_file: str | Path):
 
     Errors name the file and line (:class:`PDDLParseError`) or the unsupported feature
     (:class:`~up_llmflax.errors.UnsupportedProblemError`), as ``llmflax solve`` reports them."""
-    from unified_planning.io import PDDLReader  # UP's reader pulls in its grammar (pyparsing) on first use
-
     task = task_from_pddl(domain_file, problem_file)
     try:
         return PDDLReader().parse_problem_string(domain_pddl(task), problem_pddl(task))
