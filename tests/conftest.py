@@ -137,3 +137,24 @@ def llm_server():
     for server in servers:
         server.settle(2.0)
         server.close()
+
+
+class FirstCallTimesOut:
+    """Real Fast Downward, except that the first call (Step 1's) reports a timeout at once, so that
+    recovery runs."""
+
+    name = "fast-downward"
+
+    def __init__(self):
+        from up_llmflax.planners import fast_downward as fd
+
+        self.real, self.calls = fd.FastDownward(), 0
+
+    def solve(self, task, time_limit):
+        from up_llmflax.planners import PlanOutcome
+        from up_llmflax.results import Status
+
+        self.calls += 1
+        if self.calls == 1:
+            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "")
+        return self.real.solve(task, time_limit)

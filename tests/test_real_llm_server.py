@@ -31,7 +31,7 @@ from pathlib import Path
 import pytest
 import requests
 
-from conftest import DATA, MAZE_DOMAIN, REPO, assert_artifact_plans
+from conftest import DATA, MAZE_DOMAIN, REPO, FirstCallTimesOut, assert_artifact_plans
 
 pytestmark = pytest.mark.slow
 log = logging.getLogger(__name__)
@@ -207,27 +207,6 @@ def test_llm_scorer_against_the_real_server(real_server):
     calls = planner.backend().calls
     assert len(calls) == 1 and calls[0]["ok"] and calls[0]["completion_tokens"] > 0
     assert calls[0]["constraint"] == "json_object+schema" and "schema_ok" in calls[0]
-
-
-class FirstCallTimesOut:
-    """Real Fast Downward, except that the first call (Step 1's) reports a timeout at once, so that
-    recovery runs (as in tests/test_recovery.py)."""
-
-    name = "fast-downward"
-
-    def __init__(self):
-        from up_llmflax.planners import fast_downward as fd
-
-        self.real, self.calls = fd.FastDownward(), 0
-
-    def solve(self, task, time_limit):
-        from up_llmflax.planners import PlanOutcome
-        from up_llmflax.results import Status
-
-        self.calls += 1
-        if self.calls == 1:
-            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "")
-        return self.real.solve(task, time_limit)
 
 
 def test_recovery_asks_the_real_server(real_server):

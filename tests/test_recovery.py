@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from conftest import FakeClock, DATA, MAZE_DOMAIN, REPO
+from conftest import DATA, MAZE_DOMAIN, REPO, FakeClock, FirstCallTimesOut
 from up_llmflax.bench.standin_llm import Fault
 from up_llmflax.errors import LLMTimeout
 from up_llmflax.llm import LLMReply
@@ -198,21 +198,6 @@ def test_policy_and_parameters_are_checked():
 
 
 # ----------------------------------------------------------------------------- end to end over HTTP
-class FirstCallTimesOut:
-    """Real Fast Downward, except that the first call (Step 1's) reports a timeout at once."""
-
-    name = "fast-downward"
-
-    def __init__(self):
-        self.real, self.calls = fd.FastDownward(), 0
-
-    def solve(self, task, time_limit):
-        self.calls += 1
-        if self.calls == 1:
-            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "")
-        return self.real.solve(task, time_limit)
-
-
 def planner_with(fake_url, **params):
     p = LLMFlaxPlanner(config="flax", rules="manual", scorer="uniform", recovery=True, full_first_seconds=0,
                        llm={"backend": "ollama", "model": "gemma3:12b", "url": fake_url, "backoff": 0.01}, **params)

@@ -34,7 +34,7 @@ from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
 from .child import kill_group, wait_pid
-from .reaper import REAPER
+from .reaper import REAPER, watched_dir
 
 log = logging.getLogger(__name__)
 
@@ -234,32 +234,28 @@ class FastDownward(SubtaskPlanner):
         start = time.monotonic()
         if time_limit < MIN_CALL_SECONDS:
             return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
-        with tempfile.TemporaryDirectory(prefix="llmflax-fd-") as tmp:
-            REAPER.add_dir(tmp)
-            try:
-                d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
-                Path(d).write_text(domain_pddl(task))
-                Path(p).write_text(problem_pddl(task))
-                seen: list[str] = []
+        with watched_dir("llmflax-fd-") as tmp:
+            d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
+            Path(d).write_text(domain_pddl(task))
+            Path(p).write_text(problem_pddl(task))
+            seen: list[str] = []
 
-                def tick() -> bool:
-                    for f in _numbered_plans(tmp)[len(seen):]:
-                        text = Path(f).read_text(errors="replace")
-                        if not _PLAN_COST.search(text):  # FD writes the cost line last: not complete yet
-                            break
-                        seen.append(f)
-                        on_plan(parse_plan(text))
-                    return stop is not None and stop.is_set()
+            def tick() -> bool:
+                for f in _numbered_plans(tmp)[len(seen):]:
+                    text = Path(f).read_text(errors="replace")
+                    if not _PLAN_COST.search(text):  # FD writes the cost line last: not complete yet
+                        break
+                    seen.append(f)
+                    on_plan(parse_plan(text))
+                return stop is not None and stop.is_set()
 
-                cmd = [self.python, str(self.driver), "--plan-file", plan, "--alias", ANYTIME_ALIAS, d, p,
-                       *(["--translate-options", *self.translate_options] if self.translate_options else [])]
-                with open(os.path.join(tmp, "fd.log"), "wb") as log_file:
-                    code, timed_out = _run(cmd, tmp, log_file, start + time_limit, tick=tick)
-                tick()
-                text = Path(os.path.join(tmp, "fd.log")).read_text(errors="replace")
-                return _outcome(code, timed_out, _read_plan(tmp, plan), time.monotonic() - start, text)
-            finally:
-                REAPER.drop_dir(tmp)
+            cmd = [self.python, str(self.driver), "--plan-file", plan, "--alias", ANYTIME_ALIAS, d, p,
+                   *(["--translate-options", *self.translate_options] if self.translate_options else [])]
+            with open(os.path.join(tmp, "fd.log"), "wb") as log_file:
+                code, timed_out = _run(cmd, tmp, log_file, start + time_limit, tick=tick)
+            tick()
+            text = Path(os.path.join(tmp, "fd.log")).read_text(errors="replace")
+            return _outcome(code, timed_out, _read_plan(tmp, plan), time.monotonic() - start, text)
 
     def cost_search_args(self) -> list[str] | None:
         """The search arguments for a task with action costs: an alias that plans with unit costs
@@ -278,13 +274,9 @@ class FastDownward(SubtaskPlanner):
         if time_limit < MIN_CALL_SECONDS or (stop is not None and stop.is_set()):
             return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
         deadline = start + time_limit
-        with tempfile.TemporaryDirectory(prefix="llmflax-fd-") as tmp:
-            REAPER.add_dir(tmp)
-            try:
-                return self._plan_in(tmp, domain_text, problem_text, start, deadline, action_costs,
-                                     None if stop is None else stop.is_set)
-            finally:
-                REAPER.drop_dir(tmp)
+        with watched_dir("llmflax-fd-") as tmp:
+            return self._plan_in(tmp, domain_text, problem_text, start, deadline, action_costs,
+                                 None if stop is None else stop.is_set)
 
     def _plan_in(self, tmp: str, domain_text: str, problem_text: str, start: float, deadline: float,
                  action_costs: bool = False, tick: Callable[[], bool] | None = None) -> PlanOutcome:

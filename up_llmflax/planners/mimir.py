@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -36,7 +35,7 @@ from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
 from .child import ChildRun, child_failure, run_forked
 from .fast_downward import parse_plan
-from .reaper import REAPER
+from .reaper import watched_dir
 
 #: the searches offered (pymimir's functions of the same names)
 SEARCHES = {"gbfs-lazy": "gbfs_lazy", "gbfs-eager": "gbfs_eager"}
@@ -110,16 +109,12 @@ class MimirPlanner(SubtaskPlanner):
         if time_limit < MIN_CALL_SECONDS:
             return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
         deadline = start + time_limit
-        with tempfile.TemporaryDirectory(prefix="llmflax-mimir-") as tmp:
-            REAPER.add_dir(tmp)
-            try:
-                d, p = os.path.join(tmp, "domain.pddl"), os.path.join(tmp, "problem.pddl")
-                Path(d).write_text(domain_pddl(task))
-                Path(p).write_text(problem_pddl(task))
-                run = run_forked(lambda: _search(self._pymimir, self.search, d, p, deadline), tmp,
-                                 deadline + KILL_GRACE, stop)
-            finally:
-                REAPER.drop_dir(tmp)
+        with watched_dir("llmflax-mimir-") as tmp:
+            d, p = os.path.join(tmp, "domain.pddl"), os.path.join(tmp, "problem.pddl")
+            Path(d).write_text(domain_pddl(task))
+            Path(p).write_text(problem_pddl(task))
+            run = run_forked(lambda: _search(self._pymimir, self.search, d, p, deadline), tmp,
+                             deadline + KILL_GRACE, stop)
         return self._outcome(run, time.monotonic() - start)
 
     def _outcome(self, run: ChildRun, seconds: float) -> PlanOutcome:

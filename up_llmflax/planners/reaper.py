@@ -16,10 +16,13 @@ worker, no Fast Downward and no job folder behind.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
+import tempfile
 import threading
+from collections.abc import Iterator
 
 _WATCHDOG = r"""
 import os, shutil, signal, sys
@@ -87,3 +90,15 @@ class Reaper:
 
 REAPER = Reaper()
 os.register_at_fork(after_in_child=REAPER._after_fork)
+
+
+@contextlib.contextmanager
+def watched_dir(prefix: str) -> Iterator[str]:
+    """A private temporary folder that the watchdog removes should this process be killed while it
+    exists (it is removed as usual when the block ends)."""
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
+        REAPER.add_dir(tmp)
+        try:
+            yield tmp
+        finally:
+            REAPER.drop_dir(tmp)

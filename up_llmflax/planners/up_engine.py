@@ -40,7 +40,7 @@ from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
 from .child import LOG_CHARS, ChildRun, child_failure, run_forked
 from .fast_downward import costs as fd_costs
-from .reaper import REAPER
+from .reaper import watched_dir
 
 log = logging.getLogger(__name__)
 
@@ -137,13 +137,9 @@ class UPEnginePlanner(SubtaskPlanner):
         if time_limit < MIN_CALL_SECONDS:
             return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
         domain, problem = domain_pddl(task), problem_pddl(task)
-        with tempfile.TemporaryDirectory(prefix="llmflax-up-") as tmp:
-            REAPER.add_dir(tmp)
-            try:
-                run = run_forked(lambda: _solve_with_up(self.engine, self.params, domain, problem, tmp), tmp,
-                                 start + time_limit, stop)
-            finally:
-                REAPER.drop_dir(tmp)
+        with watched_dir("llmflax-up-") as tmp:
+            run = run_forked(lambda: _solve_with_up(self.engine, self.params, domain, problem, tmp), tmp,
+                             start + time_limit, stop)
         return self._outcome(run, time.monotonic() - start)
 
     def _outcome(self, run: ChildRun, seconds: float) -> PlanOutcome:
