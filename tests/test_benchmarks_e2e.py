@@ -7,6 +7,7 @@ from unified_planning.engines import PlanGenerationResultStatus as Status
 from unified_planning.shortcuts import OneshotPlanner
 
 import up_llmflax  # noqa: F401
+from up_llmflax.results import PlanningResult
 from conftest import MAZE_DOMAIN, REPO, shared_path, up_problem, up_validate
 
 pytestmark = pytest.mark.slow
@@ -39,12 +40,16 @@ def test_mazenamo_dev_10x10_with_the_default_engine(difficulty):
 @pytest.mark.parametrize("domain,problem", [("difficultlogistics", "dev/problem_1.pddl"),
                                             ("sokomindplus", "dev_20x20/problem_0.pddl")])
 def test_other_domains_with_their_manual_rules(domain, problem):
-    """Both take plain FD over a minute; with no scorer (uniform) the rules alone get them in
-    seconds (measured: 5 s and 2 s)."""
+    """Both take plain FD over a minute; with no scorer (uniform) the loop alone gets them in
+    seconds (measured: 5 s and 2 s), on a pruned set: Step 1's relaxed-goal diagnosis, the rules or Grow
+    (which of them ends it first is the machine's speed)."""
     d = REPO / "domains" / domain / "domain.pddl"
     p = up_problem(d, shared_path("benchmarks", domain, problem))
     with OneshotPlanner(name="llmflax", params={"rules": "manual", "scorer": "uniform"}) as planner:
         res = planner.solve(p, timeout=40)
     assert res.status == Status.SOLVED_SATISFICING, [m.message for m in res.log_messages]
-    assert res.metrics["stage"] in ("step2", "step3", "fallback")
+    result = PlanningResult.from_up_metrics(res.metrics)
+    solved = [a for a in result.attempts if a.status == "solved"]
+    assert result.stage in ("step1", "step2", "step3", "fallback") and solved, result.trace()
+    assert solved[-1].objects < result.total_objects, result.trace()  # a pruned set, not the full task
     assert up_validate(p, res.plan)

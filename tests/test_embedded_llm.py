@@ -54,15 +54,19 @@ def test_gen_rules_with_the_embedded_model_ends_in_an_artifact_or_a_report(tmp_p
     attempts = [a for k in report["kinds"].values() for a in k["attempts"]]
     assert attempts and all(a["llm"]["completion_tokens"] for a in attempts)
     artifacts = [p for p in (tmp_path / "out").glob("*.json") if not p.name.endswith(".report.json")]
-    accepted = [k for k in report["kinds"].values() if k["accepted_attempt"] is not None]
-    # the exit code must say what the report says: an artifact exactly when some kind kept an answer
+    kinds = report["kinds"].values()
+    refused = [k for k in kinds if k["accepted_attempt"] is None]
+    # the exit code must say what the report says: an artifact exactly when every kind kept an answer
+    # (an artifact is written whole or not at all: one kind's rules without the other's are refused)
+    assert "Exception ignored" not in out.stderr, out.stderr  # the model is freed before the interpreter ends
     if out.returncode == 2:
-        assert "no valid rules" in out.stderr and not artifacts and not accepted, out.stderr
-        # every kind ended with the reason its answers were refused, and each refused answer with its issues
-        assert all(k["failure"] for k in report["kinds"].values()), report["kinds"]
-        assert all(a["issues"] for k in report["kinds"].values() for a in k["attempts"]), attempts
+        assert "no valid rules" in out.stderr and not artifacts and refused, out.stderr
+        # each refused kind ended with the reason, and each of its answers with its issues
+        assert all(k["failure"] for k in refused), report["kinds"]
+        assert all(a["issues"] for k in refused for a in k["attempts"]), attempts
+        assert not any(k["failure"] for k in kinds if k["accepted_attempt"] is not None), report["kinds"]
     else:
-        assert out.returncode == 0 and accepted and len(artifacts) == 1, out.stderr
+        assert out.returncode == 0 and not refused and len(artifacts) == 1, out.stderr
         assert_artifact_plans(artifacts[0], timeout=30)
 
 

@@ -127,7 +127,6 @@ def test_full_config_uses_llm_scorer_recovery_and_rules(llm_server):
     assert res.plan is not None and check_plan(task, res.plan).valid, trace
     # the rules: the LLM-written artifact that config full picks for MazeNamo
     assert res.rules.endswith("paper-gemma3-12b.json"), res.rules
-    assert any(a.stage == "step2" and "relaxed away" in a.detail for a in res.attempts), trace
     # the llm scorer ran: a scoring attempt that waited for the model
     scoring = res.attempts[0]
     assert res.scorer == "llm" and scoring.stage == "scoring" and scoring.status == "scored", trace
@@ -139,6 +138,12 @@ def test_full_config_uses_llm_scorer_recovery_and_rules(llm_server):
     recovery = [a for a in res.attempts if a.stage == "recovery"]
     assert [a.status for a in recovery[:1]] == ["advised"] and "3 object(s) proposed" in recovery[0].detail, trace
     assert len(recovery) == 2 and recovery[1].objects == len(task.objects) - 10 + 3, trace  # the replan
+    # the replan takes seconds: where it ends in time the plan is its own, where it does not Step 2
+    # goes on with the artifact's relaxation rules (which of the two happens is the machine's speed)
+    if recovery[1].status == "solved":
+        assert res.stage == "recovery", trace
+    else:
+        assert any(a.stage == "step2" and "relaxed away" in a.detail for a in res.attempts), trace
     assert [b["messages"][0]["content"].startswith("A planner will keep") for b in fake.requests] == [True, False]
 
 
