@@ -90,6 +90,11 @@ class Budget:
     #: ours: plain planning on the full task goes first when it is predicted to take under this
     #: many seconds (and a tenth of T); 0 turns it off
     full_first_seconds: float = 1.0
+    #: ours: when no growth step fits, Grow gives the rest of the time to the full task only when
+    #: it is predicted to need at most this many times that rest; past it (the full task is
+    #: hopeless in the time left) the rest goes to the largest pruned proposal predicted to fit
+    #: in it.  ``inf`` always gives it to the full task (the behaviour before this budget existed)
+    full_task_factor: float = 2.0
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -102,6 +107,8 @@ class Budget:
             raise ConfigError(f"initial_threshold must be in (0, 1], got {self.initial_threshold}")
         if not self.full_first_seconds >= 0:
             raise ConfigError(f"full_first_seconds must be at least 0, got {self.full_first_seconds}")
+        if not self.full_task_factor > 0:
+            raise ConfigError(f"full_task_factor must be positive, got {self.full_task_factor}")
 
 
 #: the outcome of a call that was not made because it was predicted not to finish
@@ -468,7 +475,9 @@ class Grow(Step):
     the complementary rules applied — and the full task.  It plans on the smallest proposal that
     at least doubles the last call's predicted cost and is predicted to fit in half the time left
     before the full task's reserve; when none fits, on the largest that does; when none does, on
-    the full task with whatever time is left.
+    the full task with whatever time is left, unless the full task is predicted to need more than
+    ``Budget.full_task_factor`` times that time: then on the largest proposal predicted to finish
+    in it (the full task still comes last, with what is left after).
     """
 
     name = "fallback"
@@ -525,6 +534,12 @@ class Grow(Step):
         pruned = [s for s in candidates if s != everything]
         if pruned and ctx.full_is_elsewhere():  # the full task is planned beside the loop: the cheapest set
             return pruned[0]
+        left = ctx.time_left()
+        if pruned and ctx.cost.predict(everything) > ctx.budget.full_task_factor * left:
+            # the full task cannot finish in the time left: a pruned set that can is the better bet
+            in_time = [s for s in pruned if ctx.cost.predict(s) <= left]
+            if in_time:
+                return in_time[-1]
         return everything
 
     @staticmethod

@@ -1,0 +1,111 @@
+"""The cost model's predictions and how the loop's Grow step uses them to choose its next set."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+from conftest import MAZE_DOMAIN, shared_path
+from up_llmflax.loop import Budget, Grow
+from up_llmflax.planners import PlanOutcome
+from up_llmflax.planners.cost import START_UP, CostModel
+from up_llmflax.results import Status
+from up_llmflax.task.from_pddl import task_from_pddl
+
+
+@pytest.fixture(scope="module")
+def maze10():
+    return task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_10x10_easy", "problem_0.pddl"))
+
+
+def growing_sets(task, n=4):
+    """Sets of the task's objects that grow, the protected objects in each."""
+    others = sorted(o for o in task.objects if o not in task.protected_objects)
+    step = len(others) // n
+    return [frozenset(others[: step * (i + 1)]) | task.protected_objects for i in range(n)]
+
+
+def test_predictions_grow_with_the_set_and_start_at_the_start_up(maze10):
+    model = CostModel(maze10)
+    sets = growing_sets(maze10)
+    seconds = [model.predict(s) for s in sets]
+    assert seconds == sorted(seconds) and seconds[0] >= START_UP
+    assert model.predict(frozenset(maze10.objects)) >= seconds[-1]
+    # the pessimistic prediction takes the generous count at its word: never below the calibrated one
+    assert all(model.predict(s, pessimistic=True) >= model.predict(s) for s in sets)
+
+
+def test_observed_calls_calibrate_speed_and_overcount(maze10):
+    model = CostModel(maze10)
+    big = growing_sets(maze10)[-1]
+    est = model.estimate(big)
+    before = model.predict(big)
+    # FD ground a tenth of the estimate, at twice the prior speed: the same set is predicted from that
+    ops = max(500, est // 10)
+    translate = START_UP + ops * 2 * model.seconds_per_operator
+    model.observe(big, PlanOutcome(Status.UNSOLVABLE_INCOMPLETE, None, translate, 12, "", ops, translate, 0.0), 30.0)
+    assert model.operators(big) == pytest.approx(ops)
+    assert model.speed() == pytest.approx(2 * model.seconds_per_operator)
+    assert model.predict(big) == pytest.approx(START_UP + model.speed() * ops, rel=0.01) != before
+
+
+def test_a_timed_out_set_is_predicted_to_cost_at_least_its_limit(maze10):
+    model = CostModel(maze10)
+    small = growing_sets(maze10)[0]
+    assert model.predict(small) < 5.0
+    model.observe(small, PlanOutcome(Status.TIMEOUT, None, 5.0, None, ""), 5.0)
+    assert model.predict(small) >= 5.0
+
+
+class Seconds:
+    """A cost model that predicts from a table of set sizes (a stand-in: Grow only asks ``predict``)."""
+
+    def __init__(self, by_size):
+        self.by_size = by_size
+
+    def predict(self, keep, pessimistic=False):
+        return self.by_size[len(keep)]
+
+
+def grow_context(task, cost, time_left, budget=Budget()):
+    clock = SimpleNamespace(now=0.0)
+    return SimpleNamespace(
+        everything=frozenset(task.objects), cost=cost, aware=True, budget=budget,
+        time_left=lambda until=None: time_left if until is None else min(time_left, until - clock.now),
+        pruned_until=lambda until: until, full_is_elsewhere=lambda: False, clock=lambda: clock.now, deadline=time_left)
+
+
+@pytest.mark.parametrize("full_seconds,chosen", [
+    (12.0, "everything"),   # the full task may finish in the 10 s left (within full_task_factor 2): it gets them
+    (120.0, "large"),       # it cannot: the largest proposal predicted to finish in them gets them instead
+])
+def test_grow_gives_the_rest_to_the_full_task_only_when_it_can_finish(maze10, full_seconds, chosen):
+    task = maze10
+    small, medium, large = growing_sets(task, 3)
+    everything = frozenset(task.objects)
+    # no proposal fits in half the time left (5 s), so the choice is between the full task and the rest
+    cost = Seconds({len(small): 6.0, len(medium): 8.0, len(large): 9.5, len(everything): full_seconds})
+    ctx = grow_context(task, cost, time_left=10.0)
+    proposals = {"ring": medium, "two rings": large, "next threshold": small}
+    keep = Grow._choose(ctx, small, proposals)
+    assert keep == {"everything": everything, "large": large}[chosen]
+
+
+def test_the_full_task_factor_can_restore_the_full_task_always(maze10):
+    small, medium, large = growing_sets(maze10, 3)
+    everything = frozenset(maze10.objects)
+    cost = Seconds({len(medium): 8.0, len(large): 9.5, len(everything): 120.0})
+    ctx = grow_context(maze10, cost, time_left=10.0, budget=Budget(full_task_factor=float("inf")))
+    assert Grow._choose(ctx, small, {"ring": medium, "two rings": large}) == everything
+    # and a pruned proposal predicted past the whole time left is no bet either
+    cost = Seconds({len(medium): 18.0, len(large): 19.5, len(everything): 120.0})
+    assert Grow._choose(grow_context(maze10, cost, time_left=10.0), small,
+                        {"ring": medium, "two rings": large}) == everything
+
+
+def test_the_full_task_factor_must_be_positive():
+    from up_llmflax.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="full_task_factor must be positive"):
+        Budget(full_task_factor=0)
