@@ -164,6 +164,22 @@ def table(rows: list[dict], planners: list[str]) -> str:
     return "\n".join([fmt[0], rule, *fmt[1:-1], rule, fmt[-1]])
 
 
+def planner_from_spec(spec: str):
+    """``NAME`` or ``NAME@OPTION=VALUE[@...]`` (a value is JSON where it parses, else a string): e.g.
+    ``fast-downward@fork_translator=false``, Fast Downward with a fresh Python for its translator."""
+    name, *options = spec.split("@")
+    kwargs = {}
+    for option in options:
+        key, sep, value = option.partition("=")
+        if not sep:
+            raise SystemExit(f"--planners: {spec!r}: expected NAME@OPTION=VALUE")
+        try:
+            kwargs[key] = json.loads(value)
+        except ValueError:
+            kwargs[key] = value
+    return make_planner(name, **kwargs)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -174,7 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="runs of every planner on every sub-task")
     ap.add_argument("--timeout", type=float, default=30.0, help="seconds per planner call")
     ap.add_argument("--plan-timeout", type=float, default=60.0, help="seconds for finding the known plan")
-    ap.add_argument("--planners", default=",".join(DEFAULT_PLANNERS), help="sub-task planners, comma-separated")
+    ap.add_argument("--planners", default=",".join(DEFAULT_PLANNERS),
+                    help="sub-task planners, comma-separated; NAME@OPTION=VALUE sets a planner's option "
+                         "(fast-downward@fork_translator=false)")
     ap.add_argument("-o", "--output", help="write every run as a JSON line to this file")
     ap.add_argument("-v", "--verbose", action="store_true", help="progress on standard error")
     args = ap.parse_args(argv)
@@ -183,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
 
     shared = shared_dir(args.shared)
     planner_names = [p for p in args.planners.split(",") if p]
-    planners = [make_planner(p) for p in planner_names]
+    planners = [planner_from_spec(p) for p in planner_names]
     full_sets = {s for s in args.full_sets.split(",") if s}
     subs: list[SubTask] = []
     for set_name in (s for s in args.sets.split(",") if s):

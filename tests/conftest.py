@@ -85,6 +85,14 @@ def up_validate(problem, plan) -> bool:
         return validator.validate(problem, plan).status == ValidationResultStatus.VALID
 
 
+def is_fast_downward(p) -> bool:
+    """A psutil process is one of Fast Downward's: the driver, a translator or the search run from its
+    "downward" folder, or the translator forked from our process (named so; its command line is ours)."""
+    from up_llmflax.planners.fast_downward import TRANSLATOR_NAME
+
+    return p.name() == TRANSLATOR_NAME or "downward" in " ".join(p.cmdline())
+
+
 def fd_processes() -> list:
     """Fast Downward processes started from this test process that are still alive."""
     import psutil
@@ -92,9 +100,9 @@ def fd_processes() -> list:
     me = psutil.Process()
     out = []
     for p in me.children(recursive=True):
-        try:  # only Fast Downward's (the driver, translate and search all run from its "downward" folder);
-            # helpers such as multiprocessing's resource tracker (left by Dask's LocalCluster) do not count
-            if p.is_running() and "downward" in " ".join(p.cmdline()):
+        try:  # only Fast Downward's; helpers such as multiprocessing's resource tracker (left by Dask's
+            # LocalCluster) do not count
+            if p.is_running() and is_fast_downward(p):
                 out.append(p)
         except (psutil.NoSuchProcess, psutil.ZombieProcess):
             continue

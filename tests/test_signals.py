@@ -16,7 +16,7 @@ from pathlib import Path
 import psutil
 import pytest
 
-from conftest import REPO, shared_path
+from conftest import REPO, is_fast_downward, shared_path
 
 BIG = ("benchmarks", "mazenamo", "dev_15x15_hard", "problem_0.pddl")  # plain FD grinds on it for minutes
 
@@ -51,8 +51,8 @@ def _wait_for(cond, seconds: float) -> bool:
 def _start(cmd: list[str], tmp: Path) -> subprocess.Popen:
     env = {**os.environ, "TMPDIR": str(tmp)}
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
-    assert _wait_for(lambda: any("fast_downward" in " ".join(p.cmdline()) or "downward" in " ".join(p.cmdline())
-                                 for p in _ours(tmp) if p.is_running()), 60), "Fast Downward never started"
+    assert _wait_for(lambda: any(is_fast_downward(p) for p in _ours(tmp) if p.is_running()), 60), \
+        "Fast Downward never started"
     time.sleep(0.5)
     return proc
 
@@ -149,7 +149,7 @@ def _kill_fast_downward_when_it_starts(tmp: Path, stop) -> None:
     while not stop.is_set():
         for p in _ours(tmp):
             try:
-                if "downward" in " ".join(p.cmdline()):
+                if is_fast_downward(p):
                     time.sleep(0.3)
                     p.kill()
                     return

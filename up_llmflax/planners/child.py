@@ -131,9 +131,11 @@ def kill_group(pgid: int) -> None:
 
 
 def run_forked(work: Callable[[], dict[str, Any]], tmp: str, hard_deadline: float,
-               stop: threading.Event | None = None) -> ChildRun:
+               stop: threading.Event | Callable[[], bool] | None = None) -> ChildRun:
     """Run ``work()`` in a forked child in a process group of its own (see the module docstring);
-    ``tmp`` is the call's private folder (it holds the child's log and result)."""
+    ``tmp`` is the call's private folder (it holds the child's log and result); ``stop`` is an
+    event or a function looked at while the child runs (see :func:`wait_pid`)."""
+    should_stop = stop.is_set if isinstance(stop, threading.Event) else stop
     start = time.monotonic()
     log_path, result_path = os.path.join(tmp, "child.log"), os.path.join(tmp, "result.json")
     if os.path.exists(result_path):  # an earlier call's
@@ -176,7 +178,7 @@ def run_forked(work: Callable[[], dict[str, Any]], tmp: str, hard_deadline: floa
             log.debug("unreadable result of child %d: %s", pid, exc)
     text = Path(log_path).read_text(encoding="utf-8", errors="replace") if os.path.exists(log_path) else ""
     exit_code = os.waitstatus_to_exitcode(status) if (ended and status is not None) else None
-    stopped = not ended and stop is not None and stop.is_set()
+    stopped = not ended and should_stop is not None and bool(should_stop())
     return ChildRun(result, exit_code, timed_out=not ended and not stopped, stopped=stopped,
                     log=text[-LOG_CHARS:], seconds=time.monotonic() - start)
 

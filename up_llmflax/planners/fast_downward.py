@@ -4,6 +4,9 @@ Each call gets its own temporary directory (removed afterwards).  For a plain se
 configuration (``lama-first``, any ``--search`` string) the translator and the search binary are
 run directly, one after the other, each in its own process group under the call's wall-clock
 limit: that saves the driver's start-up (about 0.1 s a call) and tells the two phases apart.
+The translator runs in a fork of this process (``fork_translator``, the default), whose copy of
+FD's translator modules is imported once: a fresh Python for it would cost its start-up and
+those imports again on every call (about 0.2 s, most of a small sub-task's time).
 Aliases that need the driver (portfolios, ``--if-unit-cost`` configurations such as
 ``seq-sat-lama-2011``) go through FD's driver.  On timeout or interruption the whole group is
 killed.  FD's exit code becomes a :class:`~up_llmflax.results.Status`, and its log is kept on the
@@ -33,7 +36,7 @@ from ..results import Status
 from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
-from .child import kill_group, wait_pid
+from .child import kill_group, run_forked, wait_pid
 from .reaper import REAPER, watched_dir
 
 log = logging.getLogger(__name__)
@@ -168,7 +171,7 @@ class FastDownward(SubtaskPlanner):
     stoppable = True
 
     def __init__(self, alias: str | None = "lama-first", search: str | None = None,
-                 translate_options: tuple[str, ...] = (), python: str | None = None):
+                 translate_options: tuple[str, ...] = (), python: str | None = None, fork_translator: bool = True):
         if alias and search:
             raise ConfigError("fd_alias / fd_search: give either a Fast Downward alias or a search "
                               "configuration, not both")
@@ -178,6 +181,10 @@ class FastDownward(SubtaskPlanner):
         self.search = search
         self.translate_options = tuple(translate_options)
         self.python = python or sys.executable
+        if not isinstance(fork_translator, bool):
+            raise ConfigError(f"fd_fork_translator: expected true or false, got {fork_translator!r}")
+        # a fork runs this interpreter's translator: another Python's is run as a process of its own
+        self.fork_translator = fork_translator and os.path.realpath(self.python) == os.path.realpath(sys.executable)
         self.downward = _downward_dir()
         self.driver = self.downward / "fast-downward.py"
         self.search_binary = self.downward / "builds" / "release" / "bin" / "downward"
@@ -299,8 +306,12 @@ class FastDownward(SubtaskPlanner):
                 tick: Callable[[], bool] | None = None):
         """Translator, then search; (exit code, timed out, phase seconds)."""
         t0 = time.monotonic()
-        code, timed_out = _run([self.python, "-m", "fast_downward.translate", d, p, "--sas-file", "output.sas",
-                                *self.translate_options], tmp, log_file, deadline, tick=tick)
+        args = [d, p, "--sas-file", "output.sas", *self.translate_options]
+        if self.fork_translator:
+            code, timed_out = _translate_forked(args, tmp, log_file, deadline, tick)
+        else:
+            code, timed_out = _run([self.python, "-m", "fast_downward.translate", *args], tmp, log_file, deadline,
+                                   tick=tick)
         translate = time.monotonic() - t0
         if timed_out:
             return None, True, (translate, None)
@@ -314,6 +325,65 @@ class FastDownward(SubtaskPlanner):
             code, timed_out = _run([str(self.search_binary), *search, "--internal-plan-file", plan],
                                    tmp, log_file, deadline, stdin=sas, tick=tick)
         return code, timed_out, (translate, time.monotonic() - t1)
+
+
+#: the translator's exit codes (FD's driver/returncodes.py) for what its ``__main__`` catches
+TRANSLATE_OUT_OF_MEMORY, TRANSLATE_OUT_OF_TIME, TRANSLATE_INPUT_ERROR = 20, 21, 31
+#: the forked translator's process name (``ps -o comm``, psutil's ``name()``)
+TRANSLATOR_NAME = "fd-translate"
+
+
+@functools.lru_cache(maxsize=1)
+def _translator():
+    """FD's translator, imported in this process once (before the first fork, so every child
+    has it): its ``main``, ``set_options`` and the parser's error class."""
+    from fast_downward.translate import pddl_parser
+    from fast_downward.translate.main import main
+    from fast_downward.translate.options import set_options
+
+    return main, set_options, pddl_parser.ParseError
+
+
+def _translate_work(tmp: str, args: list[str]) -> dict:
+    """In the forked child: translate as ``python -m fast_downward.translate ARGS`` would, in ``tmp``;
+    the result holds its exit code (what that command's ``__main__`` makes of each failure)."""
+    import signal as _signal
+
+    main, set_options, parse_error = _translator()
+    try:  # named so in ps and top (its command line is still this process's)
+        Path("/proc/self/comm").write_text(TRANSLATOR_NAME)
+    except OSError:
+        pass
+    _signal.signal(_signal.SIGXCPU, lambda *_: os._exit(TRANSLATE_OUT_OF_TIME))  # the CPU-time limit
+    os.chdir(tmp)
+    try:
+        set_options(args)
+        main()
+    except SystemExit as exc:  # the translator's own sys.exit(code or message)
+        if isinstance(exc.code, str):
+            print(exc.code)
+        return {"exit_code": exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)}
+    except MemoryError:
+        print("\nTranslator ran out of memory")
+        return {"exit_code": TRANSLATE_OUT_OF_MEMORY}
+    except parse_error as exc:
+        print(exc)
+        return {"exit_code": TRANSLATE_INPUT_ERROR}
+    return {"exit_code": 0}
+
+
+def _translate_forked(args: list[str], tmp: str, log_file, deadline: float,
+                      tick: Callable[[], bool] | None) -> tuple[int | None, bool]:
+    """The translator in a fork of this process (see the module docstring); (exit code, timed out)."""
+    _translator()
+    run = run_forked(functools.partial(_translate_work, tmp, args), tmp, deadline, stop=tick)
+    log_file.write(run.log.encode("utf-8", "replace"))
+    log_file.flush()
+    if run.timed_out or run.stopped:
+        return None, True
+    if run.result is not None:
+        return int(run.result["exit_code"]), False
+    return (run.exit_code if run.exit_code not in (None, 0) else 1), False
 
 
 #: how often an anytime run looks for new plan files
