@@ -98,14 +98,14 @@ def sub_tasks(set_name: str, problem: Path, task: Task, plan, full: bool) -> lis
     return out
 
 
-def run_one(planner, sub: SubTask, timeout: float) -> dict:
+def run_one(planner, sub: SubTask, timeout: float, label: str | None = None) -> dict:
     t0 = time.monotonic()
     out = planner.solve(sub.task, timeout)
     seconds = time.monotonic() - t0
     status = str(out.status)
     if out.status == Status.SOLVED:
         status = "ok" if check_plan(sub.task, out.plan).valid else "INVALID"
-    return {"subtask": sub.label, "objects": len(sub.task.objects), "planner": planner.name, "status": status,
+    return {"subtask": sub.label, "objects": len(sub.task.objects), "planner": label or planner.name, "status": status,
             "seconds": round(seconds, 4), "translate_seconds": out.translate_seconds,
             "search_seconds": out.search_seconds, "ground_operators": out.ground_operators,
             "plan_length": len(out.plan) if out.plan is not None else None}
@@ -223,10 +223,11 @@ def main(argv: list[str] | None = None) -> int:
         for sub in subs:
             for rep in range(args.repeats):
                 k = rep % len(planners)
-                for planner in planners[k:] + planners[:k]:
-                    row = {**run_one(planner, sub, args.timeout), "repeat": rep}
+                named = list(zip(planner_names, planners))
+                for spec, planner in named[k:] + named[:k]:
+                    row = {**run_one(planner, sub, args.timeout, spec), "repeat": rep}
                     rows.append(row)
-                    log.info("%-40s %-18s %-10s %.3fs", sub.label, planner.name, row["status"], row["seconds"])
+                    log.info("%-40s %-18s %-10s %.3fs", sub.label, spec, row["status"], row["seconds"])
                     if out_file is not None:
                         out_file.write(json.dumps(row) + "\n")
                         out_file.flush()

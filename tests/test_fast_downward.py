@@ -20,23 +20,29 @@ def texts(domain, problem):
     return domain_pddl(t), problem_pddl(t)
 
 
-def test_found_plan_is_parsed():
-    out = fd.FastDownward().plan(*texts(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl"), 20)
+@pytest.fixture(params=[True, False], ids=["forked-translator", "translator-process"])
+def planner(request):
+    """Fast Downward with its translator in a fork of this process (the default) and in a fresh Python."""
+    return fd.FastDownward(fork_translator=request.param)
+
+
+def test_found_plan_is_parsed(planner):
+    out = planner.plan(*texts(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl"), 20)
     assert out.status == Status.SOLVED and out.exit_code == 0
     assert out.plan == (("move", "h", "a"), ("pick", "red", "a"), ("unlock", "red", "a", "b"), ("move", "a", "b"))
     assert "Solution found" in out.log
     assert fd_temp_dirs() == []
 
 
-def test_unsolvable_is_proven():
-    out = fd.FastDownward().plan(*texts(DATA / "unsolvable" / "domain.pddl", DATA / "unsolvable" / "problem.pddl"), 20)
+def test_unsolvable_is_proven(planner):
+    out = planner.plan(*texts(DATA / "unsolvable" / "domain.pddl", DATA / "unsolvable" / "problem.pddl"), 20)
     assert out.status == Status.UNSOLVABLE_PROVEN and out.proven
 
 
-def test_timeout_kills_the_whole_process_group_and_cleans_up():
+def test_timeout_kills_the_whole_process_group_and_cleans_up(planner):
     d, p = texts(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_15x15_hard", "problem_0.pddl"))
     t0 = time.monotonic()
-    out = fd.FastDownward().plan(d, p, 1.0)
+    out = planner.plan(d, p, 1.0)
     elapsed = time.monotonic() - t0
     assert out.status == Status.TIMEOUT and out.plan is None
     assert elapsed < 5.0  # generous: the limit is 1 s, killing is immediate
@@ -44,11 +50,31 @@ def test_timeout_kills_the_whole_process_group_and_cleans_up():
     assert fd_temp_dirs() == []
 
 
-def test_broken_pddl_is_an_error_with_the_log_kept():
-    out = fd.FastDownward().plan("(define (domain x) (:predicates (p)) (:action a :parameters () :precondition (q) :effect (p)))",
+def test_broken_pddl_is_an_error_with_the_log_kept(planner):
+    out = planner.plan("(define (domain x) (:predicates (p)) (:action a :parameters () :precondition (q) :effect (p)))",
                                  "(define (problem y) (:domain x) (:init) (:goal (p)))", 20)
     assert out.status == Status.ERROR and out.exit_code not in (0, None)
     assert out.log_tail()
+
+
+def test_the_forked_translator_translates_as_the_translator_process_does():
+    """Same operators, same plan, same log lines the cost model reads; and a parse error is one."""
+    d, p = texts(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
+    forked, process = fd.FastDownward(fork_translator=True), fd.FastDownward(fork_translator=False)
+    assert forked.fork_translator and not process.fork_translator
+    a, b = forked.plan(d, p, 30), process.plan(d, p, 30)
+    assert a.status == b.status == Status.SOLVED and a.plan == b.plan
+    assert a.ground_operators == b.ground_operators and a.ground_operators > 0
+    assert "Translator operators:" in a.log and "Done!" in a.log
+    bad = forked.plan("(define (domain x) (:predicates (p))", "(define (problem y) (:domain x) (:init) (:goal (p)))", 20)
+    assert bad.status == Status.ERROR and bad.exit_code == fd.TRANSLATE_INPUT_ERROR and bad.log_tail()
+    assert fd_processes() == [] and fd_temp_dirs() == []
+
+
+def test_another_python_gets_a_translator_process_and_a_bad_switch_is_refused():
+    assert not fd.FastDownward(python="/usr/bin/env").fork_translator  # not this interpreter: no fork
+    with pytest.raises(ConfigError, match="fd_fork_translator"):
+        fd.FastDownward(fork_translator="yes")
 
 
 def test_no_time_left_means_no_process():
