@@ -148,3 +148,18 @@ def test_the_wheel_installs_outside_the_checkout_and_solves_with_the_shipped_gnn
     assert out.returncode == 0, out.stderr
     assert "with gnn" in out.stderr and "rules:" in out.stderr and out.stdout.startswith("(")
     shutil.rmtree(venv, ignore_errors=True)
+
+
+def test_the_readme_documents_every_engine_parameter():
+    """Every key of the engine's ``params`` has a row in the README's parameter table."""
+    import re
+
+    from up_llmflax.planner import DEFAULTS
+
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("## Parameters"):]
+    section = section[:section.index("\n## ", 1)]
+    # a row's first cell names one or more parameters: | `name` | or | `a`, `b` | or | `a` / `b` |
+    names = {n for line in section.splitlines() if line.startswith("| `")
+             for n in re.findall(r"`([a-z_0-9]+)`", line.split("|")[1])}
+    assert sorted(k for k in DEFAULTS if k not in names) == []
