@@ -347,8 +347,12 @@ def _translator():
 def _translate_work(tmp: str, args: list[str]) -> dict:
     """In the forked child: translate as ``python -m fast_downward.translate ARGS`` would, in ``tmp``;
     the result holds its exit code (what that command's ``__main__`` makes of each failure)."""
+    import gc
     import signal as _signal
 
+    # the garbage collector leaves what this child inherited alone: scanning the parent's objects on
+    # every collection would cost time and copy their pages (the translator allocates a lot)
+    gc.freeze()
     main, set_options, parse_error = _translator()
     try:  # named so in ps and top (its command line is still this process's)
         Path("/proc/self/comm").write_text(TRANSLATOR_NAME)
