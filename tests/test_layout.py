@@ -163,3 +163,23 @@ def test_the_readme_documents_every_engine_parameter():
     names = {n for line in section.splitlines() if line.startswith("| `")
              for n in re.findall(r"`([a-z_0-9]+)`", line.split("|")[1])}
     assert sorted(k for k in DEFAULTS if k not in names) == []
+
+
+def test_the_command_line_does_not_load_unified_planning_engines_and_the_engine_is_still_found():
+    """UP's engine factory imports every engine and their dependencies (seconds); ``llmflax solve``
+    never needs it, so importing the CLI leaves it unloaded; a UP environment made later, global
+    or not, has ``llmflax`` all the same."""
+    code = textwrap.dedent("""
+        import sys
+        import up_llmflax.cli
+        from up_llmflax.planners import make_planner
+        make_planner("fast-downward")
+        print("engines loaded:", "unified_planning.engines" in sys.modules)
+        from unified_planning.environment import Environment
+        from unified_planning.shortcuts import get_environment
+        print("global:", "llmflax" in get_environment().factory.engines)
+        print("new:", "llmflax" in Environment().factory.engines)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[:3] == ["engines loaded: False", "global: True", "new: True"], out.stdout

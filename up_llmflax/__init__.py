@@ -1,6 +1,7 @@
 """LLM-Flax: an object-pruning task planner, shipped as the ``llmflax`` UP OneshotPlanner.
 
-Importing the package registers the engine with unified-planning's factory::
+Importing the package registers the engine with unified-planning's factory (with the global
+environment's, and with every environment made afterwards)::
 
     import up_llmflax
     from unified_planning.shortcuts import OneshotPlanner
@@ -16,9 +17,10 @@ then the loop, recovery, planner and engine; then the command line, bench and pr
 
 from __future__ import annotations
 
+import functools
 import logging
 
-from unified_planning.environment import get_environment
+import unified_planning.environment as _up_environment
 
 from .errors import (ConfigError, LLMError, LLMFlaxError, PDDLParseError, PlannerError, RuleError, ScorerError,
                      UnsupportedProblemError)
@@ -30,13 +32,35 @@ logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 
 def register(environment=None) -> None:
-    """Add the engine to UP's factory (idempotent; done on import for the global environment)."""
-    env = environment or get_environment()
+    """Add the engine to UP's factory (idempotent; done on import, see :func:`_register_lazily`)."""
+    env = environment or _up_environment.get_environment()
     if "llmflax" not in env.factory.engines:
         env.factory.add_engine("llmflax", "up_llmflax.engine", "LLMFlaxEngine")
 
 
-register()
+def _register_lazily() -> None:
+    """Register with every UP environment as it is made, and with the global one if it exists.
+
+    Making UP's first environment builds its engine factory, which imports every engine UP knows
+    and their dependencies (ConfigSpace, SciPy): seconds, which ``llmflax solve`` and ``rules
+    validate`` never need.  So importing this package does not make it; the engine is added when
+    the environment is made (``OneshotPlanner(name="llmflax")`` finds it as before)."""
+    env_class = _up_environment.Environment
+    if not getattr(env_class, "_llmflax_registers", False):
+        made = env_class.__init__
+
+        @functools.wraps(made)
+        def __init__(self, *args, **kwargs):
+            made(self, *args, **kwargs)
+            register(self)
+
+        env_class.__init__ = __init__
+        env_class._llmflax_registers = True
+    if _up_environment.GLOBAL_ENVIRONMENT is not None:
+        register(_up_environment.GLOBAL_ENVIRONMENT)
+
+
+_register_lazily()
 
 __all__ = ["register", "Attempt", "PlanningResult", "Status", "LLMFlaxError", "ConfigError", "LLMError",
            "PDDLParseError", "PlannerError", "RuleError", "ScorerError", "UnsupportedProblemError", "__version__"]

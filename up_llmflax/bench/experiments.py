@@ -27,16 +27,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from unified_planning.environment import get_environment
-from unified_planning.io import PDDLReader, PDDLWriter
-from unified_planning.shortcuts import OneshotPlanner
-
 from .. import register
 from ..errors import BenchError
 from ..planner import LLMFlaxPlanner
 from ..results import PlanningResult, Status
 from ..task.from_pddl import task_from_pddl
-from ..task.from_up import task_from_up
 from ..task.to_pddl import domain_text, problem_pddl
 from ..task.validate import check_plan
 from .standin_llm import StandInLLM
@@ -90,6 +85,10 @@ print(f'{parsed:.0f} {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:
 
 
 def _conversion_rows(domain: Path, big: Path, repeat: int) -> tuple[list[tuple[str, float]], int, int]:
+    from unified_planning.io import PDDLReader, PDDLWriter  # UP's engines load in seconds: only when run
+
+    from ..task.from_up import task_from_up
+
     up_problem = PDDLReader().parse_problem(str(domain), str(big))
     task, _ = task_from_up(up_problem)
     sub = task.restrict(sorted(task.objects)[:40])
@@ -108,6 +107,8 @@ def _conversion_rows(domain: Path, big: Path, repeat: int) -> tuple[list[tuple[s
 
 
 def engine_costs(args) -> int:
+    from unified_planning.environment import get_environment
+
     register()
     get_environment().credits_stream = None
     suites = _mazenamo(args, "10x10_easy,10x10_hard,12x12_medium,12x12_expert,15x15_hard")
@@ -143,6 +144,9 @@ def engine_costs(args) -> int:
 def _pure_vs_flax(suite, per_problem: list) -> str:
     times: dict[str, list[float]] = {"pure": [], "flax": []}
     stages = []
+    from unified_planning.io import PDDLReader
+    from unified_planning.shortcuts import OneshotPlanner
+
     for path in suite.problems:
         problem = PDDLReader().parse_problem(str(suite.domain), str(path))
         for config in ("pure", "flax"):

@@ -12,7 +12,25 @@ from typing import Any
 from ..errors import ConfigError
 from ..registry import Registry
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
-from .up_engine import UP_PREFIX, UPEnginePlanner, installed_oneshot_planners
+
+#: ``up:<engine>``: the installed unified-planning OneshotPlanner ``engine`` (:mod:`.up_engine`, which
+#: loads UP's engines, seconds of imports, only when such a planner is asked for)
+UP_PREFIX = "up:"
+
+
+def installed_oneshot_planners() -> list[str]:
+    """The unified-planning OneshotPlanners installed here (see :mod:`.up_engine`)."""
+    from .up_engine import installed_oneshot_planners as installed
+
+    return installed()
+
+
+def __getattr__(name: str):
+    if name == "UPEnginePlanner":
+        from .up_engine import UPEnginePlanner
+
+        return UPEnginePlanner
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 PLANNERS = Registry("planners", {"fast-downward": "up_llmflax.planners.fast_downward:FastDownward",
                                  "mimir": "up_llmflax.planners.mimir:MimirPlanner"},
@@ -26,6 +44,8 @@ def make_planner(name: str, /, **options: Any) -> SubtaskPlanner:
     if not isinstance(name, str):
         raise ConfigError(f"planner: expected a planner's name, got {name!r}")
     if name.startswith(UP_PREFIX):
+        from .up_engine import UPEnginePlanner
+
         return UPEnginePlanner(name[len(UP_PREFIX):], **options)
     if name not in PLANNERS:
         installed = [UP_PREFIX + n for n in installed_oneshot_planners() if n != "llmflax"]

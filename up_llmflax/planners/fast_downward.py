@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import atexit
 import functools
-import importlib.resources
+import importlib.util
 import json
 import logging
 import os
@@ -50,10 +50,11 @@ _RELAXED_UNSOLVABLE = re.compile(r"^(No relaxed solution|Trivially false goal|Si
 
 
 def _downward_dir() -> Path:
-    try:
-        path = Path(str(importlib.resources.files("up_fast_downward").joinpath("downward")))
-    except ModuleNotFoundError as exc:  # pragma: no cover - dependency is mandatory
-        raise PlannerError("up-fast-downward is not installed (pip install up-fast-downward)") from exc
+    # found, not imported: importing up_fast_downward loads UP's engines (seconds) for nothing
+    spec = importlib.util.find_spec("up_fast_downward")
+    if spec is None or not spec.submodule_search_locations:  # pragma: no cover - dependency is mandatory
+        raise PlannerError("up-fast-downward is not installed (pip install up-fast-downward)")
+    path = Path(list(spec.submodule_search_locations)[0]) / "downward"
     if not (path / "fast-downward.py").is_file():
         raise PlannerError(f"Fast Downward driver not found at {path}")
     return path

@@ -37,6 +37,7 @@ from ..errors import ConfigError, PlannerError
 from ..results import Status
 from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
+from . import UP_PREFIX
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
 from .child import LOG_CHARS, ChildRun, child_failure, run_forked
 from .fast_downward import costs as fd_costs
@@ -44,8 +45,6 @@ from .reaper import watched_dir
 
 log = logging.getLogger(__name__)
 
-#: the prefix of a UP engine's name as a sub-task planner
-UP_PREFIX = "up:"
 
 #: unified-planning's result statuses (by name) in our vocabulary
 UP_STATUS = {"SOLVED_SATISFICING": Status.SOLVED, "SOLVED_OPTIMALLY": Status.SOLVED,
