@@ -14,6 +14,8 @@ configurations × suites.
   the manual rules runs each problem once per design, designs side by side per problem.
 
 Both print a Markdown table and write it (with the rows as JSON) into ``-o/--output``.
+unified-planning is imported inside the functions that use it: its engine factory takes seconds to
+import, which the rest of the command line never needs.
 """
 
 from __future__ import annotations
@@ -85,7 +87,7 @@ print(f'{parsed:.0f} {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:
 
 
 def _conversion_rows(domain: Path, big: Path, repeat: int) -> tuple[list[tuple[str, float]], int, int]:
-    from unified_planning.io import PDDLReader, PDDLWriter  # UP's engines load in seconds: only when run
+    from unified_planning.io import PDDLReader, PDDLWriter
 
     from ..task.from_up import task_from_up
 
