@@ -52,7 +52,7 @@ def test_timeout_kills_the_whole_process_group_and_cleans_up(planner):
 
 def test_broken_pddl_is_an_error_with_the_log_kept(planner):
     out = planner.plan("(define (domain x) (:predicates (p)) (:action a :parameters () :precondition (q) :effect (p)))",
-                                 "(define (problem y) (:domain x) (:init) (:goal (p)))", 20)
+                       "(define (problem y) (:domain x) (:init) (:goal (p)))", 20)
     assert out.status == Status.ERROR and out.exit_code not in (0, None)
     assert out.log_tail()
 

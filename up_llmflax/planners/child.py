@@ -52,6 +52,11 @@ class ChildRun:
     seconds: float
 
 
+def _stop_check(stop: threading.Event | Callable[[], bool] | None) -> Callable[[], bool] | None:
+    """``stop`` as a function to call: an event's ``is_set``, a function itself, or None."""
+    return stop.is_set if isinstance(stop, threading.Event) else stop
+
+
 def wait_pid(pid: int, deadline: float, stop: threading.Event | Callable[[], bool] | None = None,
              tick: float = STOP_TICK) -> bool:
     """Wait until the child ``pid`` has ended (True), the deadline has passed or ``stop`` says so
@@ -59,7 +64,7 @@ def wait_pid(pid: int, deadline: float, stop: threading.Event | Callable[[], boo
     every ``tick`` seconds.  Woken by the exit itself (a pidfd) where the kernel has them, not by
     polling: a translator and a search that each take 0.1 s would otherwise pay a polling delay
     twice.  The child is not reaped."""
-    should_stop = stop.is_set if isinstance(stop, threading.Event) else stop
+    should_stop = _stop_check(stop)
     try:
         fd = os.pidfd_open(pid)
     except (AttributeError, OSError):
@@ -135,7 +140,7 @@ def run_forked(work: Callable[[], dict[str, Any]], tmp: str, hard_deadline: floa
     """Run ``work()`` in a forked child in a process group of its own (see the module docstring);
     ``tmp`` is the call's private folder (it holds the child's log and result); ``stop`` is an
     event or a function looked at while the child runs (see :func:`wait_pid`)."""
-    should_stop = stop.is_set if isinstance(stop, threading.Event) else stop
+    should_stop = _stop_check(stop)
     start = time.monotonic()
     log_path, result_path = os.path.join(tmp, "child.log"), os.path.join(tmp, "result.json")
     if os.path.exists(result_path):  # an earlier call's
