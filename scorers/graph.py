@@ -113,7 +113,7 @@ def encode(task, schema: GraphSchema) -> Graph:
                     receivers.append(index[args[j]])
                     edge_ch.append(ch + (nc if goal else 0))
 
-    for fact in sorted(task.init):
+    for fact in task.sorted_init():
         add_fact(fact, False)
     for lit in task.goal:
         if lit.positive:

@@ -113,7 +113,7 @@ class LLMScorer(Scorer):
         return dict.fromkeys(task.objects, self.failure_score), info
 
     def _paper(self, task, limit: float):
-        facts = sorted(task.init)[: self.fact_cap]
+        facts = list(task.sorted_init()[: self.fact_cap])
         text, written, _ = facts_text(facts)
         prompt = PAPER_PROMPT.format(goal=goal_text(task), objects=objects_text(task, task.objects), n=written,
                                      facts=text)
@@ -148,7 +148,7 @@ class LLMScorer(Scorer):
 
     def _ranked(self, task, limit: float):
         goal_objs = task.goal_objects
-        ordered = facts_about(task, goal_objs) + [f for f in sorted(task.init) if not set(f[1:]) & goal_objs]
+        ordered = facts_about(task, goal_objs) + [f for f in task.sorted_init() if not set(f[1:]) & goal_objs]
         k = min(self.top_k, len(task.objects))
         head = RANKED_PROMPT.format(k=k, goal=goal_text(task), objects=objects_text(task, task.objects), cut="",
                                     facts="")

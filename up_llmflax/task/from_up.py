@@ -85,6 +85,23 @@ class _Converter:
     def atom(self, node, scope: dict) -> tuple:
         return (self.preds[node.fluent()],) + tuple(self.term(a, scope) for a in node.args)
 
+    def ground_atom(self, node, names: dict) -> tuple:
+        """:meth:`atom` of a ground fluent expression, with ``names`` caching the name of every
+        fluent and argument node by identity: an initial state has thousands of facts over a few
+        hundred nodes, and hashing UP's objects is most of the time otherwise (UP keeps one node
+        per expression, and the problem keeps them alive while we read it)."""
+        f = node.fluent()
+        name = names.get(id(f))
+        if name is None:
+            name = names[id(f)] = self.preds[f]
+        out = [name]
+        for a in node.args:
+            arg = names.get(id(a))
+            if arg is None:
+                arg = names[id(a)] = self.term(a, {})
+            out.append(arg)
+        return tuple(out)
+
     def bind(self, variables, scope: dict) -> tuple[tuple, dict]:
         """Quantified variables as ``((?v, type), ...)`` and the scope that sees them."""
         inner = dict(scope)
@@ -195,14 +212,15 @@ class _Converter:
     def initial_state(self) -> set:
         problem = self.problem
         init = set()
+        names: dict[int, str] = {}
         for fluent_exp, value in problem.explicit_initial_values.items():
-            if fluent_exp.fluent() in self.functions:
+            if self.functions and fluent_exp.fluent() in self.functions:
                 if not (value.is_int_constant() or value.is_real_constant()):
                     raise UnsupportedProblemError(f"initial value of '{fluent_exp}' is '{value}', not a number")
                 key = (self.functions[fluent_exp.fluent()],) + tuple(self.term(a, {}) for a in fluent_exp.args)
                 self.numeric[key] = float(value.constant_value())
             elif value.is_true():
-                init.add(self.atom(fluent_exp, {}))
+                init.add(self.ground_atom(fluent_exp, names))
             elif not value.is_false():
                 raise UnsupportedProblemError(f"initial value of '{fluent_exp}' is '{value}', not true/false")
         for f, default in problem.fluents_defaults.items():
@@ -210,7 +228,7 @@ class _Converter:
                 continue
             if default.is_true():  # closed world does not hold for this fluent: ground it
                 name = self.preds[f]
-                falses = {self.atom(k, {}) for k, v in problem.explicit_initial_values.items()
+                falses = {self.ground_atom(k, names) for k, v in problem.explicit_initial_values.items()
                           if k.fluent() == f and v.is_false()}
                 domains = [[o for o, t in self.obj_types.items() if is_subtype(t, at, self.type_parent)]
                            for at in self.predicates[name]]

@@ -24,7 +24,13 @@ from .model import Task
 def object_graph(task: Task) -> dict[str, list[str]]:
     """Object -> the other objects it shares an initial fact of arity >= 2 with (see the module)."""
     adj: dict[str, dict[str, None]] = {o: {} for o in sorted(task.objects)}
-    for f in sorted(task.init):
+    for f in task.sorted_init():
+        if len(f) == 3:  # the common case, without the general one's list building
+            a, b = f[1], f[2]
+            if a != b and a in adj and b in adj:
+                adj[a][b] = None
+                adj[b][a] = None
+            continue
         args = [a for a in dict.fromkeys(f[1:]) if a in adj]
         if len(args) < 2:
             continue

@@ -15,7 +15,8 @@ static part: milliseconds on a 15x15 MazeNamo task.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import operator
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from .model import EQUALITY, Task
@@ -45,15 +46,29 @@ def _shapes(task: Task) -> tuple[frozenset[str], tuple[_SchemaShape, ...]]:
     return static, shapes
 
 
-def _parameter_domains(task: Task, shapes, objects, static: frozenset[str]) -> list[dict[str, set[str]]]:
+def _column(rows: list[tuple[str, ...]], k: int) -> set[str]:
+    """The values at position ``k`` of ``rows``."""
+    return set(map(operator.itemgetter(k), rows))
+
+
+def _kept_facts(task: Task, objects: Mapping[str, str]) -> dict[str, list[tuple[str, ...]]]:
+    """Predicate -> the argument tuples of the initial facts over ``objects`` only."""
+    by_pred = task.init_by_predicate()
+    if len(objects) == len(task.objects):  # ``objects`` is a subset of the task's: all of them
+        return dict(by_pred)
+    kept = frozenset(objects)
+    return {pred: [args for args in rows if kept.issuperset(args)] for pred, rows in by_pred.items()}
+
+
+def _parameter_domains(task: Task, shapes, objects, facts: Mapping[str, list[tuple[str, ...]]]
+                       ) -> list[dict[str, set[str]]]:
     """Per schema, the objects each parameter can take in a relaxed, one-argument-at-a-time view:
     its type, the positions of its static and fluent preconditions (what the initial state or some
     reachable add effect can put there), computed to a fixpoint."""
     positions: dict[tuple[str, int], set[str]] = {}
-    for f in task.init:
-        if all(a in objects for a in f[1:]):
-            for i, a in enumerate(f[1:]):
-                positions.setdefault((f[0], i), set()).add(a)
+    for pred, rows in facts.items():
+        for i in range(len(rows[0]) if rows else 0):
+            positions[(pred, i)] = _column(rows, i)
     typed: dict[str, set[str]] = {}
     for shape in shapes:
         for _, ptype in shape.params:
@@ -89,13 +104,11 @@ def estimate_ground_actions(task: Task, keep: Iterable[str] | None = None, cap: 
     static, shapes = task.per_domain(_shapes)
     objects = task.objects if keep is None else {o: task.objects[o] for o in set(keep) | task.protected_objects
                                                  if o in task.objects}
-    facts: dict[str, list[tuple[str, ...]]] = {}
-    for pred, rows in task.init_by_predicate().items():
-        if pred in static:
-            facts[pred] = [args for args in rows if all(a in objects for a in args)]
+    facts = _kept_facts(task, objects)
+    static_facts = {pred: rows for pred, rows in facts.items() if pred in static}
     total = 0
-    for shape, domain in zip(shapes, _parameter_domains(task, shapes, objects, static)):
-        total += _count(shape, {p: sorted(d) for p, d in domain.items()}, facts, cap - total)
+    for shape, domain in zip(shapes, _parameter_domains(task, shapes, objects, facts)):
+        total += _count(shape, {p: sorted(d) for p, d in domain.items()}, static_facts, cap - total)
         if total >= cap:
             return cap
     return total
@@ -123,11 +136,15 @@ def _count(shape: _SchemaShape, domain: dict[str, list[str]], facts: dict[str, l
     for pred, terms in literals:
         key_pos = tuple(k for k, t in enumerate(terms) if not t.startswith("?") or t in bound)
         free_pos = tuple((k, t) for k, t in enumerate(terms) if t.startswith("?") and t not in bound)
+        rows = [args for args in facts.get(pred, ()) if len(args) == len(terms)]
+        # rows whose new arguments a parameter cannot take never join: left out here, once (a
+        # check every row passes is not made row by row)
+        checks = [(k, allowed[t]) for k, t in free_pos if not _column(rows, k) <= allowed[t]]
+        if checks:
+            rows = [args for args in rows if all(args[k] in al for k, al in checks)]
         index: dict[tuple, list[tuple[str, ...]]] = {}
-        for args in facts.get(pred, ()):
-            # rows whose new arguments a parameter cannot take never join: left out here, once
-            if len(args) == len(terms) and all(args[k] in allowed[t] for k, t in free_pos):
-                index.setdefault(tuple(args[k] for k in key_pos), []).append(args)
+        for args in rows:
+            index.setdefault(tuple([args[k] for k in key_pos]), []).append(args)
         steps.append((terms, key_pos, index, free_pos))
         bound |= {t for _, t in free_pos}
     # the last step can be counted instead of walked when no parameter repeats in its literal

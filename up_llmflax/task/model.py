@@ -286,6 +286,10 @@ class Task:
         """Objects no pruning may remove: goal objects and domain constants."""
         return self._memoised("protected", lambda: self.goal_objects | self.constants)
 
+    def sorted_init(self) -> tuple[Fact, ...]:
+        """The initial facts in sorted order (the order every deterministic reader uses)."""
+        return self._memoised("sorted_init", lambda: tuple(sorted(self.init)))
+
     def init_by_predicate(self) -> Mapping[str, list[tuple[str, ...]]]:
         """Predicate -> the argument tuples of its initial facts."""
         def index():
@@ -355,7 +359,7 @@ class Task:
         equal for equal problems, whatever their names; the key of every per-problem cache."""
         def digest():
             h = hashlib.sha256(self.predicates_fingerprint().encode())
-            for part in (sorted(self.objects.items()), sorted(self.init), [tuple(g) for g in self.goal],
+            for part in (sorted(self.objects.items()), list(self.sorted_init()), [tuple(g) for g in self.goal],
                          self.goal_condition, sorted(self.numeric.items())):
                 h.update(repr(part).encode())
             return h.hexdigest()

@@ -205,13 +205,6 @@ class _Schema:
                 fused.append(st)
         return fused
 
-    def patterns(self) -> Iterable[tuple[str, tuple[int, ...]]]:
-        plans = [p for _, _, p in self.triggers] + ([self.untriggered] if self.untriggered else [])
-        for plan in plans:
-            for st in plan:
-                if st[0] in (_POS, _POS_CHECK):
-                    yield st[1], st[2]
-
 
 _DOMAIN_CACHE: dict[tuple, tuple] = {}
 _DOMAIN_LOCK = threading.Lock()
@@ -279,27 +272,54 @@ class RelaxedExploration:
         self.cost: dict[tuple, float] = {}   # popped (final) facts -> h_add cost
         self.best: dict[tuple, float] = {}   # best cost pushed so far
         self.support: dict[tuple, tuple[int, tuple]] = {}  # fact -> (schema index, parameter binding)
-        self.index: dict[str, dict[tuple, dict[tuple, list]]] = {}
-        for s in self.schemas:
-            for pred, pattern in s.patterns():
-                self.index.setdefault(pred, {}).setdefault(pattern, {})
+        # fact tables, one per (predicate, bound positions, type filter of the free positions): a
+        # join step walks only the facts its free parameters can take (untyped logistics joins
+        # at(?truck, l) over the trucks at l, not over the hundreds of packages there too)
+        self.index: dict[str, list[tuple[tuple[int, ...], tuple, dict[tuple, list]]]] = {}
+        tables: dict[tuple, dict[tuple, list]] = {}
         self.triggers: dict[str, list] = {}
+        self.untriggered: list[tuple[_Schema, list]] = []
         for s in self.schemas:
-            if self.live[s.index]:
-                for pred, terms, plans in s.triggers:
-                    self.triggers.setdefault(pred, []).append((s, terms, plans))
+            if not self.live[s.index]:
+                continue
+            for pred, terms, plan in s.triggers:
+                self.triggers.setdefault(pred, []).append(
+                    self._trigger_entry(s, terms, self._with_tables(s, plan, tables)))
+            if s.untriggered is not None:
+                self.untriggered.append((s, self._with_tables(s, s.untriggered, tables)))
         self.heap: list = []
         self.counter = 0
         self.pops = 0
         self.complete = True  # False when the time budget cut the search short
 
+    def _with_tables(self, s: _Schema, plan: list, tables: dict) -> list:
+        """``plan`` for this problem: each join step holds its fact table in place of its
+        predicate (see ``self.index``); tables are shared between steps with the same view."""
+        allowed = self.allowed[s.index]
+        out = []
+        for st in plan:
+            if st[0] in (_POS, _POS_CHECK):
+                pred, pattern, free = st[1], st[2], st[4]
+                checks = tuple((k, allowed[var]) for k, var in free if allowed[var] is not None)
+                key = (pred, pattern, tuple((k, id(al)) for k, al in checks))
+                if key not in tables:
+                    tables[key] = {}
+                    self.index.setdefault(pred, []).append((pattern, checks, tables[key]))
+                st = (st[0], tables[key]) + st[2:]
+            out.append(st)
+        return out
+
     # ------------------------------------------------------------------ search
     def _insert(self, fact: tuple, c: float) -> None:
-        patterns = self.index.get(fact[0])
-        if patterns:
+        views = self.index.get(fact[0])
+        if views:
             args = fact[1:]
-            for pattern, table in patterns.items():
-                table.setdefault(tuple(args[k] for k in pattern), []).append((args, c))
+            for pattern, checks, table in views:
+                for k, al in checks:
+                    if args[k] not in al:
+                        break
+                else:
+                    table.setdefault(tuple([args[k] for k in pattern]), []).append((args, c))
 
     def _push(self, fact: tuple, c: float, support) -> None:
         if c >= self.best.get(fact, _INF):
@@ -326,7 +346,7 @@ class RelaxedExploration:
         st = plan[k]
         kind = st[0]
         if kind == _POS:
-            bucket = self.index[st[1]][st[2]].get(tuple([b[t] for t in st[3]]))
+            bucket = st[1].get(tuple([b[t] for t in st[3]]))
             if not bucket:
                 return
             free = st[4]
@@ -341,7 +361,7 @@ class RelaxedExploration:
                     for var in set_here:
                         b[var] = None
         elif kind == _POS_CHECK:  # a join step followed by a check (see _CHECK)
-            bucket = self.index[st[1]][st[2]].get(tuple([b[t] for t in st[3]]))
+            bucket = st[1].get(tuple([b[t] for t in st[3]]))
             if not bucket:
                 return
             free, effects, undetermined = st[4], st[5], st[6]
@@ -402,25 +422,37 @@ class RelaxedExploration:
 
     def _trigger(self, fact: tuple, c: float) -> None:
         args = fact[1:]
-        for s, terms, plan in self.triggers.get(fact[0], ()):
-            if len(terms) != len(args):
+        for s, plan, arity, filters, binds, same in self.triggers.get(fact[0], ()):
+            if arity != len(args):
                 continue
-            b = list(s.template)
-            allowed = self.allowed[s.index]
-            ok = True
-            for t, v in zip(terms, args):
-                cur = b[t]
-                if cur is None:
-                    al = allowed[t]
-                    if al is not None and v not in al:
-                        ok = False
-                        break
-                    b[t] = v
-                elif cur != v:
-                    ok = False
+            for pos, al in filters:  # the parameters' types first: most facts fail here, cheaply
+                if args[pos] not in al:
                     break
-            if ok:
-                self._join(s, plan, 0, b, c, [])
+            else:
+                b = list(s.template)
+                for pos, slot in binds:
+                    b[slot] = args[pos]
+                for pos, slot in same:  # a parameter repeated, or a constant of the schema
+                    if b[slot] != args[pos]:
+                        break
+                else:
+                    self._join(s, plan, 0, b, c, [])
+
+    def _trigger_entry(self, s: _Schema, terms: tuple[int, ...], plan: list) -> tuple:
+        """A trigger literal of ``s`` as :meth:`_trigger` matches it against a popped fact: the
+        type filter of each parameter's first position, the positions that bind, and the
+        positions that must equal a slot already set (repeated parameters, constants)."""
+        allowed = self.allowed[s.index]
+        filters, binds, same, seen = [], [], [], set()
+        for pos, t in enumerate(terms):
+            if s.template[t] is not None or t in seen:
+                same.append((pos, t))
+                continue
+            seen.add(t)
+            binds.append((pos, t))
+            if allowed[t] is not None:
+                filters.append((pos, allowed[t]))
+        return s, plan, len(terms), tuple(filters), tuple(binds), tuple(same)
 
     def _insert_static(self, facts: list[tuple]) -> None:
         """:meth:`_insert` of every static fact at cost 0, predicate by predicate and pattern by
@@ -430,8 +462,11 @@ class RelaxedExploration:
         for f in facts:
             self.cost[f] = 0.0
             by_pred.setdefault(f[0], []).append(f[1:])
-        for pred, rows in by_pred.items():
-            for pattern, table in self.index.get(pred, {}).items():
+        for pred, all_rows in by_pred.items():
+            for pattern, checks, table in self.index.get(pred, ()):
+                # a check every row passes (the column lies within the type) is not made row by row
+                checks = [(k, al) for k, al in checks if not al.issuperset(map(operator.itemgetter(k), all_rows))]
+                rows = [args for args in all_rows if all(args[k] in al for k, al in checks)] if checks else all_rows
                 if not pattern:
                     table.setdefault((), []).extend((args, 0.0) for args in rows)
                     continue
@@ -444,11 +479,10 @@ class RelaxedExploration:
     def run(self, goal_facts: Iterable[tuple]) -> None:
         t0 = time.perf_counter()
         pending = {f for f in goal_facts if f[0] not in self.static}  # static goal facts hold or never will
-        ordered = sorted(self.init)
+        ordered = self.task.sorted_init()
         self._insert_static([f for f in ordered if f[0] in self.static])
-        for s in self.schemas:
-            if s.untriggered is not None and self.live[s.index]:
-                self._join(s, s.untriggered, 0, list(s.template), 0.0, [])
+        for s, plan in self.untriggered:
+            self._join(s, plan, 0, list(s.template), 0.0, [])
         for f in ordered:
             if f[0] not in self.static:
                 self._push(f, 0.0, None)

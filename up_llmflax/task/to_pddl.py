@@ -139,7 +139,7 @@ def problem_pddl(task: Task) -> str:
     objs = [(o, t) for o, t in task.objects.items() if o not in task.constants]
     lines = [f"(define (problem {task.problem_name})", f"  (:domain {task.domain_name or 'domain'})",
              "  (:objects " + _typed_list(objs, typed) + ")", "  (:init"]
-    lines.extend("    " + _atom(f) for f in sorted(task.init))
+    lines.extend("    " + _atom(f) for f in task.sorted_init())
     if task.has_costs:
         lines.append("    (= (total-cost) 0)")
         lines.extend(f"    (= {_atom(f)} {_number(v)})" for f, v in sorted(task.numeric.items()))
