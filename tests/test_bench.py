@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -33,10 +34,12 @@ from up_llmflax.bench.runner import (
     Results,
     job_seed,
     make_jobs,
+    phase_deadline,
     run_all,
     run_job,
 )
 from up_llmflax.bench.suites import PRESETS, Suite, directory_suite, preset_suites
+from up_llmflax.bench.worker import enter_phase
 
 DOORS = DATA / "doors"
 
@@ -236,10 +239,26 @@ def test_overrunning_run_is_killed_recorded_and_the_run_goes_on(tmp_path, privat
     with Results(tmp_path / "out") as results:
         rows = run_all(make_jobs([resolve("pure-fd")], suites, "mazenamo"), results, grace=-17.0, progress=False)
     assert [r["status"] for r in rows] == [HARD_LIMIT, "solved"]
-    assert rows[0]["solved"] is False and "hard limit of 8s" in rows[0]["error"]
-    assert 7.9 < rows[0]["wall_seconds"] < 12
+    assert rows[0]["solved"] is False and "solve call ran past the hard limit of 8s" in rows[0]["error"]
+    assert 7.9 < rows[0]["wall_seconds"] < 8 + 15  # the limit counts from the solve call, not the parse
     assert leftover_processes(private_tempdir) == []
     assert list(private_tempdir.iterdir()) == []  # the killed job's temporary folder went too
+
+
+def test_the_hard_limit_counts_from_the_solve_call_and_reading_has_its_own(tmp_path):
+    """Reading a big problem with UP's reader must not eat the solve call's limit (it took 30-45 s
+    on 750-object miconic problems under load and got plain FD killed before it had started)."""
+    phase = tmp_path / "phase.txt"
+    assert phase_deadline(str(phase), 100.0, 50.0, setup=600.0) == ("setup", 700.0)
+    enter_phase(str(phase), "solve")
+    name, until = phase_deadline(str(phase), 100.0, 50.0, setup=600.0)
+    assert name == "solve" and abs(until - (time.monotonic() + 50.0)) < 1.0
+    enter_phase(str(phase), "check")
+    name, until = phase_deadline(str(phase), 100.0, 50.0, setup=600.0)
+    assert name == "check" and abs(until - (time.monotonic() + 600.0)) < 1.0
+    phase.write_text("garbage")
+    assert phase_deadline(str(phase), 100.0, 50.0, setup=600.0) == ("setup", 700.0)
+    enter_phase(None, "solve")  # no phase file: nothing to tell
 
 
 def test_resumption_skips_finished_runs_and_reruns_changed_or_cut_ones(tmp_path):

@@ -2,8 +2,10 @@
 
 Each job runs ``python -m up_llmflax.bench.worker`` in a new session with its own temporary
 directory (``TMPDIR``). The engine gets the job's timeout; the runner kills the job's whole session
-(the worker, Fast Downward, anything they started) when it runs past ``timeout + grace`` seconds,
-records the row as ``hard-limit`` and goes on. The temporary directory is removed either way, so a
+(the worker, Fast Downward, anything they started) when its solve call runs past ``timeout + grace``
+seconds (counted from the call's start, which the worker announces; reading the problem before it
+and checking the plan after it have :data:`SETUP_SECONDS` each), records the row as ``hard-limit``
+and goes on. The temporary directory is removed either way, so a
 killed job leaves no files behind.
 
 Rows are appended to ``rows.jsonl`` as they finish (flushed one by one), so an interrupted run
@@ -55,7 +57,10 @@ log = logging.getLogger(__name__)
 HARD_LIMIT, INTERRUPTED, ERROR = Status.HARD_LIMIT, Status.INTERRUPTED, Status.ERROR
 #: the statuses ``--rerun`` may run again: failures of the harness or the machine, not of a configuration
 RERUNNABLE = (str(Status.ERROR), str(Status.HARD_LIMIT))
-DEFAULT_GRACE = 20.0  # seconds past the timeout for process start, parsing and model loading
+DEFAULT_GRACE = 20.0  # seconds past the timeout a solve call may run before it is killed
+#: seconds a worker may take to read a problem (and build the engine) before the timed call, and
+#: to check the plan after it: UP's reader needs tens of seconds on a 750-object problem under load
+SETUP_SECONDS = 600.0
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 
 #: the columns of rows.csv, in order
@@ -159,17 +164,41 @@ def _worker_env(seed: int, tmp: str) -> dict[str, str]:
     return env
 
 
-def _wait(proc: subprocess.Popen, deadline: float, stop: threading.Event | None) -> Status | None:
-    """None when the worker exits by itself; HARD_LIMIT past the deadline; INTERRUPTED on ``stop``."""
+def phase_deadline(phase_file: str, started: float, limit: float, setup: float = SETUP_SECONDS) -> tuple[str, float]:
+    """The phase the worker says it is in (the file it rewrites, :func:`~.worker.enter_phase`), and
+    the monotonic time it must leave that phase by: ``limit`` seconds from the start of the timed
+    call, ``setup`` seconds for reading the problem before it and for checking the plan after it.
+    The worker and the runner share the system's monotonic clock."""
+    try:
+        name, _, at = Path(phase_file).read_text().partition(" ")
+        since = float(at)
+    except (OSError, ValueError):
+        return "setup", started + setup
+    return name, since + (limit if name == "solve" else setup)
+
+
+def _wait(proc: subprocess.Popen, deadline: Callable[[], tuple[str, float]],
+          stop: threading.Event | None) -> tuple[Status | None, str]:
+    """(None, phase) when the worker exits by itself; (HARD_LIMIT, phase) past the deadline of the
+    phase it is in; (INTERRUPTED, phase) on ``stop``."""
     while True:
         try:
             proc.wait(timeout=0.2)
-            return None
+            return None, ""
         except subprocess.TimeoutExpired:
-            if time.monotonic() > deadline:
-                return HARD_LIMIT
+            phase, until = deadline()
+            if time.monotonic() > until:
+                return HARD_LIMIT, phase
             if stop is not None and stop.is_set():
-                return INTERRUPTED
+                return INTERRUPTED, phase
+
+
+def _hard_limit_text(phase: str, wall: float, limit: float, timeout: float, grace: float) -> str:
+    if phase == "solve":
+        return (f"killed after {wall:.1f}s: the solve call ran past the hard limit of {limit:.0f}s "
+                f"(timeout {timeout:g}s + grace {grace:g}s, counted from the call's start)")
+    what = "checking the plan" if phase == "check" else "reading the problem"
+    return f"killed after {wall:.1f}s: {what} took more than {SETUP_SECONDS:.0f}s"
 
 
 def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None = None,
@@ -190,8 +219,9 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
     tmp = tempfile.mkdtemp(prefix="llmflax-bench-")
     REAPER.add_dir(tmp)
     try:
-        job_file, result_file, err_file = (os.path.join(tmp, n) for n in ("job.json", "result.json", "stderr.txt"))
-        Path(job_file).write_text(json.dumps(job))
+        job_file, result_file, err_file, phase_file = (
+            os.path.join(tmp, n) for n in ("job.json", "result.json", "stderr.txt", "phase.txt"))
+        Path(job_file).write_text(json.dumps({**job, "phase_file": phase_file}))
         t0 = time.monotonic()
         with open(err_file, "wb") as err:
             proc = subprocess.Popen([sys.executable, "-m", "up_llmflax.bench.worker", job_file, result_file],
@@ -204,7 +234,7 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
                 except OSError as exc:
                     log.warning("cannot pin the worker to CPU %d: %s", cpu, exc)
             try:
-                outcome = _wait(proc, t0 + limit, stop)
+                outcome, phase = _wait(proc, lambda: phase_deadline(phase_file, t0, limit), stop)
             finally:
                 kill_session(proc.pid)  # also after a normal exit: nothing the worker started may outlive it
                 proc.wait()
@@ -212,8 +242,7 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
         row["wall_seconds"] = round(time.monotonic() - t0, 3)
         if outcome is not None:
             row.update({"status": outcome, "solved": False, "seconds": row["wall_seconds"],
-                        "error": (f"killed after {row['wall_seconds']:.1f}s: past the hard limit of "
-                                  f"{limit:.0f}s (timeout {float(job['timeout']):g}s + grace {grace:g}s)"
+                        "error": (_hard_limit_text(phase, row["wall_seconds"], limit, float(job["timeout"]), grace)
                                   if outcome == HARD_LIMIT else "the run was interrupted")})
             return row
         if not os.path.exists(result_file):

@@ -2,7 +2,8 @@
 
     python -m up_llmflax.bench.worker JOB.json RESULT.json
 
-The problem is parsed (by UP's PDDL reader) and the engine built before the clock starts;
+The problem is parsed (by UP's PDDL reader) and the engine built before the clock starts (the
+worker tells the runner when the timed call starts and ends: :func:`enter_phase`);
 ``seconds`` is the wall time of the solve call alone, as in the paper.  What that call holds
 differs per engine, and is what a user of each pays:
 
@@ -84,12 +85,21 @@ def seed_everything(seed: int) -> None:
         sys.modules["torch"].manual_seed(seed)
 
 
+def enter_phase(phase_file: str | None, name: str) -> None:
+    """Tell the runner this worker now enters ``name`` ("solve": the timed call; "check": plan
+    validation), with the monotonic time it did (:func:`~.runner.phase_deadline`)."""
+    if phase_file:
+        tmp = Path(phase_file).with_suffix(".tmp")
+        tmp.write_text(f"{name} {time.monotonic():.6f}")
+        tmp.replace(phase_file)
+
+
 def _validate(problem, plan) -> bool:
     with PlanValidator(name="sequential_plan_validator") as v:
         return v.validate(problem, plan).status == ValidationResultStatus.VALID
 
 
-def _solve_up(spec: ConfigSpec, problem, timeout: float) -> dict[str, Any]:
+def _solve_up(spec: ConfigSpec, problem, timeout: float, phase_file: str | None = None) -> dict[str, Any]:
     """Our engine or any other unified-planning OneshotPlanner."""
     name = "llmflax" if spec.engine == "llmflax" else spec.up_name
     params = dict(spec.params) if spec.engine == "llmflax" else {}
@@ -98,9 +108,11 @@ def _solve_up(spec: ConfigSpec, problem, timeout: float) -> dict[str, Any]:
         with OneshotPlanner(name=name, params=params) as planner:
             if hasattr(planner, "prepare"):  # ours: rule artifact and GNN model loaded before the clock
                 planner.prepare(problem)
+            enter_phase(phase_file, "solve")
             t0 = time.monotonic()
             res = planner.solve(problem, timeout=timeout)
             seconds = time.monotonic() - t0
+            enter_phase(phase_file, "check")
     out: dict[str, Any] = {"seconds": seconds, "engine_status": res.status.name,
                            "status": UP_STATUS.get(res.status, Status.ERROR)}
     result = PlanningResult.from_up_metrics(res.metrics or {})
@@ -119,11 +131,13 @@ def _solve_up(spec: ConfigSpec, problem, timeout: float) -> dict[str, Any]:
     return out
 
 
-def _solve_mimir(spec: ConfigSpec, problem, domain: Path, problem_file: Path, timeout: float) -> dict[str, Any]:
+def _solve_mimir(spec: ConfigSpec, problem, domain: Path, problem_file: Path, timeout: float,
+                 phase_file: str | None = None) -> dict[str, Any]:
     """Mimir's lifted GBFS with FF; its plan goes through UP's PDDL plan reader for the check."""
     import pymimir  # the optional extra "mimir" (GPL-3)
 
     with silenced_stdout():  # Mimir's grounder dumps on C++ stdout
+        enter_phase(phase_file, "solve")
         t0 = time.monotonic()
         d = pymimir.Domain(str(domain))
         p = pymimir.Problem(d, str(problem_file))
@@ -131,6 +145,7 @@ def _solve_mimir(spec: ConfigSpec, problem, domain: Path, problem_file: Path, ti
         left = max(0.1, timeout - (time.monotonic() - t0))
         result = search(p, p.get_initial_state(), pymimir.FFHeuristic(p), max_time_seconds=left)
         seconds = time.monotonic() - t0
+        enter_phase(phase_file, "check")
         steps = [str(a) for a in (result.solution or [])]
     status = {"solved": Status.SOLVED, "unsolvable": Status.UNSOLVABLE_PROVEN, "exhausted": Status.UNSOLVABLE_PROVEN,
               "out_of_time": Status.TIMEOUT}.get(result.status, Status.ERROR)
@@ -161,10 +176,11 @@ def run(job: dict[str, Any]) -> dict[str, Any]:
     timeout = float(job["timeout"])
     domain, problem_file = Path(job["domain"]), Path(job["problem"])
     problem = _read(domain, problem_file)
+    phase_file = job.get("phase_file")
     if spec.engine == "mimir":
-        out = _solve_mimir(spec, problem, domain, problem_file, timeout)
+        out = _solve_mimir(spec, problem, domain, problem_file, timeout, phase_file)
     else:
-        out = _solve_up(spec, problem, timeout)
+        out = _solve_up(spec, problem, timeout, phase_file)
     plan = out.pop("plan", None)
     out["plan_valid"] = None
     if plan is not None:
