@@ -116,6 +116,24 @@ def test_unsupported_kinds_get_a_reason():
     assert "unsupported problem features" in res.log_messages[0].message
 
 
+def test_the_problem_kind_is_computed_once_per_call(monkeypatch):
+    """UP's mixins compute the kind before they hand over, and so did we: twice per call, 0.1 s
+    each on a 750-object problem. Ours computes it once, and still makes the mixins' checks."""
+    p = up_problem(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
+    calls = []
+    kind = type(p).kind
+    monkeypatch.setattr(type(p), "kind", property(lambda self: calls.append(1) or kind.fget(self)))
+    with OneshotPlanner(name="llmflax") as planner:
+        assert planner.solve(p, timeout=20).status == Status.SOLVED_SATISFICING
+        assert len(calls) == 1
+        final = list(planner.get_solutions(p, timeout=20))[-1]
+    assert final.status == Status.SOLVED_SATISFICING and len(calls) == 2
+    with OneshotPlanner(name="llmflax") as planner:
+        planner.optimality_metric_required = True  # what UP's factory sets for an optimality guarantee
+        with pytest.raises(unified_planning.exceptions.UPUsageError, match="no quality metrics"):
+            planner.solve(p, timeout=20)
+
+
 def test_conditional_effects_are_supported_and_the_plan_validates():
     T = UserType("t")
     f, g = Fluent("f", BoolType(), x=T), Fluent("g", BoolType(), x=T)

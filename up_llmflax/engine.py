@@ -117,6 +117,27 @@ class LLMFlaxEngine(Engine, OneshotPlannerMixin, AnytimePlannerMixin):
             return
         self._planner.prepare(task)
 
+    # UP's mixins compute ``problem.kind`` before they call ``_solve``/``_get_solutions``, and with
+    # ``skip_checks`` (set above) they use it only for the optimality check; ``_results`` computes
+    # it to answer UNSUPPORTED_PROBLEM with the reason. The kind walks the whole initial state
+    # (0.1 s on a 750-object problem, a third of our time there), so these two overrides hand over
+    # directly and ``_results`` computes it once and makes the mixins' check too.
+    def solve(self, problem: "up.model.AbstractProblem", heuristic: Optional[Callable] = None,
+              timeout: Optional[float] = None, output_stream: Optional[IO[str]] = None,
+              warm_start_plan=None, **kwargs) -> PlanGenerationResult:
+        if warm_start_plan is not None or kwargs:
+            log.warning("llmflax ignores warm_start_plan and extra arguments: %s",
+                        ", ".join(sorted(["warm_start_plan"] * (warm_start_plan is not None) + list(kwargs))))
+        return self._solve(problem, heuristic, timeout, output_stream)
+
+    def get_solutions(self, problem: "up.model.AbstractProblem", timeout: Optional[float] = None,
+                      output_stream: Optional[IO[str]] = None, warm_start_plan=None,
+                      **kwargs) -> Iterator[PlanGenerationResult]:
+        if warm_start_plan is not None or kwargs:
+            log.warning("llmflax ignores warm_start_plan and extra arguments: %s",
+                        ", ".join(sorted(["warm_start_plan"] * (warm_start_plan is not None) + list(kwargs))))
+        yield from self._get_solutions(problem, timeout, output_stream)
+
     def _solve(self, problem: "up.model.AbstractProblem",
                heuristic: Optional[Callable] = None,
                timeout: Optional[float] = None,
@@ -144,6 +165,9 @@ class LLMFlaxEngine(Engine, OneshotPlannerMixin, AnytimePlannerMixin):
         problems we cannot take, and our errors, as one result that says why (errors in the user's
         input are raised)."""
         kind = problem.kind
+        if not kind.has_quality_metrics() and self.optimality_metric_required:  # as UP's mixins do
+            raise up.exceptions.UPUsageError("The problem has no quality metrics but the engine is required to "
+                                             "satisfy an optimality guarantee!")
         if not self.supports(kind):
             extra = [f"{feature}" for feature in kind.features if feature not in _supported_kind().features]
             yield self._fail(UPStatus.UNSUPPORTED_PROBLEM, f"unsupported problem features: {', '.join(sorted(extra))}")
