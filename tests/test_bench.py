@@ -324,6 +324,21 @@ def bench(*args, cwd=REPO):
                           capture_output=True, text=True, cwd=cwd, timeout=600, check=False)
 
 
+def test_mimir_gets_the_requirements_its_parser_insists_on(tmp_path):
+    """IPC miconic uses types without declaring :typing: FD and UP read it, Mimir refuses it. The
+    bench declares what Mimir names, in a copy, and Mimir's plan still passes UP's validator."""
+    domain = tmp_path / "domain.pddl"
+    domain.write_text((DOORS / "domain.pddl").read_text().replace(":typing", ""))
+    problem = tmp_path / "problem.pddl"
+    problem.write_text((DOORS / "problem.pddl").read_text())
+    suite = Suite("doors", "doors", domain, (problem,), 20.0)
+    r = run_job(Job(resolve("mimir"), "doors", suite, problem, 0).to_json())
+    assert r["status"] == "solved" and r["plan_valid"] is True, r.get("error")
+    domain.write_text(domain.read_text().replace("(:requirements", "(:requirements :no-such-thing", 1))
+    r = run_job(Job(resolve("mimir"), "doors", suite, problem, 0).to_json())
+    assert r["status"] == "error" and "no-such-thing" in r["error"]
+
+
 def test_cli_writes_tables_csv_json_and_resumes(tmp_path):
     probs = tmp_path / "problems"
     probs.mkdir()

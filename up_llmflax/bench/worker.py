@@ -29,6 +29,7 @@ import json
 import logging
 import os
 import random
+import re
 import resource
 import sys
 import time
@@ -136,6 +137,7 @@ def _solve_mimir(spec: ConfigSpec, problem, domain: Path, problem_file: Path, ti
     """Mimir's lifted GBFS with FF; its plan goes through UP's PDDL plan reader for the check."""
     import pymimir  # the optional extra "mimir" (GPL-3)
 
+    domain = mimir_readable_domain(pymimir, domain, Path(phase_file).parent if phase_file else None)
     with silenced_stdout():  # Mimir's grounder dumps on C++ stdout
         enter_phase(phase_file, "solve")
         t0 = time.monotonic()
@@ -155,6 +157,36 @@ def _solve_mimir(spec: ConfigSpec, problem, domain: Path, problem_file: Path, ti
     elif status == Status.ERROR:
         out["error"] = f"mimir search ended with status {result.status}"
     return out
+
+
+_MISSING_REQUIREMENT = re.compile(r"Undefined requirement: (:[\w-]+)")
+
+
+def mimir_readable_domain(pymimir, domain: Path, folder: Path | None) -> Path:
+    """``domain``, or a copy in ``folder`` that declares the requirements Mimir says it lacks.
+
+    Fast Downward and UP accept a domain that uses types without declaring ``:typing`` (IPC
+    miconic); Mimir refuses it. Before the clock, the domain alone is parsed (milliseconds) and each
+    requirement Mimir names is added, so the peer runs on the same domain, not a rewritten one."""
+    text = domain.read_text()
+    for _ in range(8):
+        try:
+            with silenced_stdout():
+                pymimir.Domain(str(domain))
+            return domain
+        except RuntimeError as exc:
+            missing = _MISSING_REQUIREMENT.search(str(exc))
+            found = re.search(r"\(:requirements", text, re.IGNORECASE)
+            if missing is None or folder is None:
+                raise
+            req = missing.group(1)
+            text = (text[:found.end()] + f" {req}" + text[found.end():] if found else
+                    re.sub(r"(\(define\s*\(domain[^)]*\))", rf"\1 (:requirements {req})", text, count=1,
+                           flags=re.IGNORECASE))
+            domain = folder / "mimir-domain.pddl"
+            domain.write_text(text)
+            log.info("mimir: %s declared for it", req)
+    return domain
 
 
 def _read(domain: Path, problem_file: Path):
