@@ -115,3 +115,15 @@ def test_an_anytime_search_cut_off_by_the_limit_returns_the_plan_it_found():
 def test_parse_plan_ignores_comments_and_case():
     assert fd.parse_plan("(Move H A)\n; cost = 1 (unit cost)\n\n(pick red a) ; note\n") == (
         ("move", "h", "a"), ("pick", "red", "a"))
+
+
+@pytest.mark.parametrize("fork", [True, False])
+def test_prepare_imports_the_forked_translator_before_the_first_call(fork):
+    """The engine's ``prepare`` (which the bench calls before its clock) loads the translator once
+    per process when it runs forked; a translator process needs nothing loaded here."""
+    from up_llmflax.planner import LLMFlaxPlanner
+
+    fd._translator.cache_clear()
+    planner = LLMFlaxPlanner(config="pure", fd_fork_translator=fork)
+    planner.prepare(task_from_pddl(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl"))
+    assert fd._translator.cache_info().currsize == (1 if fork else 0)

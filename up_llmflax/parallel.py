@@ -122,6 +122,9 @@ class StoppableSubtasks(SubtaskPlanner):
             return self.inner.solve(task, time_limit, stop=self.stop)
         return self.inner.solve(task, time_limit)
 
+    def prepare(self) -> None:
+        self.inner.prepare()
+
     def __getattr__(self, name: str):  # cost hooks and options of the planner it wraps
         if name == "inner":
             raise AttributeError(name)

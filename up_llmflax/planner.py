@@ -353,10 +353,12 @@ class LLMFlaxPlanner:
         return self._scorers[key]
 
     def prepare(self, task: Task) -> None:
-        """Resolve and load what ``task``'s domain needs (the rule artifact, a shipped GNN model),
-        so that the next solve of a problem of that domain pays for neither; nothing is scored.
+        """Resolve and load what ``task``'s domain needs (the rule artifact, a shipped GNN model) and
+        what the sub-task planner loads once per process, so that the next solve of a problem of
+        that domain pays for none of it; nothing is scored or planned.
         The bench calls it before its clock starts; solving without it gives the same results."""
         self.rules_for(task)
+        self.subtask_planner.prepare()
         if self.params["config"] != "pure":
             with self._lock:
                 self.scorer_for(task)

@@ -53,3 +53,6 @@ class SubtaskPlanner(ABC):
     @abstractmethod
     def solve(self, task: Task, time_limit: float) -> PlanOutcome:
         """Plan for ``task`` within ``time_limit`` wall-clock seconds."""
+
+    def prepare(self) -> None:
+        """Load what the first call would otherwise load (once per process); nothing is planned."""

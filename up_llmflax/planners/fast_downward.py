@@ -230,6 +230,12 @@ class FastDownward(SubtaskPlanner):
             cmd += ["--search-options", "--search", self.search]
         return cmd
 
+    def prepare(self) -> None:
+        """Import the translator into this process when it runs forked (a few hundredths of a
+        second, otherwise paid by the first call)."""
+        if self.fork_translator:
+            _translator()
+
     def solve(self, task: Task, time_limit: float, stop: threading.Event | None = None) -> PlanOutcome:
         """Plan for ``task``; a set ``stop`` ends the call at once (it then counts as timed out)."""
         return self.plan(domain_pddl(task), problem_pddl(task), time_limit, action_costs=task.has_costs, stop=stop)

@@ -340,10 +340,10 @@ class Task:
 
         Keeps only the facts whose arguments are all kept; the goal is unchanged.
         """
-        kept = set(keep) | self.protected_objects
-        kept &= self.objects.keys()
+        kept = frozenset((set(keep) | self.protected_objects) & self.objects.keys())
         objects = {o: t for o, t in self.objects.items() if o in kept}
-        init = frozenset(f for f in self.init if all(a in kept for a in f[1:]))
+        init = frozenset((pred, *args) for pred, rows in self.init_by_predicate().items()
+                         for args in rows if kept.issuperset(args))
         numeric = {f: v for f, v in self.numeric.items() if all(a in kept for a in f[1:])} if self.numeric else {}
         return replace(self, objects=objects, init=init, numeric=numeric, _memo={},
                        problem_name=self.problem_name + name_suffix)
