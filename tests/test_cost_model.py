@@ -109,3 +109,61 @@ def test_the_full_task_factor_must_be_positive():
 
     with pytest.raises(ConfigError, match="full_task_factor must be positive"):
         Budget(full_task_factor=0)
+
+
+class Recorder:
+    """A sub-task planner that records the size of every task it is handed and finds no plan."""
+
+    name = "recorder"
+
+    def __init__(self):
+        self.sizes = []
+
+    def solve(self, task, time_limit):
+        self.sizes.append(len(task.objects))
+        return PlanOutcome(Status.UNSOLVABLE_INCOMPLETE, None, 0.1, 12, "")
+
+
+class Table:
+    """A cost model that predicts ``full`` seconds for the full task and ``pruned`` for any other."""
+
+    def __init__(self, task, pruned, full):
+        self.n, self.pruned, self.full = len(task.objects), pruned, full
+
+    def predict(self, keep, pessimistic=False):
+        return self.full if len(keep) == self.n else self.pruned
+
+    def observe(self, keep, outcome, time_limit):
+        pass
+
+
+@pytest.mark.parametrize("pruned, full, budget, tried_full, planned", [
+    (8.0, 10.0, Budget(), False, "full"),                                # 80 % of the full task: plan that instead
+    (5.0, 10.0, Budget(), False, "pruned"),                              # half of it: worth the bet
+    (85.0, 90.0, Budget(), False, "pruned"),                             # the full task does not fit in the 100 s
+    (8.0, 10.0, Budget(full_instead_share=float("inf")), False, "pruned"),  # turned off
+    (8.0, 10.0, Budget(), True, "pruned"),                               # the full task had its chance
+])
+def test_a_pruned_set_that_costs_nearly_the_full_task_is_replaced_by_it(maze10, pruned, full, budget,
+                                                                         tried_full, planned):
+    from up_llmflax.loop import Context
+    from up_llmflax.rules import EMPTY_RULES
+
+    recorder = Recorder()
+    ctx = Context(task=maze10, given_scores=dict.fromkeys(maze10.objects, 0.5), rules=EMPTY_RULES,
+                  planner=recorder, budget=budget, start=0.0, timeout=100.0, clock=lambda: 0.0,
+                  cost=Table(maze10, pruned, full))
+    if tried_full:
+        ctx.tried[ctx.everything] = 50.0
+    keep = growing_sets(maze10)[-1]
+    ctx.subtask_attempt("step1", keep, 100.0)
+    expected = len(maze10.objects) if planned == "full" else len(maze10.restrict(keep).objects)
+    assert recorder.sizes == [expected]
+    assert ("instead of" in ctx.attempts[-1].detail) == (planned == "full")
+
+
+def test_the_full_instead_share_must_be_positive():
+    from up_llmflax.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="full_instead_share must be positive"):
+        Budget(full_instead_share=0)

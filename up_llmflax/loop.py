@@ -34,8 +34,10 @@ this problem's earlier calls), and
   neighbours (room to move a box), Step 1's set, the next threshold — the smallest that at least
   doubles the predicted cost and fits half the time left;
 * the full task keeps the time it is predicted to need whenever that fits in the time left (a
-  problem plain Fast Downward solves must not be lost to pruned attempts), and goes first when it
-  is predicted to be cheap.
+  problem plain Fast Downward solves must not be lost to pruned attempts), goes first when it
+  is predicted to be cheap, and replaces a pruned set predicted to cost nearly as much as it
+  (``Budget.full_instead_share``: in FreeCell every card is needed, and sets of 90 % of the
+  objects cost as much as the full task and fail).
 
 Other deviations from the paper, kept from earlier versions: Step 1 leaves the full task to the
 end (a problem too big for plain FD does not burn T/6 on it); Steps 2–3 start from the largest set
@@ -95,6 +97,10 @@ class Budget:
     #: hopeless in the time left) the rest goes to the largest pruned proposal predicted to fit
     #: in it.  ``inf`` always gives it to the full task (the behaviour before this budget existed)
     full_task_factor: float = 2.0
+    #: ours: a pruned set predicted to cost at least this share of the full task is not worth its
+    #: risk (it may be unsolvable, the full task is not): the full task is planned instead when it
+    #: has not had its chance and is predicted to fit in the time left.  ``inf`` turns it off
+    full_instead_share: float = 0.75
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -109,6 +115,8 @@ class Budget:
             raise ConfigError(f"full_first_seconds must be at least 0, got {self.full_first_seconds}")
         if not self.full_task_factor > 0:
             raise ConfigError(f"full_task_factor must be positive, got {self.full_task_factor}")
+        if not self.full_instead_share > 0:
+            raise ConfigError(f"full_instead_share must be positive, got {self.full_instead_share}")
 
 
 #: the outcome of a call that was not made because it was predicted not to finish
@@ -187,6 +195,16 @@ class Context:
         need = RESERVE_FACTOR * self.cost.predict(self.everything)
         return need if need <= self.time_left() else 0.0
 
+    def _dominated(self, kept: frozenset[str]) -> bool:
+        """True when planning on ``kept`` would cost nearly what the full task costs
+        (``Budget.full_instead_share``), the full task has not had its chance, it fits in the time
+        left and no other process plans it: then the full task is the better call."""
+        if not self.aware or self.full_is_elsewhere() or self.everything in self.tried:
+            return False
+        full = self.cost.predict(self.everything)
+        return (RESERVE_FACTOR * full <= self.time_left()
+                and self.cost.predict(kept) >= self.budget.full_instead_share * full)
+
     def pruned_until(self, until: float) -> float:
         """``until`` for a pruned call: not into the time kept for the full task."""
         return min(until, self.deadline - self.full_reserve()) if self.aware else until
@@ -257,6 +275,12 @@ class Context:
         sub = self.task.restrict(keep, name_suffix="_pruned")
         kept = frozenset(sub.objects)
         full = len(kept) == len(self.task.objects)
+        if not full and self._dominated(kept):
+            predicted = self.cost.predict(kept)
+            detail = (f"{detail}, " if detail else "") + (
+                f"instead of {len(kept)} objects predicted {predicted:.1f}s, "
+                f"{predicted / self.cost.predict(self.everything):.0%} of the full task")
+            sub, kept, full, until = self.task, self.everything, True, self.deadline
         if full and self.full_is_elsewhere():
             self.record(stage, len(kept), Status.SKIPPED, 0.0, "the full task runs beside the loop")
             return _SKIPPED, None
