@@ -36,8 +36,7 @@ this problem's earlier calls), and
 * the full task keeps the time it is predicted to need whenever that fits in the time left (a
   problem plain Fast Downward solves must not be lost to pruned attempts), goes first when it
   is predicted to be cheap, and replaces a pruned set predicted to cost nearly as much as it
-  (``Budget.full_instead_share``: in FreeCell every card is needed, and sets of 90 % of the
-  objects cost as much as the full task and fail).
+  (``Budget.full_instead_share``): such a set saves little and may be unsolvable.
 
 Other deviations from the paper, kept from earlier versions: Step 1 leaves the full task to the
 end (a problem too big for plain FD does not burn T/6 on it); Steps 2–3 start from the largest set
