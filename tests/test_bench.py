@@ -595,3 +595,20 @@ def test_the_worker_loads_rules_and_model_before_its_clock(monkeypatch):
         monkeypatch.setattr(scorers.gnn.GNNScorer, "__init__", lambda *a, **k: calls.append(a) or real(*a, **k))
         result = engine.solve(problem, timeout=20)
     assert result.plan is not None and calls == []
+
+
+def test_the_engine_steps_benchmark_measures_every_step_of_a_tree(tmp_path):
+    """``benchmarks/engine_steps.py`` (the Python around Fast Downward, trees side by side) on a
+    small fixture: every step gets a time from the tree's own process, and the table shows them."""
+    out = subprocess.run([sys.executable, REPO / "benchmarks" / "engine_steps.py", "--domain", DOORS / "domain.pddl",
+                          "--problems", DOORS / "problem.pddl", "--trees", f"{REPO},{REPO}", "--repeat", "1",
+                          "-o", tmp_path / "steps.json"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    rows = json.loads((tmp_path / "steps.json").read_text())
+    (per_problem,) = rows[str(REPO)].values()
+    assert set(per_problem) == {"UP kind", "UP -> Task", "relaxed exploration", "ground-action estimate",
+                                "object graph", "restrict to 5%"} and all(v >= 0 for v in per_problem.values())
+    assert "| relaxed exploration |" in out.stdout and "ratio to the first" in out.stdout
+    bad = subprocess.run([sys.executable, REPO / "benchmarks" / "engine_steps.py", "--domain", DOORS / "domain.pddl",
+                          "--problems", DOORS / "problem.pddl", "--trees", str(tmp_path)], capture_output=True, text=True)
+    assert bad.returncode == 2 and "not a checkout" in bad.stderr

@@ -167,3 +167,23 @@ def test_the_full_instead_share_must_be_positive():
 
     with pytest.raises(ConfigError, match="full_instead_share must be positive"):
         Budget(full_instead_share=0)
+
+
+@pytest.mark.parametrize("score, full_seconds, share, planned", [
+    (0.9, 10.0, 0.75, ["full"]),         # every object above the first threshold: the full task at once
+    (0.9, 90.0, 0.75, []),               # ... unless it does not fit in the time left (the rules go first)
+    (0.5, 10.0, 0.75, ["pruned"]),       # the scores prune: Step 1 as usual, on the goal objects first
+    (0.9, 10.0, float("inf"), []),       # turned off with full_instead_share (the fallback has it, as before)
+])
+def test_step1_plans_the_full_task_at_once_when_the_scores_prune_nothing(maze10, score, full_seconds, share,
+                                                                          planned):
+    from up_llmflax.loop import Context, ThresholdDecay
+    from up_llmflax.rules import EMPTY_RULES
+
+    recorder = Recorder()
+    ctx = Context(task=maze10, given_scores=dict.fromkeys(maze10.objects, score), rules=EMPTY_RULES,
+                  planner=recorder, budget=Budget(full_instead_share=share), start=0.0, timeout=100.0,
+                  clock=lambda: 0.0, cost=Table(maze10, 0.5, full_seconds))
+    ThresholdDecay(1 / 6, full_task=False).run(ctx)
+    n = len(maze10.objects)
+    assert ["full" if size == n else "pruned" for size in recorder.sizes[:1]] == planned

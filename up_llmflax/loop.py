@@ -26,7 +26,8 @@ this problem's earlier calls), and
   stalls does not eat the budget;
 * Step 1 decays the threshold in steps that at least double the predicted cost (DifficultLogistics'
   many distinct scores no longer mean one call per object), and stops when the next set cannot
-  finish in its sub-budget;
+  finish in its sub-budget; when its first set is already every object (the scores leave nothing
+  to prune) and the full task is predicted to fit, it plans the full task at once;
 * a set whose goal is unreachable even in the delete relaxation is *diagnosed*: a relaxed plan of
   the full task that avoids excluded objects names the ones the goal needs, and they are added
   before any larger jump (:func:`~up_llmflax.task.relaxed.missing_objects`);
@@ -98,7 +99,8 @@ class Budget:
     full_task_factor: float = 2.0
     #: ours: a pruned set predicted to cost at least this share of the full task is not worth its
     #: risk (it may be unsolvable, the full task is not): the full task is planned instead when it
-    #: has not had its chance and is predicted to fit in the time left.  ``inf`` turns it off
+    #: has not had its chance and is predicted to fit in the time left; so is it when Step 1's
+    #: first set is already every object.  Above 1 (``inf``) both are off
     full_instead_share: float = 0.75
 
     def __post_init__(self):
@@ -384,10 +386,18 @@ class ThresholdDecay(Step):
         base = ctx.task.protected_objects
         ctx.objects = frozenset(base)
         ctx.threshold = ctx.budget.initial_threshold
-        for q, chosen in decay_sets(ctx.task, ctx.scores, base, ctx.budget.initial_threshold, ctx.budget.gamma):
+        for n, (q, chosen) in enumerate(decay_sets(ctx.task, ctx.scores, base, ctx.budget.initial_threshold,
+                                                    ctx.budget.gamma)):
             if ctx.time_left(until) < MIN_CALL_SECONDS:
                 break
             if not self.full_task and len(chosen) == len(ctx.task.objects):
+                if n == 0 and ctx.budget.full_instead_share <= 1 and ctx.full_reserve() > 0:
+                    # every object scores above the first threshold: the scores leave nothing to
+                    # prune, and the full task is predicted to fit, so it is planned now (FreeCell:
+                    # every card goes home) rather than after smaller sets the scores advise against
+                    out, plan = ctx.subtask_attempt(self.name, chosen, ctx.deadline,
+                                                    f"q={q:.3f}: every object scores above it")
+                    return plan
                 break  # leave the full task to the fallback, after the rules had their turn
             if ctx.aware and len(chosen) < len(ctx.task.objects) and not _worth(ctx, chosen, ctx.last):
                 continue  # a coarser step: this set would cost hardly more than the last one
