@@ -127,6 +127,8 @@ class Recorder:
 class Table:
     """A cost model that predicts ``full`` seconds for the full task and ``pruned`` for any other."""
 
+    start_up = 0.2
+
     def __init__(self, task, pruned, full):
         self.n, self.pruned, self.full = len(task.objects), pruned, full
 
@@ -140,6 +142,7 @@ class Table:
 @pytest.mark.parametrize("pruned, full, budget, tried_full, planned", [
     (8.0, 10.0, Budget(), False, "full"),                                # 80 % of the full task: plan that instead
     (5.0, 10.0, Budget(), False, "pruned"),                              # half of it: worth the bet
+    (0.2, 0.25, Budget(), False, "pruned"),                              # both the start-up alone: no saving to weigh
     (85.0, 90.0, Budget(), False, "pruned"),                             # the full task does not fit in the 100 s
     (8.0, 10.0, Budget(full_instead_share=float("inf")), False, "pruned"),  # turned off
     (8.0, 10.0, Budget(), True, "pruned"),                               # the full task had its chance

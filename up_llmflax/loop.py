@@ -76,6 +76,9 @@ RESERVE_FACTOR = 1.25
 FIRST_SHARE = 0.1
 #: growth steps at least multiply the predicted cost by this
 GROWTH = 2.0
+#: ``Budget.full_instead_share`` weighs sets only when the full task's predicted seconds past the
+#: start-up are at least this many (below, every choice costs about the same)
+FULL_INSTEAD_MIN_SECONDS = 0.5
 
 
 @dataclass(frozen=True)
@@ -203,8 +206,9 @@ class Context:
         if not self.aware or self.full_is_elsewhere() or self.everything in self.tried:
             return False
         full = self.cost.predict(self.everything)
-        return (RESERVE_FACTOR * full <= self.time_left()
-                and self.cost.predict(kept) >= self.budget.full_instead_share * full)
+        base = self.cost.start_up  # paid by every call: small sets are not "nearly the full task" by it
+        return (RESERVE_FACTOR * full <= self.time_left() and full - base >= FULL_INSTEAD_MIN_SECONDS
+                and self.cost.predict(kept) - base >= self.budget.full_instead_share * (full - base))
 
     def pruned_until(self, until: float) -> float:
         """``until`` for a pruned call: not into the time kept for the full task."""
@@ -279,8 +283,8 @@ class Context:
         if not full and self._dominated(kept):
             predicted = self.cost.predict(kept)
             detail = (f"{detail}, " if detail else "") + (
-                f"instead of {len(kept)} objects predicted {predicted:.1f}s, "
-                f"{predicted / self.cost.predict(self.everything):.0%} of the full task")
+                f"the full task instead of {len(kept)} objects predicted {predicted:.1f}s of its "
+                f"{self.cost.predict(self.everything):.1f}s")
             sub, kept, full, until = self.task, self.everything, True, self.deadline
         if full and self.full_is_elsewhere():
             self.record(stage, len(kept), Status.SKIPPED, 0.0, "the full task runs beside the loop")
