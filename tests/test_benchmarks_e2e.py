@@ -27,12 +27,13 @@ def test_mazenamo_8x8_training_problems(config, maze8_problems):
 def test_mazenamo_dev_10x10_with_the_default_engine(difficulty):
     """OneshotPlanner(name="llmflax") with its defaults solves 10x10 dev problems with valid plans.
 
-    Correctness, not speed: 30 s here; times at the paper's 10 s are measured by tools/bench_engine."""
+    Correctness, not speed: 60 s here (hard problem 9 took 18-26 s alone and ran out of 30 s once
+    under the suite's load); times at the paper's 10 s are measured by tools/bench_engine."""
     folder = shared_path("benchmarks", "mazenamo", f"dev_10x10_{difficulty}")
     for i in range(0, 10, 3):
         p = up_problem(MAZE_DOMAIN, folder / f"problem_{i}.pddl")
         with OneshotPlanner(name="llmflax") as planner:
-            res = planner.solve(p, timeout=30)
+            res = planner.solve(p, timeout=60)
         assert res.status == Status.SOLVED_SATISFICING, (i, [m.message for m in res.log_messages])
         assert up_validate(p, res.plan)
 

@@ -128,6 +128,22 @@ def _child(work: Callable[[], dict[str, Any]], log_fd: int, result_path: str, cp
         os._exit(code)
 
 
+_INTERRUPTS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _block(signals: set) -> set | None:
+    """Block ``signals`` in this thread; the previous mask (None where masks are not available)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+
+
+def _unblock(previous: set | None) -> None:
+    """Restore the mask :func:`_block` returned; a signal that came meanwhile is delivered now."""
+    if previous is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 def kill_group(pgid: int) -> None:
     try:
         os.killpg(pgid, signal.SIGKILL)
@@ -151,25 +167,35 @@ def run_forked(work: Callable[[], dict[str, Any]], tmp: str, hard_deadline: floa
     ended = False
     status = None
     try:
+        # SIGINT/SIGTERM wait until the child is known here: a handler that raised between the
+        # fork and ``pid = ...`` would leave the child running, unkilled and unreaped
+        masked = _block(_INTERRUPTS)
         try:
             pid = os.fork()
         except OSError as exc:
+            _unblock(masked)
             raise PlannerError(f"cannot start a child process: {exc}") from exc
         if pid == 0:
+            _unblock(masked)
             _child(work, log_fd, result_path, cpu_seconds)
-        os.close(log_fd)
-        log_fd = -1
         try:
             os.setpgid(pid, pid)  # the child does it too: whichever comes first, the group exists before a kill
         except OSError:  # it did it already, or has already ended
             pass
         REAPER.add_group(pid)  # killed even if this process is
+        _unblock(masked)
+        os.close(log_fd)
+        log_fd = -1
         ended = wait_pid(pid, hard_deadline, stop)
     finally:
         if log_fd >= 0:
             os.close(log_fd)
         if pid > 0:
             kill_group(pid)  # before reaping: whatever the work started in the group goes too
+            try:
+                os.kill(pid, signal.SIGKILL)  # the child itself, should its group not exist yet
+            except ProcessLookupError:
+                pass
             try:
                 _, status = os.waitpid(pid, 0)
             except ChildProcessError:  # reaped by someone else
