@@ -139,13 +139,16 @@ class Table:
         pass
 
 
+ON = Budget(full_instead_share=0.75)
+
+
 @pytest.mark.parametrize("pruned, full, budget, tried_full, planned", [
-    (8.0, 10.0, Budget(), False, "full"),                                # 80 % of the full task: plan that instead
-    (5.0, 10.0, Budget(), False, "pruned"),                              # half of it: worth the bet
-    (0.2, 0.25, Budget(), False, "pruned"),                              # both the start-up alone: no saving to weigh
-    (85.0, 90.0, Budget(), False, "pruned"),                             # the full task does not fit in the 100 s
-    (8.0, 10.0, Budget(full_instead_share=float("inf")), False, "pruned"),  # turned off
-    (8.0, 10.0, Budget(), True, "pruned"),                               # the full task had its chance
+    (8.0, 10.0, ON, False, "full"),                                      # 80 % of the full task: plan that instead
+    (5.0, 10.0, ON, False, "pruned"),                                    # half of it: worth the bet
+    (0.2, 0.25, ON, False, "pruned"),                                    # both the start-up alone: no saving to weigh
+    (85.0, 90.0, ON, False, "pruned"),                                   # the full task does not fit in the 100 s
+    (8.0, 10.0, Budget(), False, "pruned"),                              # off, the default
+    (8.0, 10.0, ON, True, "pruned"),                                     # the full task had its chance
 ])
 def test_a_pruned_set_that_costs_nearly_the_full_task_is_replaced_by_it(maze10, pruned, full, budget,
                                                                          tried_full, planned):
@@ -173,10 +176,9 @@ def test_the_full_instead_share_must_be_positive():
 
 
 @pytest.mark.parametrize("score, full_seconds, share, planned", [
-    (0.9, 10.0, 0.75, ["full"]),         # every object above the first threshold: the full task at once
+    (0.9, 10.0, float("inf"), ["full"]),  # every object above the first threshold: the full task at once
     (0.9, 90.0, 0.75, []),               # ... unless it does not fit in the time left (the rules go first)
     (0.5, 10.0, 0.75, ["pruned"]),       # the scores prune: Step 1 as usual, on the goal objects first
-    (0.9, 10.0, float("inf"), []),       # turned off with full_instead_share (the fallback has it, as before)
 ])
 def test_step1_plans_the_full_task_at_once_when_the_scores_prune_nothing(maze10, score, full_seconds, share,
                                                                           planned):

@@ -120,11 +120,10 @@ def test_full_config_uses_llm_scorer_recovery_and_rules(llm_server):
         return json.dumps({"objects": body["format"]["properties"]["objects"]["items"]["enum"][:3]})
 
     fake = llm_server("ollama", default=answer)
-    # full_instead_share off: with it, a first set of all objects but ten is planned as the full
-    # task instead (it costs nearly as much), and recovery, which this test is about, never runs
+    # full_instead_share stays off (the default): with it, a first set of all objects but ten is
+    # planned as the full task instead, and recovery, which this test is about, never runs
     planner = LLMFlaxPlanner(config="full", llm={"backend": "ollama", "url": fake.url, "model": "gemma3:12b"},
-                             scorer_options={"top_k": 400}, initial_threshold=0.52, step1_fraction=0.02,
-                             full_instead_share=float("inf"))
+                             scorer_options={"top_k": 400}, initial_threshold=0.52, step1_fraction=0.02)
     res = planner.solve_task(task, timeout=30)
     trace = res.trace()
     assert res.plan is not None and check_plan(task, res.plan).valid, trace

@@ -36,8 +36,8 @@ this problem's earlier calls), and
   doubles the predicted cost and fits half the time left;
 * the full task keeps the time it is predicted to need whenever that fits in the time left (a
   problem plain Fast Downward solves must not be lost to pruned attempts), goes first when it
-  is predicted to be cheap, and replaces a pruned set predicted to cost nearly as much as it
-  (``Budget.full_instead_share``): such a set saves little and may be unsolvable.
+  is predicted to be cheap (and, with ``Budget.full_instead_share``, off by default, replaces a
+  pruned set predicted to cost nearly as much as it).
 
 Other deviations from the paper, kept from earlier versions: Step 1 leaves the full task to the
 end (a problem too big for plain FD does not burn T/6 on it); Steps 2–3 start from the largest set
@@ -100,11 +100,11 @@ class Budget:
     #: hopeless in the time left) the rest goes to the largest pruned proposal predicted to fit
     #: in it.  ``inf`` always gives it to the full task (the behaviour before this budget existed)
     full_task_factor: float = 2.0
-    #: ours: a pruned set predicted to cost at least this share of the full task is not worth its
-    #: risk (it may be unsolvable, the full task is not): the full task is planned instead when it
-    #: has not had its chance and is predicted to fit in the time left; so is it when Step 1's
-    #: first set is already every object.  Above 1 (``inf``) both are off
-    full_instead_share: float = 0.75
+    #: ours, off by default (``inf``): a pruned set predicted to cost at least this share of the
+    #: full task is replaced by the full task when the full task has not had its chance and is
+    #: predicted to fit in the time left.  At 0.75 it lost two MazeNamo 15x15 hard dev problems
+    #: (6/10 against 8/10): the cost model under-predicts search-bound full tasks
+    full_instead_share: float = float("inf")
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -395,7 +395,7 @@ class ThresholdDecay(Step):
             if ctx.time_left(until) < MIN_CALL_SECONDS:
                 break
             if not self.full_task and len(chosen) == len(ctx.task.objects):
-                if n == 0 and ctx.budget.full_instead_share <= 1 and ctx.full_reserve() > 0:
+                if n == 0 and ctx.full_reserve() > 0:
                     # every object scores above the first threshold: the scores leave nothing to
                     # prune, and the full task is predicted to fit, so it is planned now (FreeCell:
                     # every card goes home) rather than after smaller sets the scores advise against
