@@ -74,6 +74,13 @@ def _supported_kind() -> ProblemKind:
     return kind
 
 
+def _ignored(warm_start_plan, kwargs: dict) -> None:
+    """Warn about the mixins' arguments this engine does not use."""
+    names = (["warm_start_plan"] if warm_start_plan is not None else []) + sorted(kwargs)
+    if names:
+        log.warning("llmflax ignores warm_start_plan and extra arguments: %s", ", ".join(names))
+
+
 class LLMFlaxEngine(Engine, OneshotPlannerMixin, AnytimePlannerMixin):
     """Flax planning loop on Fast Downward, as a OneshotPlanner and an AnytimePlanner (increasing
     quality).  ``params`` are those of :class:`LLMFlaxPlanner`."""
@@ -125,17 +132,13 @@ class LLMFlaxEngine(Engine, OneshotPlannerMixin, AnytimePlannerMixin):
     def solve(self, problem: "up.model.AbstractProblem", heuristic: Optional[Callable] = None,
               timeout: Optional[float] = None, output_stream: Optional[IO[str]] = None,
               warm_start_plan=None, **kwargs) -> PlanGenerationResult:
-        if warm_start_plan is not None or kwargs:
-            log.warning("llmflax ignores warm_start_plan and extra arguments: %s",
-                        ", ".join(sorted(["warm_start_plan"] * (warm_start_plan is not None) + list(kwargs))))
+        _ignored(warm_start_plan, kwargs)
         return self._solve(problem, heuristic, timeout, output_stream)
 
     def get_solutions(self, problem: "up.model.AbstractProblem", timeout: Optional[float] = None,
                       output_stream: Optional[IO[str]] = None, warm_start_plan=None,
                       **kwargs) -> Iterator[PlanGenerationResult]:
-        if warm_start_plan is not None or kwargs:
-            log.warning("llmflax ignores warm_start_plan and extra arguments: %s",
-                        ", ".join(sorted(["warm_start_plan"] * (warm_start_plan is not None) + list(kwargs))))
+        _ignored(warm_start_plan, kwargs)
         yield from self._get_solutions(problem, timeout, output_stream)
 
     def _solve(self, problem: "up.model.AbstractProblem",
