@@ -76,6 +76,8 @@ RESERVE_FACTOR = 1.25
 FIRST_SHARE = 0.1
 #: growth steps at least multiply the predicted cost by this
 GROWTH = 2.0
+#: Grow also proposes these shares of the ring (the neighbours of the last set), best-scored first
+RING_PARTS = (("quarter ring", 0.25), ("half ring", 0.5))
 #: ``Budget.full_instead_share`` weighs sets only when the full task's predicted seconds past the
 #: start-up are at least this many (below, every choice costs about the same)
 FULL_INSTEAD_MIN_SECONDS = 0.5
@@ -105,6 +107,9 @@ class Budget:
     #: predicted to fit in the time left.  At 0.75 it lost two MazeNamo 15x15 hard dev problems
     #: (6/10 against 8/10): the cost model under-predicts search-bound full tasks
     full_instead_share: float = float("inf")
+    #: ours: Grow also proposes a quarter and a half of the ring around the last set (its
+    #: best-scored neighbours), built on the diagnosed objects when there are some
+    partial_rings: bool = True
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -544,10 +549,22 @@ class Grow(Step):
                                         ctx.rules.complementary)
 
         out = {}
+        base = current
         if ctx.last_outcome is not None and ctx.last_outcome.relaxed_unsolvable:
             missing = ctx.missing(current)
             if missing:
                 out["diagnosis"] = comp(current | missing)
+                if ctx.budget.partial_rings:  # a part of a ring without them stays relaxed-unsolvable
+                    base = out["diagnosis"]
+        if ctx.budget.partial_rings:
+            # parts of the ring, its best-scored neighbours first: the whole ring can multiply the
+            # ground operators (every neighbouring cell brings what stands on it), so smaller
+            # steps towards it are on offer for when the time left does not hold the whole ring
+            ranked = sorted(ctx.task.neighbours(base), key=lambda o: (-ctx.scores.get(o, 0.0), o))
+            for why, share in RING_PARTS:
+                k = int(len(ranked) * share)
+                if 0 < k < len(ranked):
+                    out[why] = comp(base | frozenset(ranked[:k]))
         ring = current | ctx.task.neighbours(current)
         out["ring"] = comp(ring)
         out["two rings"] = comp(ring | ctx.task.neighbours(ring))
@@ -562,6 +579,9 @@ class Grow(Step):
         if not ctx.aware:
             return candidates[0] if candidates else everything
         room = ctx.time_left(ctx.pruned_until(ctx.deadline)) / 2
+        if log.isEnabledFor(logging.DEBUG):
+            log.debug("fallback proposals (room %.1fs): %s", room, "; ".join(
+                f"{len(s)} objects {ctx.cost.predict(s):.1f}s ({Grow._why(s, proposals)})" for s in candidates))
         fitting = [s for s in candidates if ctx.cost.predict(s) <= room and s != everything]
         worth = [s for s in fitting if _worth(ctx, s, current)]
         if worth:

@@ -122,6 +122,27 @@ def _number(p: Mapping[str, Any], key: str, *, positive: bool) -> float:
     return float(value)
 
 
+_TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
+
+
+def _budget_value(key: str, flag: bool, value: Any) -> bool | float:
+    """A budget parameter as its field's type: a flag takes a bool or true/false (any case), a
+    number an int, float or numeric string (``inf`` too); anything else is a ConfigError."""
+    if flag:
+        if isinstance(value, bool):
+            return value
+        text = str(value).strip().lower() if isinstance(value, (str, int)) else None
+        if text in _TRUE or text in _FALSE:
+            return text in _TRUE
+        raise ConfigError(f"{key}: must be true or false, got {value!r}")
+    if not isinstance(value, bool):
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            pass
+    raise ConfigError(f"{key}: must be a number, got {value!r}")
+
+
 #: :func:`rule_choice`'s answer for rules synthesized in-process from the domain's actions
 ANALYTIC = "analytic (in-process)"
 
@@ -198,7 +219,7 @@ class LLMFlaxPlanner:
             raise ConfigError(f"seed: must be an integer, got {p['seed']!r}")
         check_parallel(p["parallel"])
         self.params = p
-        self.budget = Budget(**{f.name: (bool if f.type in (bool, "bool") else float)(p[f.name])
+        self.budget = Budget(**{f.name: _budget_value(f.name, f.type in (bool, "bool"), p[f.name])
                                 for f in fields(Budget)})
         self.subtask_planner = self._subtask_planner(p)
         if not isinstance(p["rules"], (str, Path, RuleSet)):
