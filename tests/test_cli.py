@@ -42,3 +42,16 @@ def test_unsolvable_and_bad_input_exit_codes(tmp_path):
     assert out.returncode == 1 and str(broken) in out.stderr and "cannot parse the problem" in out.stderr
     out = run("solve", MAZE_DOMAIN, DATA / "maze3" / "problem.pddl", "--rules", tmp_path / "none.json")
     assert out.returncode == 1 and "none.json" in out.stderr and "cannot read file" in out.stderr
+
+
+def test_engine_parameters_without_an_option_go_through_param():
+    # full_first_seconds=0 keeps maze3 from being planned whole first: the log shows Step 1 instead
+    out = run("solve", MAZE_DOMAIN, DATA / "maze3" / "problem.pddl", "--timeout", "20", "-v",
+              "--param", "full_first_seconds=0", "--param", "partial_rings=false")
+    assert out.returncode == 0, out.stderr
+    assert "pure:" not in out.stderr and "step1:" in out.stderr
+    for bad, message in [("gamma=fast", "gamma: must be a number"), ("nonsense=1", "unknown parameter(s) 'nonsense'"),
+                         ("scorer=relaxed", "--param scorer: has its own option, --scorer"),
+                         ("gamma", "--param 'gamma': expected KEY=VALUE")]:
+        out = run("solve", MAZE_DOMAIN, DATA / "maze3" / "problem.pddl", "--param", bad)
+        assert out.returncode == 1 and message in out.stderr, (bad, out.stderr)

@@ -192,3 +192,65 @@ def test_step1_plans_the_full_task_at_once_when_the_scores_prune_nothing(maze10,
     ThresholdDecay(1 / 6, full_task=False).run(ctx)
     n = len(maze10.objects)
     assert ["full" if size == n else "pruned" for size in recorder.sizes[:1]] == planned
+
+
+def _grow_ctx(task, budget, scores, last_outcome=None):
+    from up_llmflax.loop import Context
+    from up_llmflax.rules import EMPTY_RULES
+
+    ctx = Context(task=task, given_scores=scores, rules=EMPTY_RULES, planner=Recorder(), budget=budget,
+                  start=0.0, timeout=100.0, clock=lambda: 0.0)
+    ctx.last_outcome = last_outcome
+    return ctx
+
+
+def test_grow_offers_parts_of_the_ring_best_scored_neighbours_first(maze10):
+    robot_cells = {o for o in maze10.objects if maze10.objects[o] == "pos"}
+    current = maze10.protected_objects | frozenset(sorted(robot_cells)[:10])
+    around = maze10.neighbours(current)
+    assert len(around) >= 8
+    # score the neighbours against their names' order: the quarter ring must hold the best quarter
+    ranked = sorted(around, reverse=True)
+    scores = {o: 0.1 for o in maze10.objects}
+    scores.update({o: 0.9 - 0.01 * i for i, o in enumerate(ranked)})
+    proposals = Grow._proposals(_grow_ctx(maze10, Budget(), scores), current, 0.5)
+    quarter, half, ring = proposals["quarter ring"], proposals["half ring"], proposals["ring"]
+    assert current < quarter < half < ring == current | around
+    assert quarter - current == frozenset(ranked[: len(ranked) // 4])
+    assert half - current == frozenset(ranked[: len(ranked) // 2])
+    # off: only whole rings, as before
+    off = Grow._proposals(_grow_ctx(maze10, Budget(partial_rings=False), scores), current, 0.5)
+    assert "quarter ring" not in off and "half ring" not in off and off["ring"] == ring
+
+
+def test_parts_of_the_ring_are_built_on_the_diagnosed_objects(maze10, monkeypatch):
+    import up_llmflax.loop as loop
+
+    current = maze10.protected_objects | frozenset(sorted(o for o in maze10.objects if maze10.objects[o] == "pos")[:6])
+    missing = frozenset(sorted(o for o in maze10.objects if o not in current and o not in maze10.neighbours(current))[:3])
+    monkeypatch.setattr(loop, "missing_objects", lambda task, keep, limit: (missing, None))
+    relaxed_unsolvable = PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 0.1, 12, "", 0, 0.1, 0.0, relaxed_unsolvable=True)
+    ctx = _grow_ctx(maze10, Budget(), dict.fromkeys(maze10.objects, 0.5), relaxed_unsolvable)
+    proposals = Grow._proposals(ctx, current, 0.5)
+    assert proposals["diagnosis"] == current | missing
+    assert missing <= proposals["quarter ring"] and missing <= proposals["half ring"]
+    assert not missing <= proposals["ring"]   # the whole ring stays the ring of the last set
+
+
+@pytest.mark.parametrize("value, expected", [(False, False), ("false", False), ("True", True), ("off", False),
+                                             (1, True), (0, False)])
+def test_flag_parameters_read_true_and_false(value, expected):
+    from up_llmflax.planner import LLMFlaxPlanner
+
+    assert LLMFlaxPlanner(partial_rings=value).budget.partial_rings is expected
+
+
+@pytest.mark.parametrize("params, message", [({"partial_rings": "maybe"}, "partial_rings: must be true or false"),
+                                             ({"gamma": "fast"}, "gamma: must be a number"),
+                                             ({"gamma": True}, "gamma: must be a number")])
+def test_budget_parameters_of_the_wrong_type_are_named(params, message):
+    from up_llmflax.errors import ConfigError
+    from up_llmflax.planner import LLMFlaxPlanner
+
+    with pytest.raises(ConfigError, match=message):
+        LLMFlaxPlanner(**params)

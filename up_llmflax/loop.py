@@ -32,7 +32,7 @@ this problem's earlier calls), and
   the full task that avoids excluded objects names the ones the goal needs, and they are added
   before any larger jump (:func:`~up_llmflax.task.relaxed.missing_objects`);
 * after Step 3, :class:`Grow` takes the next set from the failure: the diagnosed objects, a ring of
-  neighbours (room to move a box), Step 1's set, the next threshold — the smallest that at least
+  neighbours (room to move a box) or its best-scored part, Step 1's set, the next threshold — the smallest that at least
   doubles the predicted cost and fits half the time left;
 * the full task keeps the time it is predicted to need whenever that fits in the time left (a
   problem plain Fast Downward solves must not be lost to pruned attempts), goes first when it
@@ -512,7 +512,9 @@ class Grow(Step):
     Each round looks at how the last pruned set failed and proposes larger sets: the objects a
     relaxed plan of the full task needs (when the goal was relaxed-unreachable), the set with its
     neighbours (objects sharing an initial fact with a member: in MazeNamo the cells around the
-    path and what stands on them — a cleared cell needs room to put the box), two rings, the set
+    path and what stands on them — a cleared cell needs room to put the box), a quarter and a half
+    of that ring (its best-scored neighbours, with ``Budget.partial_rings``: the whole ring can
+    multiply the ground operators), two rings, the set
     with Step 1's and Step 2's objects, the set with the objects of the next threshold — each with
     the complementary rules applied — and the full task.  It plans on the smallest proposal that
     at least doubles the last call's predicted cost and is predicted to fit in half the time left

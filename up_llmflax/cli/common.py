@@ -16,6 +16,7 @@ Exit codes (the README's table):
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import signal
 import sys
@@ -118,3 +119,15 @@ def run(func: Callable[[argparse.Namespace], int], args: argparse.Namespace, pro
     finally:
         if main:
             signal.signal(signal.SIGTERM, previous)
+
+
+def key_value(text: str, error: type[LLMFlaxError]) -> tuple[str, object]:
+    """A ``--param KEY=VALUE`` option: the key with dashes as underscores, the value read as JSON
+    (numbers, true/false, lists), else kept as text; ``error`` names the option when there is no ``=``."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise error(f"--param {text!r}: expected KEY=VALUE")
+    try:
+        return key.replace("-", "_"), json.loads(value)
+    except ValueError:
+        return key.replace("-", "_"), value

@@ -9,7 +9,6 @@ written, 1 bad input, 2 the attempt bound was hit first.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from collections import Counter
@@ -18,7 +17,7 @@ from ..errors import ProblemGenerationError
 from ..generators import GENERATORS
 from ..generators.common import DIFFICULTIES
 from ..generators.generate import generate_family
-from .common import EXIT_NO_RESULT, EXIT_OK, add_output
+from .common import EXIT_NO_RESULT, EXIT_OK, add_output, key_value
 
 log = logging.getLogger("llmflax.gen_problems")
 
@@ -123,16 +122,6 @@ def add_parser(sub) -> None:
     ap.set_defaults(func=cmd_gen_problems)
 
 
-def _param(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise ProblemGenerationError(f"--param {text!r}: expected KEY=VALUE")
-    try:
-        return key.replace("-", "_"), json.loads(value)
-    except ValueError:
-        return key.replace("-", "_"), value
-
-
 def family_from_args(args: argparse.Namespace):
     """The problem family the arguments describe; ProblemGenerationError for a bad combination."""
     name = args.family
@@ -146,7 +135,7 @@ def family_from_args(args: argparse.Namespace):
             takes = [n for n in GENERATORS.names() if k in getattr(GENERATORS.get(n), "FLAGS", ())]
             raise ProblemGenerationError(f"--{k.replace('_', '-')} does not apply to --family {name} "
                                          f"(only to {', '.join(takes)})")
-    given.update(_param(p) for p in args.param)
+    given.update(key_value(p, ProblemGenerationError) for p in args.param)
     if "size" in cls.FLAGS and "size" not in given:
         raise ProblemGenerationError(f"--family {name} needs --size")
     try:

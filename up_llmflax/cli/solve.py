@@ -18,7 +18,8 @@ from ..planners import PLANNERS
 from ..recovery import RECOVERY
 from ..results import Status
 from ..task.from_pddl import task_from_pddl
-from .common import EXIT_NO_RESULT, EXIT_OK, EXIT_UNSOLVABLE, add_llm_options, add_output, add_verbose, llm_spec
+from .common import (EXIT_NO_RESULT, EXIT_OK, EXIT_UNSOLVABLE, add_llm_options, add_output, add_verbose, key_value,
+                     llm_spec)
 
 log = logging.getLogger("llmflax")
 
@@ -44,6 +45,9 @@ def add_parser(sub) -> None:
     s.add_argument("--parallel", type=int, choices=(1, 2), default=DEFAULTS["parallel"],
                    help="2: plain Fast Downward on the full task beside the loop, on a second core; the first "
                         "valid plan wins (default 1)")
+    s.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other engine parameter (README's table), e.g. full_task_factor=3 or "
+                        "partial_rings=false; VALUE read as JSON, else as text; repeatable")
     s.add_argument("--recovery", default=None, metavar="off|" + "|".join(RECOVERY.names()),
                    help="Stage 2 LLM recovery after a Step 1 timeout (default: gated under --config full, else off)")
     add_llm_options(s)
@@ -87,6 +91,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
         params["recovery"] = False if args.recovery == "off" else args.recovery
     if args.llm_backend or args.llm_model or args.llm_url:
         params["llm"] = llm_spec(args)
+    for key, value in (key_value(p, ConfigError) for p in args.param):
+        if key in params and key != "config":
+            raise ConfigError(f"--param {key}: has its own option, --{key.replace('_', '-')}")
+        params[key] = value
     planner = LLMFlaxPlanner(**params)
     task = task_from_pddl(args.domain, args.problem)
     log.info("parsed %s: %d objects, %d facts in %.2fs", args.problem, len(task.objects), len(task.init),
