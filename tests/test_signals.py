@@ -48,9 +48,17 @@ def _wait_for(cond, seconds: float) -> bool:
     return cond()
 
 
+def _as_from_a_terminal() -> None:
+    """SIGINT as a terminal's foreground job has it.  A test run started in the background of a
+    non-interactive shell (``pytest &``) has SIGINT ignored, every child inherits that, and Python
+    (rightly) keeps an inherited SIG_IGN: Ctrl-C is not meant for background jobs."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(cmd: list[str], tmp: Path) -> subprocess.Popen:
     env = {**os.environ, "TMPDIR": str(tmp)}
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+                            preexec_fn=_as_from_a_terminal)
     assert _wait_for(lambda: any(is_fast_downward(p) for p in _ours(tmp) if p.is_running()), 60), \
         "Fast Downward never started"
     time.sleep(0.5)
