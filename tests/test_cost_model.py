@@ -254,3 +254,44 @@ def test_budget_parameters_of_the_wrong_type_are_named(params, message):
 
     with pytest.raises(ConfigError, match=message):
         LLMFlaxPlanner(**params)
+
+
+class SearchBound:
+    """A sub-task planner whose pruned calls all time out in search and whose full-task call finds no plan."""
+
+    name = "search-bound"
+
+    def __init__(self, task, translate=0.2, search=1.5):
+        self.n, self.sizes, self.translate, self.search = len(task.objects), [], translate, search
+
+    def solve(self, task, time_limit):
+        self.sizes.append(len(task.objects))
+        if len(task.objects) == self.n:
+            return PlanOutcome(Status.UNSOLVABLE_INCOMPLETE, None, 0.1, 12, "", 1000, 0.1, 0.0)
+        return PlanOutcome(Status.TIMEOUT, None, self.translate + self.search, None, "", 500, self.translate, self.search)
+
+
+@pytest.mark.parametrize("budget, translate, search, full_seconds, calls_before_full", [
+    (Budget(), 0.2, 1.5, 5.0, 2),                              # two search time-outs: the full task next
+    (Budget(search_bound_full=False), 0.2, 1.5, 5.0, None),    # off: Grow keeps growing
+    (Budget(), 1.5, 0.2, 5.0, None),                           # time-outs in translation are no sign
+    (Budget(), 0.2, 1.5, 500.0, None),                         # the full task does not fit in the time left
+])
+def test_sets_that_time_out_in_search_hand_over_to_the_full_task(maze10, budget, translate, search, full_seconds,
+                                                                 calls_before_full):
+    from up_llmflax.loop import Context
+    from up_llmflax.rules import EMPTY_RULES
+
+    planner = SearchBound(maze10, translate, search)
+    now = SimpleNamespace(t=0.0)
+    ctx = Context(task=maze10, given_scores=dict.fromkeys(maze10.objects, 0.5), rules=EMPTY_RULES, planner=planner,
+                  budget=budget, start=0.0, timeout=100.0, clock=lambda: now.t, cost=Table(maze10, 1.0, full_seconds))
+    ctx.last = growing_sets(maze10, 8)[0]
+    Grow().run(ctx)
+    n = len(maze10.objects)
+    if calls_before_full is None:
+        assert planner.sizes[:3] == [s for s in planner.sizes[:3] if s < n] and len(planner.sizes) > 3
+        assert not any("timed out in search" in a.detail for a in ctx.attempts)
+    else:
+        assert planner.sizes[calls_before_full] == n and all(s < n for s in planner.sizes[:calls_before_full])
+        assert "2 pruned sets in a row timed out in search" in ctx.attempts[calls_before_full].detail

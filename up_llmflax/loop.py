@@ -78,6 +78,8 @@ FIRST_SHARE = 0.1
 GROWTH = 2.0
 #: Grow also proposes these shares of the ring (the neighbours of the last set), best-scored first
 RING_PARTS = (("quarter ring", 0.25), ("half ring", 0.5))
+#: ``Budget.search_bound_full``: this many pruned sets in a row timed out in search
+SEARCH_BOUND_RUN = 2
 #: ``Budget.full_instead_share`` weighs sets only when the full task's predicted seconds past the
 #: start-up are at least this many (below, every choice costs about the same)
 FULL_INSTEAD_MIN_SECONDS = 0.5
@@ -110,6 +112,10 @@ class Budget:
     #: ours: Grow also proposes a quarter and a half of the ring around the last set (its
     #: best-scored neighbours), built on the diagnosed objects when there are some
     partial_rings: bool = True
+    #: ours: after ``SEARCH_BOUND_RUN`` pruned sets in a row timed out in search (the translator
+    #: finished and search took most of the call), Grow plans the full task next with the time
+    #: left, when it is predicted to fit: a larger pruned set only makes the search harder
+    search_bound_full: bool = True
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -170,6 +176,8 @@ class Context:
     full_elsewhere: Callable[[], bool] | None = None
     #: True once the loop must end (the run beside it has answered): no time is left from then on
     stop: Callable[[], bool] | None = None
+    #: pruned sets in a row whose call timed out in search (see ``Budget.search_bound_full``)
+    search_timeouts: int = 0
     _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -214,6 +222,15 @@ class Context:
         base = self.cost.start_up  # paid by every call: small sets are not "nearly the full task" by it
         return (RESERVE_FACTOR * full <= self.time_left() and full - base >= FULL_INSTEAD_MIN_SECONDS
                 and self.cost.predict(kept) - base >= self.budget.full_instead_share * (full - base))
+
+    def search_bound(self) -> bool:
+        """True when the last pruned sets timed out in search (``Budget.search_bound_full``) and
+        the full task, not yet tried and not planned elsewhere, is predicted to fit in the time left."""
+        if not (self.aware and self.budget.search_bound_full and self.search_timeouts >= SEARCH_BOUND_RUN):
+            return False
+        if self.full_is_elsewhere() or self.everything in self.tried:
+            return False
+        return RESERVE_FACTOR * self.cost.predict(self.everything) <= self.time_left()
 
     def pruned_until(self, until: float) -> float:
         """``until`` for a pruned call: not into the time kept for the full task."""
@@ -318,6 +335,7 @@ class Context:
             self.tried[kept] = float("inf")
         if not full:
             self.last, self.last_outcome = kept, out
+            self.search_timeouts = self.search_timeouts + 1 if timed_out_in_search(out) else 0
         if out.status == Status.SOLVED and self.accept(stage, out.plan):
             return out, out.plan
         if out.proven and full:
@@ -332,6 +350,12 @@ class Step:
 
     def run(self, ctx: Context):  # pragma: no cover - interface
         raise NotImplementedError
+
+
+def timed_out_in_search(out: PlanOutcome) -> bool:
+    """True when a call timed out after its translation, in a search that took most of the call."""
+    return (out.status == Status.TIMEOUT and out.ground_operators is not None and out.search_seconds is not None
+            and out.search_seconds >= (out.translate_seconds or 0.0))
 
 
 def decay_sets(task: Task, scores: Mapping[str, float], base: frozenset[str], q: float,
@@ -532,11 +556,15 @@ class Grow(Step):
         everything = ctx.everything
         current, q = (ctx.last or frozenset(ctx.objects)) | ctx.task.protected_objects, ctx.threshold
         while ctx.time_left() >= MIN_CALL_SECONDS:
-            proposals = self._proposals(ctx, current, q)
-            keep = self._choose(ctx, current, proposals)
+            if ctx.search_bound():
+                keep, why = everything, f"{ctx.search_timeouts} pruned sets in a row timed out in search"
+            else:
+                proposals = self._proposals(ctx, current, q)
+                keep = self._choose(ctx, current, proposals)
+                why = "" if keep == everything else self._why(keep, proposals)
             full = keep == everything
             # a pruned set stops at the full task's reserve and at a few times its predicted cost
-            out, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline, "" if full else self._why(keep, proposals))
+            out, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline, why)
             if plan is not None:
                 return plan
             if ctx.proven_unsolvable or full:
