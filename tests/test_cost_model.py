@@ -227,7 +227,8 @@ def test_parts_of_the_ring_are_built_on_the_diagnosed_objects(maze10, monkeypatc
     import up_llmflax.loop as loop
 
     current = maze10.protected_objects | frozenset(sorted(o for o in maze10.objects if maze10.objects[o] == "pos")[:6])
-    missing = frozenset(sorted(o for o in maze10.objects if o not in current and o not in maze10.neighbours(current))[:3])
+    far = sorted(o for o in maze10.objects if o not in current and o not in maze10.neighbours(current))
+    missing = frozenset(far[:3])
     monkeypatch.setattr(loop, "missing_objects", lambda task, keep, limit: (missing, None))
     relaxed_unsolvable = PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 0.1, 12, "", 0, 0.1, 0.0, relaxed_unsolvable=True)
     ctx = _grow_ctx(maze10, Budget(), dict.fromkeys(maze10.objects, 0.5), relaxed_unsolvable)
@@ -268,7 +269,8 @@ class SearchBound:
         self.sizes.append(len(task.objects))
         if len(task.objects) == self.n:
             return PlanOutcome(Status.UNSOLVABLE_INCOMPLETE, None, 0.1, 12, "", 1000, 0.1, 0.0)
-        return PlanOutcome(Status.TIMEOUT, None, self.translate + self.search, None, "", 500, self.translate, self.search)
+        seconds = self.translate + self.search
+        return PlanOutcome(Status.TIMEOUT, None, seconds, None, "", 500, self.translate, self.search)
 
 
 @pytest.mark.parametrize("budget, translate, search, full_seconds, calls_before_full", [

@@ -32,8 +32,12 @@ this problem's earlier calls), and
   the full task that avoids excluded objects names the ones the goal needs, and they are added
   before any larger jump (:func:`~up_llmflax.task.relaxed.missing_objects`);
 * after Step 3, :class:`Grow` takes the next set from the failure: the diagnosed objects, a ring of
-  neighbours (room to move a box) or its best-scored part, Step 1's set, the next threshold — the smallest that at least
-  doubles the predicted cost and fits half the time left;
+  neighbours (room to move a box) or its best-scored part, Step 1's set, the next threshold — the
+  smallest that at least doubles the predicted cost and fits half the time left;
+* after two pruned sets in a row timed out in *search* (``Budget.search_bound_full``; the
+  translator finished and search took most of the call: SokomindPlus), Grow plans the full task
+  next with all the time left when it is predicted to fit, since a larger pruned set only makes
+  the search harder;
 * the full task keeps the time it is predicted to need whenever that fits in the time left (a
   problem plain Fast Downward solves must not be lost to pruned attempts), goes first when it
   is predicted to be cheap (and, with ``Budget.full_instead_share``, off by default, replaces a
