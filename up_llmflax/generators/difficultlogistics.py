@@ -38,7 +38,6 @@ import re
 from dataclasses import dataclass
 
 from ..errors import ProblemGenerationError
-from ..task.graph import bfs
 from .common import (
     CandidateRejected,
     ProblemFamily,
