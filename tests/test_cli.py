@@ -55,3 +55,19 @@ def test_engine_parameters_without_an_option_go_through_param():
                          ("gamma", "--param 'gamma': expected KEY=VALUE")]:
         out = run("solve", MAZE_DOMAIN, DATA / "maze3" / "problem.pddl", "--param", bad)
         assert out.returncode == 1 and message in out.stderr, (bad, out.stderr)
+
+
+def test_key_value_options_read_json_else_text():
+    from up_llmflax.cli.common import key_value
+    from up_llmflax.errors import ConfigError
+
+    assert key_value("full-task-factor=3", ConfigError) == ("full_task_factor", 3)
+    assert key_value("partial_rings=false", ConfigError) == ("partial_rings", False)
+    assert key_value("fd_translate_options=[\"--a\", \"0\"]", ConfigError) == ("fd_translate_options", ["--a", "0"])
+    assert key_value("scorer=relaxed", ConfigError) == ("scorer", "relaxed")
+    assert key_value("x=a=b", ConfigError) == ("x", "a=b")
+
+
+def test_gen_problems_names_a_param_without_a_value(tmp_path):
+    out = run("gen-problems", "--size", "6", "--param", "walls", "-o", tmp_path / "gen")
+    assert out.returncode == 1 and "--param 'walls': expected KEY=VALUE" in out.stderr, out.stderr
