@@ -273,14 +273,16 @@ class SearchBound:
         return PlanOutcome(Status.TIMEOUT, None, seconds, None, "", 500, self.translate, self.search)
 
 
-@pytest.mark.parametrize("budget, translate, search, full_seconds, calls_before_full", [
-    (Budget(), 0.2, 1.5, 5.0, 2),                              # two search time-outs: the full task next
-    (Budget(search_bound_full=False), 0.2, 1.5, 5.0, None),    # off: Grow keeps growing
-    (Budget(), 1.5, 0.2, 5.0, None),                           # time-outs in translation are no sign
-    (Budget(), 0.2, 1.5, 500.0, None),                         # the full task does not fit in the time left
+@pytest.mark.parametrize("budget, translate, search, full_seconds, tried_full, calls_before_full", [
+    (Budget(), 0.2, 1.5, 5.0, None, 2),                              # two search time-outs: the full task next
+    (Budget(), 0.2, 1.5, 5.0, 1.5, 2),                               # a first short try of it does not count
+    (Budget(), 0.2, 1.5, 5.0, 100.0, None),                          # it had as much time as is left
+    (Budget(search_bound_full=False), 0.2, 1.5, 5.0, None, None),    # off: Grow keeps growing
+    (Budget(), 1.5, 0.2, 5.0, None, None),                           # time-outs in translation are no sign
+    (Budget(), 0.2, 1.5, 500.0, None, None),                         # the full task does not fit in the time left
 ])
 def test_sets_that_time_out_in_search_hand_over_to_the_full_task(maze10, budget, translate, search, full_seconds,
-                                                                 calls_before_full):
+                                                                 tried_full, calls_before_full):
     from up_llmflax.loop import Context
     from up_llmflax.rules import EMPTY_RULES
 
@@ -289,6 +291,8 @@ def test_sets_that_time_out_in_search_hand_over_to_the_full_task(maze10, budget,
     ctx = Context(task=maze10, given_scores=dict.fromkeys(maze10.objects, 0.5), rules=EMPTY_RULES, planner=planner,
                   budget=budget, start=0.0, timeout=100.0, clock=lambda: now.t, cost=Table(maze10, 1.0, full_seconds))
     ctx.last = growing_sets(maze10, 8)[0]
+    if tried_full is not None:
+        ctx.tried[ctx.everything] = tried_full
     Grow().run(ctx)
     n = len(maze10.objects)
     if calls_before_full is None:

@@ -229,10 +229,11 @@ class Context:
 
     def search_bound(self) -> bool:
         """True when the last pruned sets timed out in search (``Budget.search_bound_full``) and
-        the full task, not yet tried and not planned elsewhere, is predicted to fit in the time left."""
+        the full task, not planned elsewhere and not yet tried with the time left now (a first
+        short try of a task predicted cheap does not count), is predicted to fit in that time."""
         if not (self.aware and self.budget.search_bound_full and self.search_timeouts >= SEARCH_BOUND_RUN):
             return False
-        if self.full_is_elsewhere() or self.everything in self.tried:
+        if self.full_is_elsewhere() or self.tried.get(self.everything, -1.0) >= self.time_left() - 0.5:
             return False
         return RESERVE_FACTOR * self.cost.predict(self.everything) <= self.time_left()
 
