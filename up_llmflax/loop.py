@@ -233,9 +233,9 @@ class Context:
         short try of a task predicted cheap does not count), is predicted to fit in that time."""
         if not (self.aware and self.budget.search_bound_full and self.search_timeouts >= SEARCH_BOUND_RUN):
             return False
-        if self.full_is_elsewhere() or self.tried.get(self.everything, -1.0) >= self.time_left() - 0.5:
+        if self.tried.get(self.everything, -1.0) >= self.time_left() - 0.5:
             return False
-        return RESERVE_FACTOR * self.cost.predict(self.everything) <= self.time_left()
+        return self.full_reserve() > 0  # predicted to fit, and not planned elsewhere
 
     def pruned_until(self, until: float) -> float:
         """``until`` for a pruned call: not into the time kept for the full task."""
@@ -584,6 +584,7 @@ class Grow(Step):
                                         ctx.rules.complementary)
 
         out = {}
+        around = ctx.task.neighbours(current)
         base = current
         if ctx.last_outcome is not None and ctx.last_outcome.relaxed_unsolvable:
             missing = ctx.missing(current)
@@ -595,12 +596,12 @@ class Grow(Step):
             # parts of the ring, its best-scored neighbours first: the whole ring can multiply the
             # ground operators (every neighbouring cell brings what stands on it), so smaller
             # steps towards it are on offer for when the time left does not hold the whole ring
-            ranked = sorted(ctx.task.neighbours(base), key=lambda o: (-ctx.scores.get(o, 0.0), o))
+            ranked = sorted(around if base == current else ctx.task.neighbours(base), key=lambda o: (-ctx.scores.get(o, 0.0), o))
             for why, share in RING_PARTS:
                 k = int(len(ranked) * share)
                 if 0 < k < len(ranked):
                     out[why] = comp(base | frozenset(ranked[:k]))
-        ring = current | ctx.task.neighbours(current)
+        ring = current | around
         out["ring"] = comp(ring)
         out["two rings"] = comp(ring | ctx.task.neighbours(ring))
         out["step 1 and 2 objects"] = comp(current | ctx.objects | ctx.rough)

@@ -92,7 +92,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if args.llm_backend or args.llm_model or args.llm_url:
         params["llm"] = llm_spec(args)
     for key, value in (key_value(p, ConfigError) for p in args.param):
-        if key in params and key != "config":
+        if key in params:
             raise ConfigError(f"--param {key}: has its own option, --{key.replace('_', '-')}")
         params[key] = value
     planner = LLMFlaxPlanner(**params)

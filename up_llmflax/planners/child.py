@@ -166,6 +166,7 @@ def run_forked(work: Callable[[], dict[str, Any]], tmp: str, hard_deadline: floa
     pid = 0
     ended = False
     status = None
+    masked = None
     try:
         # SIGINT/SIGTERM wait until the child is known here: a handler that raised between the
         # fork and ``pid = ...`` would leave the child running, unkilled and unreaped
@@ -173,7 +174,6 @@ def run_forked(work: Callable[[], dict[str, Any]], tmp: str, hard_deadline: floa
         try:
             pid = os.fork()
         except OSError as exc:
-            _unblock(masked)
             raise PlannerError(f"cannot start a child process: {exc}") from exc
         if pid == 0:
             _unblock(masked)
@@ -184,23 +184,29 @@ def run_forked(work: Callable[[], dict[str, Any]], tmp: str, hard_deadline: floa
             pass
         REAPER.add_group(pid)  # killed even if this process is
         _unblock(masked)
+        masked = None
         os.close(log_fd)
         log_fd = -1
         ended = wait_pid(pid, hard_deadline, stop)
     finally:
-        if log_fd >= 0:
-            os.close(log_fd)
-        if pid > 0:
-            kill_group(pid)  # before reaping: whatever the work started in the group goes too
-            try:
-                os.kill(pid, signal.SIGKILL)  # the child itself, should its group not exist yet
-            except ProcessLookupError:
-                pass
-            try:
-                _, status = os.waitpid(pid, 0)
-            except ChildProcessError:  # reaped by someone else
-                status = None
-            REAPER.drop_group(pid)
+        try:
+            if log_fd >= 0:
+                os.close(log_fd)
+            if pid > 0:
+                kill_group(pid)  # before reaping: whatever the work started in the group goes too
+                try:
+                    os.kill(pid, signal.SIGKILL)  # the child itself, should its group not exist yet
+                except ProcessLookupError:
+                    pass
+                try:
+                    _, status = os.waitpid(pid, 0)
+                except ChildProcessError:  # reaped by someone else
+                    status = None
+                REAPER.drop_group(pid)
+        finally:
+            # only now, with the child killed and reaped: a signal that came before the child was
+            # known (or on a path that raised meanwhile) is delivered here
+            _unblock(masked)
     result = None
     if os.path.exists(result_path):
         try:
