@@ -87,10 +87,11 @@ def up_validate(problem, plan) -> bool:
 
 def is_fast_downward(p) -> bool:
     """A psutil process is one of Fast Downward's: the driver, a translator or the search run from its
-    "downward" folder, or the translator forked from our process (named so; its command line is ours)."""
-    from up_llmflax.planners.fast_downward import TRANSLATOR_NAME
+    "downward" folder, or the translator or direct grounding forked from our process (named so; its
+    command line is ours)."""
+    from up_llmflax.planners.fast_downward import GROUNDER_NAME, TRANSLATOR_NAME
 
-    return p.name() == TRANSLATOR_NAME or "downward" in " ".join(p.cmdline())
+    return p.name() in (TRANSLATOR_NAME, GROUNDER_NAME) or "downward" in " ".join(p.cmdline())
 
 
 def fd_processes() -> list:

@@ -186,7 +186,8 @@ class Context:
 
     def __post_init__(self):
         if self.cost is None:
-            self.cost = CostModel(self.task)
+            priors = getattr(self.planner, "cost_priors", None)  # a planner of a test may lack the hook
+            self.cost = CostModel(self.task, **(priors(self.task) if priors else {}))
 
     @property
     def deadline(self) -> float:

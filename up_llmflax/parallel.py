@@ -125,6 +125,9 @@ class StoppableSubtasks(SubtaskPlanner):
     def prepare(self) -> None:
         self.inner.prepare()
 
+    def cost_priors(self, task: Task) -> dict[str, float]:
+        return self.inner.cost_priors(task)
+
     def __getattr__(self, name: str):  # cost hooks and options of the planner it wraps
         if name == "inner":
             raise AttributeError(name)

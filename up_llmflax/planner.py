@@ -54,6 +54,7 @@ DEFAULTS: dict[str, Any] = {
     "fd_search": None,
     "fd_translate_options": (),
     "fd_fork_translator": True,  # FD's translator in a fork of this process (False: a fresh Python each call)
+    "fd_grounder": "translator",  # who grounds a sub-task for FD's search: "translator" (FD's) or "direct" (ours)
     "seed": 0,              # the LLM's sampling seed unless llm gives one
     "margin": 0.3,          # seconds kept back from the timeout to build the result
     # 2: plain Fast Downward on the full task beside the loop (a second core), the first answer wins
@@ -246,7 +247,7 @@ class LLMFlaxPlanner:
         if name == "fast-downward":
             return PLANNERS.create(name, alias=None if p["fd_search"] else p["fd_alias"], search=p["fd_search"],
                                    translate_options=tuple(p["fd_translate_options"] or ()),
-                                   fork_translator=p["fd_fork_translator"])
+                                   fork_translator=p["fd_fork_translator"], grounder=p["fd_grounder"])
         return make_planner(name)
 
     @staticmethod

@@ -56,3 +56,8 @@ class SubtaskPlanner(ABC):
 
     def prepare(self) -> None:
         """Load what the first call would otherwise load (once per process); nothing is planned."""
+
+    def cost_priors(self, task: Task) -> dict[str, float]:
+        """Priors of the cost model (fields of :class:`.cost.CostModel`) for calls on ``task`` and
+        its sub-tasks; empty: the model's own, measured on Fast Downward's translator."""
+        return {}

@@ -35,6 +35,12 @@ START_UP = 0.2
 SECONDS_PER_OPERATOR = 2.5e-4
 OVERCOUNT = 4.0
 SEARCH_SHARE = 0.15
+#: the priors when Fast Downward's search gets our own grounding (``fd_grounder="direct"``):
+#: grounding, FD's invariant synthesis and writing took 0.34 s for 5 184 operators (SokomindPlus
+#: 15x15) and 0.78 s for 11 782 (MazeNamo 10x10), about 7e-5 s an operator, against 2.1 s and
+#: 5.1 s for the translator; the search binary then reads the larger input itself (0.1 to 0.3 s
+#: of its time on those tasks before it searches), so the search share is higher
+DIRECT_PRIORS = {"start_up": 0.15, "seconds_per_operator": 7e-5, "search_share": 0.4}
 
 
 @dataclass

@@ -172,7 +172,8 @@ class FastDownward(SubtaskPlanner):
     stoppable = True
 
     def __init__(self, alias: str | None = "lama-first", search: str | None = None,
-                 translate_options: tuple[str, ...] = (), python: str | None = None, fork_translator: bool = True):
+                 translate_options: tuple[str, ...] = (), python: str | None = None, fork_translator: bool = True,
+                 grounder: str = "translator"):
         if alias and search:
             raise ConfigError("fd_alias / fd_search: give either a Fast Downward alias or a search "
                               "configuration, not both")
@@ -186,6 +187,9 @@ class FastDownward(SubtaskPlanner):
             raise ConfigError(f"fd_fork_translator: expected true or false, got {fork_translator!r}")
         # a fork runs this interpreter's translator: another Python's is run as a process of its own
         self.fork_translator = fork_translator and os.path.realpath(self.python) == os.path.realpath(sys.executable)
+        if grounder not in GROUNDERS:
+            raise ConfigError(f"fd_grounder: expected one of {', '.join(GROUNDERS)}, got {grounder!r}")
+        self.grounder = grounder
         self.downward = _downward_dir()
         self.driver = self.downward / "fast-downward.py"
         self.search_binary = self.downward / "builds" / "release" / "bin" / "downward"
@@ -236,8 +240,23 @@ class FastDownward(SubtaskPlanner):
         if self.fork_translator:
             _translator()
 
+    def direct_grounding(self, task: Task) -> bool:
+        """True when a call on ``task`` grounds it itself (``grounder="direct"``): a plain search
+        configuration, a typed STRIPS task, and ``translate_options`` (the translator's) not given."""
+        return (self.grounder == "direct" and self.search_args is not None and not self.translate_options
+                and task.strips)
+
+    def cost_priors(self, task: Task) -> dict[str, float]:
+        from .cost import DIRECT_PRIORS
+
+        return dict(DIRECT_PRIORS) if self.direct_grounding(task) else {}
+
     def solve(self, task: Task, time_limit: float, stop: threading.Event | None = None) -> PlanOutcome:
         """Plan for ``task``; a set ``stop`` ends the call at once (it then counts as timed out)."""
+        if self.direct_grounding(task):
+            outcome = self._solve_grounded(task, time_limit, stop)
+            if outcome is not None:
+                return outcome
         return self.plan(domain_pddl(task), problem_pddl(task), time_limit, action_costs=task.has_costs, stop=stop)
 
     def improve(self, task: Task, time_limit: float, on_plan: Callable[[tuple], None],
@@ -309,6 +328,49 @@ class FastDownward(SubtaskPlanner):
         return _outcome(code, timed_out, _read_plan(tmp, plan, complete_only=timed_out), time.monotonic() - start,
                         text, phases)
 
+    def _solve_grounded(self, task: Task, time_limit: float, stop: threading.Event | None) -> PlanOutcome | None:
+        """The call with our own grounding (:mod:`.sas`) in a forked child, then FD's search; None
+        when the task turns out to be beyond what that grounding writes (costs FD cannot take)."""
+        start = time.monotonic()
+        if time_limit < MIN_CALL_SECONDS or (stop is not None and stop.is_set()):
+            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
+        deadline = start + time_limit
+        tick = None if stop is None else stop.is_set
+        with watched_dir("llmflax-fd-") as tmp:
+            plan = os.path.join(tmp, "sas_plan")
+            log_path = os.path.join(tmp, "fd.log")
+            with open(log_path, "wb") as log_file:
+                run = run_forked(functools.partial(_ground_work, task, tmp, deadline), tmp, deadline, stop=tick)
+                log_file.write(run.log.encode("utf-8", "replace"))
+                log_file.flush()
+                translate = time.monotonic() - start
+                result = run.result or {}
+                if result.get("unsupported"):
+                    log.debug("direct grounding refused the task (%s); using the translator", result["unsupported"])
+                    return None
+                if run.timed_out or run.stopped or result.get("timed_out"):
+                    code, timed_out, phases = None, True, (translate, None)
+                elif run.result is None:
+                    code, timed_out, phases = (run.exit_code or 1), False, (translate, None)
+                elif result.get("unsolvable"):
+                    code, timed_out, phases = 10, False, (translate, 0.0)
+                else:
+                    search = self.cost_search_args() if task.has_costs else self.search_args
+                    code, timed_out, searched = self._search(tmp, plan, log_file, deadline, search, tick)
+                    phases = (translate, searched)
+            text = Path(log_path).read_text(errors="replace")
+            return _outcome(code, timed_out, _read_plan(tmp, plan, complete_only=timed_out),
+                            time.monotonic() - start, text, phases)
+
+    def _search(self, tmp: str, plan: str, log_file, deadline: float, search: list[str],
+                tick: Callable[[], bool] | None) -> tuple[int | None, bool, float]:
+        """FD's search on ``tmp/output.sas``; (exit code, timed out, seconds)."""
+        t1 = time.monotonic()
+        with open(os.path.join(tmp, "output.sas"), "rb") as sas:
+            code, timed_out = _run([str(self.search_binary), *search, "--internal-plan-file", plan],
+                                   tmp, log_file, deadline, stdin=sas, tick=tick)
+        return code, timed_out, time.monotonic() - t1
+
     def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str],
                 tick: Callable[[], bool] | None = None):
         """Translator, then search; (exit code, timed out, phase seconds)."""
@@ -327,17 +389,65 @@ class FastDownward(SubtaskPlanner):
         log_file.flush()
         if _RELAXED_UNSOLVABLE.search(Path(log_file.name).read_text(errors="replace")):
             return 10, False, (translate, 0.0)  # FD's "translate unsolvable": no search needed
+        code, timed_out, searched = self._search(tmp, plan, log_file, deadline, search, tick)
+        return code, timed_out, (translate, searched)
+
+
+#: who grounds a task for FD's search: FD's translator, or our own grounding written as its input
+GROUNDERS = ("translator", "direct")
+#: what the direct grounding prints: the ground operators it wrote (read like the translator's line)
+DIRECT_OPERATORS = "Direct grounding operators"
+
+
+def _ground_work(task: Task, tmp: str, deadline: float) -> dict:
+    """In the forked child: ground ``task``, write ``tmp/output.sas``; the result says what came of it."""
+    import gc
+
+    from ..errors import UnsupportedProblemError
+    from ..task.instantiate import GroundingTimeout, instantiate, relaxed_goal_reached
+    from .mutexes import lifted_groups
+    from .sas import sas_task
+
+    gc.freeze()
+    try:
+        Path("/proc/self/comm").write_text(GROUNDER_NAME)
+    except OSError:
+        pass
+    t0 = time.monotonic()
+    try:
+        grounding = instantiate(task, deadline=deadline)
         t1 = time.monotonic()
-        with open(os.path.join(tmp, "output.sas"), "rb") as sas:
-            code, timed_out = _run([str(self.search_binary), *search, "--internal-plan-file", plan],
-                                   tmp, log_file, deadline, stdin=sas, tick=tick)
-        return code, timed_out, (translate, time.monotonic() - t1)
+        if not relaxed_goal_reached(task, grounding):
+            print(f"Direct grounding: {len(grounding.actions)} ground actions [{t1 - t0:.3f}s wall-clock]")
+            print("No relaxed solution! Generating unsolvable task (direct grounding: the goal is unreachable)")
+            return {"unsolvable": True}
+        lifted = lifted_groups(task, grounding, tmp)
+        t2 = time.monotonic()
+        sas = sas_task(task, grounding, lifted)
+    except GroundingTimeout as exc:
+        print(exc)
+        return {"timed_out": True}
+    except UnsupportedProblemError as exc:
+        return {"unsupported": str(exc)}
+    print(f"Direct grounding: {len(grounding.actions)} ground actions, {len(grounding.reached)} reached facts "
+          f"[{t1 - t0:.3f}s wall-clock]")
+    print(f"Mutex groups (FD's invariant finder): {len(lifted)} [{t2 - t1:.3f}s wall-clock]")
+    if sas.unsolvable:
+        print("No relaxed solution! Generating unsolvable task (direct grounding: the goal is unreachable)")
+        return {"unsolvable": True}
+    Path(tmp, "output.sas").write_text(sas.text)
+    print(f"Direct grounding variables: {sas.variables}")
+    print(f"{DIRECT_OPERATORS}: {sas.operators}")
+    print(f"Building and writing the output: [{time.monotonic() - t2:.3f}s wall-clock]")
+    return {"operators": sas.operators}
 
 
 #: the translator's exit codes (FD's driver/returncodes.py) for what its ``__main__`` catches
 TRANSLATE_OUT_OF_MEMORY, TRANSLATE_OUT_OF_TIME, TRANSLATE_INPUT_ERROR = 20, 21, 31
 #: the forked translator's process name (``ps -o comm``, psutil's ``name()``)
 TRANSLATOR_NAME = "fd-translate"
+#: the forked direct grounding's process name
+GROUNDER_NAME = "llmflax-ground"
 
 
 @functools.lru_cache(maxsize=1)
@@ -436,7 +546,7 @@ def parse_plan(text: str) -> tuple[tuple[str, ...], ...]:
 
 
 _PLAN_COST = re.compile(r"^; cost = ", re.M)  # the last line FD writes to a plan file
-_OPERATORS = re.compile(r"^Translator operators: (\d+)", re.M)
+_OPERATORS = re.compile(r"^(?:Translator operators|Direct grounding operators): (\d+)", re.M)
 _TRANSLATED = re.compile(r"^Done! \[[\d.]+s CPU, ([\d.]+)s wall-clock\]", re.M)
 _SEARCHED = re.compile(r"\] Search time: ([\d.]+)s", re.M)
 

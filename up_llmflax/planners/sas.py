@@ -1,0 +1,257 @@
+"""Fast Downward's input (the SAS+ text its search reads) written from our own grounding.
+
+Fast Downward's translator spends most of a MazeNamo sub-task's time on what this module does
+more simply: it grounds the task (:func:`up_llmflax.task.instantiate.instantiate`), and instead of
+synthesising invariants to merge facts into multi-valued variables it gives every fact that can
+change a binary variable of its own (value 0 ``Atom p(a)``, value 1 ``NegatedAtom p(a)``), with no
+mutex groups.  A fact no reachable action changes is a constant: a precondition on it holds or
+rules the action out, and it is no variable.  An action whose effects change nothing is left out;
+an effect that sets what the precondition already requires becomes a prevail condition.  When an
+action both adds and deletes a fact, the add wins (PDDL's and Fast Downward's semantics).
+
+The search is the same binary; only its input differs.  Costs: an action's cost must be a
+non-negative integer (a number, or a static function the task values); otherwise
+:class:`~up_llmflax.errors.UnsupportedProblemError` (the caller then uses FD's translator).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import UnsupportedProblemError
+from ..task.instantiate import Grounding
+from ..task.model import EQUALITY, Task
+from .mutexes import choose_groups, ground_groups
+
+
+@dataclass(frozen=True)
+class SasTask:
+    """The text for FD's search, and what it holds; ``unsolvable`` when the goal is not even
+    reachable in the delete relaxation (``text`` is then None)."""
+
+    text: str | None
+    variables: int
+    operators: int
+    unsolvable: bool = False
+
+
+def _atom(fact: tuple) -> str:
+    return f"{fact[0]}({', '.join(fact[1:])})"
+
+
+def _cost(task: Task, schema, args: tuple[str, ...], has_costs: bool) -> int:
+    cost = schema.cost
+    if cost is None:
+        return 0 if has_costs else 1
+    if isinstance(cost, tuple):
+        binding = dict(zip((p for p, _ in schema.parameters), args))
+        term = (cost[0], *(binding.get(a, a) for a in cost[1:]))
+        if term not in task.numeric:
+            raise UnsupportedProblemError(f"action {schema.name} {' '.join(args)}: no value for its cost {term}")
+        cost = task.numeric[term]
+    if cost < 0 or cost != int(cost):
+        raise UnsupportedProblemError(f"action {schema.name} {' '.join(args)}: cost {cost} is not a "
+                                      "non-negative integer (Fast Downward's input needs one)")
+    return int(cost)
+
+
+def _compile(schema, static: frozenset[str]):
+    """A schema's fluent preconditions and effects as (predicate, value positions), the values being
+    its arguments followed by the constants it names."""
+    params = [p for p, _ in schema.parameters]
+    slots = {p: i for i, p in enumerate(params)}
+    consts: list[str] = []
+
+    def ref(fact):
+        idx = []
+        for a in fact[1:]:
+            if a not in slots:
+                slots[a] = len(params) + len(consts)
+                consts.append(a)
+            idx.append(slots[a])
+        return fact[0], tuple(idx)
+
+    fluent = [lit for lit in schema.preconditions if lit.fact[0] != EQUALITY and lit.fact[0] not in static]
+    pre = [ref(lit.fact) for lit in fluent if lit.positive]
+    neg = [ref(lit.fact) for lit in fluent if not lit.positive]
+    adds = [ref(f) for f in schema.add_effects]
+    dels = [ref(f) for f in schema.del_effects]
+    return schema, tuple(consts), pre, neg, adds, dels
+
+
+def sas_task(task: Task, grounding: Grounding, lifted: list[list[tuple]] | None = None) -> SasTask:
+    """The SAS+ text of ``task`` from its ``grounding`` (see the module docstring); ``lifted``: its
+    mutex groups (:func:`.mutexes.lifted_groups`), which make multi-valued variables (None: every
+    variable binary)."""
+    static = grounding.static
+    compiled = [_compile(s, static) for s in task.actions]
+    ground = []  # (schema, args, pre, neg, adds, dels) with facts ground
+    added: set[tuple] = set()
+    deleted: set[tuple] = set()
+    for si, args in grounding.actions:
+        s, consts, pre_t, neg_t, add_t, del_t = compiled[si]
+        vals = args + consts
+        get = vals.__getitem__
+        pre = [(p, *map(get, idx)) for p, idx in pre_t]
+        neg = [(p, *map(get, idx)) for p, idx in neg_t]
+        adds = [(p, *map(get, idx)) for p, idx in add_t]
+        dels = [(p, *map(get, idx)) for p, idx in del_t]
+        added.update(adds)
+        deleted.update(dels)
+        ground.append((s, args, pre, neg, adds, dels))
+    init = task.init
+    variable_facts = {f for f in added if f not in init} | {f for f in deleted if f in init}
+    negative = {f for *_, neg, _a, _d in ground for f in neg} | {lit.fact for lit in task.goal if not lit.positive}
+    grounded = ground_groups(lifted, variable_facts) if lifted else []
+    chosen = choose_groups([[f for f in g if f not in negative] for g in grounded], variable_facts)
+    value: dict[tuple, tuple[int, int]] = {}   # fact -> (variable, value)
+    domains: list[list[str]] = []
+    initial: list[int] = []
+    covered = {f for g in chosen for f in g}
+    # numbered as FD's translator numbers them before it orders them: groups and the facts no group
+    # covers (binary variables), sorted by their facts
+    encoding = sorted([sorted(g) for g in chosen] + [[f] for f in variable_facts if f not in covered])
+    binary = [len(g) == 1 for g in encoding]
+    for v, group in enumerate(encoding):
+        for k, f in enumerate(group):
+            value[f] = (v, k)
+        if binary[v]:
+            domains.append([f"Atom {_atom(group[0])}", f"NegatedAtom {_atom(group[0])}"])
+            initial.append(0 if group[0] in init else 1)
+            continue
+        domains.append([f"Atom {_atom(f)}" for f in group] + ["<none of those>"])
+        true = [k for k, f in enumerate(group) if f in init]
+        if len(true) > 1:
+            raise UnsupportedProblemError(f"mutex group {[_atom(f) for f in group]}: "
+                                          f"{len(true)} of its facts hold initially")
+        initial.append(true[0] if true else len(group))
+    none = [len(d) - 1 for d in domains]  # a group's "none of those"; a binary variable's "false"
+
+    def condition(fact: tuple, positive: bool, into: dict) -> bool:
+        """Add the condition to ``into``; False if it can never hold."""
+        vv = value.get(fact)
+        if vv is None:  # a constant: true iff initially true
+            return (fact in init) == positive
+        v, x = vv
+        if not positive:  # only binary variables hold negated facts
+            x = 1
+        if into.get(v, x) != x:
+            return False
+        into[v] = x
+        return True
+
+    goal: dict[int, int] = {}
+    for lit in task.goal:
+        if lit.fact[0] == EQUALITY:
+            if (lit.fact[1] == lit.fact[2]) != lit.positive:
+                return SasTask(None, len(domains), 0, unsolvable=True)
+            continue
+        if not condition(lit.fact, lit.positive, goal):
+            return SasTask(None, len(domains), 0, unsolvable=True)
+
+    has_costs = task.has_costs
+    ops: list[_Operator] = []
+    for s, args, pre, neg, adds, dels in ground:
+        cond: dict[int, int] = {}
+        if not all(condition(f, True, cond) for f in pre) or not all(condition(f, False, cond) for f in neg):
+            continue
+        eff: dict[int, int] = {}
+        when: dict[int, int] = {}  # variable -> the value it is set to "none" from, if it has it
+        for f in dels:
+            vv = value.get(f)
+            if vv is None:
+                continue
+            v, x = vv
+            if binary[v]:
+                eff[v] = 1
+            elif cond.get(v) == x:
+                eff[v] = none[v]
+            elif v not in cond:
+                when[v] = x
+        for f in adds:  # after the deletes: an add wins
+            vv = value.get(f)
+            if vv is not None:
+                eff[vv[0]] = vv[1]
+                when.pop(vv[0], None)
+        eff = {v: x for v, x in eff.items() if cond.get(v) != x}
+        if eff or when:
+            ops.append(_Operator(f"{s.name} {' '.join(args)}".rstrip(), cond, eff, when,
+                                 _cost(task, s, args, has_costs)))
+    mutexes = [[value[f] for f in g] for g in grounded if len(g) > 1]
+    order = _variable_order(len(domains), ops, goal)
+    return _write(order, domains, initial, none, mutexes, goal, ops, has_costs)
+
+
+@dataclass
+class _Operator:
+    name: str
+    cond: dict[int, int]
+    eff: dict[int, int]
+    when: dict[int, int]
+    cost: int
+
+    # what FD's causal graph reads (``variable_order.CausalGraph``)
+    @property
+    def prevail(self) -> list[tuple[int, int]]:
+        return [(v, x) for v, x in self.cond.items() if v not in self.eff]
+
+    @property
+    def pre_post(self) -> list[tuple[int, int, int, list]]:
+        return [(v, self.cond.get(v, -1), x, []) for v, x in self.eff.items()] + \
+            [(v, -1, -1, [(v, x)]) for v, x in self.when.items()]
+
+
+def _variable_order(n: int, ops: list[_Operator], goal: dict[int, int]) -> list[int]:
+    """The variables in FD's translator's order (its causal-graph ordering), those that cannot
+    matter for the goal (no path to it in the causal graph) left out."""
+    from types import SimpleNamespace
+
+    from fast_downward.translate.variable_order import CausalGraph
+
+    task = SimpleNamespace(operators=ops, axioms=[], variables=SimpleNamespace(ranges=[0] * n),
+                           goal=SimpleNamespace(pairs=list(goal.items())))
+    graph = CausalGraph(task)
+    necessary = graph.calculate_important_vars(task.goal)
+    return [v for v in graph.get_ordering() if necessary[v]]
+
+
+def _write(order, domains, initial, none, mutexes, goal, ops: list[_Operator], has_costs: bool) -> SasTask:
+    new = {v: i for i, v in enumerate(order)}
+    # a group's "none of those" that no action sets and the initial state does not hold is left out
+    # (FD's translator finds these unreachable values too): the last value, so no other one moves
+    none_set = {v for v in range(len(domains)) if initial[v] == none[v]}
+    for op in ops:
+        none_set.update(op.when)
+        none_set.update(v for v, x in op.eff.items() if x == none[v])
+    domains = [d if len(d) == 2 or v in none_set else d[:-1] for v, d in enumerate(domains)]
+    out = ["begin_version\n3\nend_version", f"begin_metric\n{1 if has_costs else 0}\nend_metric", str(len(order))]
+    for i, v in enumerate(order):
+        out.append(f"begin_variable\nvar{i}\n-1\n{len(domains[v])}\n" + "\n".join(domains[v]) + "\nend_variable")
+    groups = [[(new[v], x) for v, x in g if v in new] for g in mutexes]
+    groups = [g for g in groups if len({v for v, _ in g}) > 1]
+    out.append(str(len(groups)))
+    for g in groups:
+        out.append(f"begin_mutex_group\n{len(g)}\n" + "".join(f"{v} {x}\n" for v, x in g) + "end_mutex_group")
+    out.append("begin_state\n" + "\n".join(str(initial[v]) for v in order) + "\nend_state")
+    out.append(f"begin_goal\n{len(goal)}\n" + "".join(f"{new[v]} {x}\n" for v, x in sorted(goal.items(), key=lambda g: new[g[0]]))
+               + "end_goal")
+    written = []
+    # conditions and effects in the variables' order before ordering (FD's translator sorts them
+    # then and keeps that order): which order the search reads them in changes its tie-breaking,
+    # and with it its time, by up to 5x on SokomindPlus; FD's own is the reference we keep
+    for op in sorted(ops, key=lambda o: o.name):  # as FD's translator sorts them
+        effects = sorted([(v, op.cond.get(v, -1), x, "") for v, x in op.eff.items() if v in new] +
+                         [(v, -1, none[v], f"1 {new[v]} {x} ") for v, x in op.when.items() if v in new])
+        if not effects:
+            continue
+        prevail = [(new[v], x) for v, x in sorted(op.cond.items()) if v in new and v not in op.eff]
+        lines = ["begin_operator", op.name, str(len(prevail))]
+        lines += [f"{v} {x}" for v, x in prevail]
+        lines.append(str(len(effects)))
+        lines += [f"{cond or '0 '}{new[v]} {pre} {x}" for v, pre, x, cond in effects]
+        lines += [str(op.cost), "end_operator"]
+        written.append("\n".join(lines))
+    out.append(str(len(written)))
+    out.extend(written)
+    out.append("0")
+    return SasTask("\n".join(out) + "\n", len(order), len(written))
