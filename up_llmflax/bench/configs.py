@@ -95,7 +95,7 @@ LABELS = {"default": "Default", "default-parallel": "Default, parallel=2 (two co
 FIXED = {
     "default": {},  # LLMFlaxPlanner() as it is: rules and scorer "auto" (shipped, else analytic and relaxed)
     "default-parallel": {"parallel": 2},  # uses two cores: never compare it with single-core rows as a peer
-    "pure-fd": {"config": "pure"},
+    "pure-fd": {"config": "pure", "fd_grounder": "translator"},  # plain FD, its own translator, whatever our default
     "ploi": {"config": "ploi", "scorer": "gnn"},
     "flax-manual": {"config": "flax", "scorer": "gnn", "rules": "manual"},
     "flax-paper": {"config": "paper", "scorer": "gnn", "rules": "manual"},
