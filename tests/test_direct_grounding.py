@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings, strategies as st
 
+import up_llmflax  # noqa: F401  (registers the engine with UP)
 from conftest import DATA, MAZE_DOMAIN, fd_processes, fd_temp_dirs, shared_path, up_problem, up_validate
 from test_relaxed_exploration import ACTIONS, STATIC, ground_actions, parsed, reference_h_add, tasks
 from up_llmflax.errors import ConfigError
@@ -159,8 +160,6 @@ IPC = ["blocks", "elevators", "freecell", "gripper", "logistics", "miconic", "tr
 def test_plans_of_the_engine_with_direct_grounding_are_valid(case):
     from unified_planning.engines import PlanGenerationResultStatus as UPStatus
     from unified_planning.shortcuts import OneshotPlanner
-
-    import up_llmflax  # noqa: F401
 
     problem = up_problem(*case)
     with OneshotPlanner(name="llmflax", params={"fd_grounder": "direct"}) as planner:

@@ -54,7 +54,7 @@ DEFAULTS: dict[str, Any] = {
     "fd_search": None,
     "fd_translate_options": (),
     "fd_fork_translator": True,  # FD's translator in a fork of this process (False: a fresh Python each call)
-    "fd_grounder": "translator",  # who grounds a sub-task for FD's search: "translator" (FD's) or "direct" (ours)
+    "fd_grounder": "direct",  # who grounds a sub-task for FD's search: "direct" (ours, as FD's input) or "translator"
     "seed": 0,              # the LLM's sampling seed unless llm gives one
     "margin": 0.3,          # seconds kept back from the timeout to build the result
     # 2: plain Fast Downward on the full task beside the loop (a second core), the first answer wins
