@@ -15,6 +15,11 @@ operator); a call that timed out before the translator finished says the set cos
 its limit.  The overcount grows with the set, so a prediction for a set larger than every
 calibrated one uses the prior overcount, never a smaller one seen on a small set.
 
+The priors are the translator's; a planner gives its own through
+:meth:`~.base.SubtaskPlanner.cost_priors` (Fast Downward fed by our own grounding,
+``fd_grounder="direct"``, grounds about four times faster: :data:`DIRECT_PRIORS`), and the
+calibration is the same for both.
+
 ``predict`` is an estimate, not a promise: the loop uses it to skip calls that cannot finish in
 the time they would get and to size its growth steps, with a safety factor.
 """

@@ -9,7 +9,10 @@ FD's translator modules is imported once: a fresh Python for it would cost its s
 those imports again on every call (about 0.2 s, most of a small sub-task's time).
 Aliases that need the driver (portfolios, ``--if-unit-cost`` configurations such as
 ``seq-sat-lama-2011``) go through FD's driver.  On timeout or interruption the whole group is
-killed.  FD's exit code becomes a :class:`~up_llmflax.results.Status`, and its log is kept on the
+killed.  With ``grounder="direct"`` a typed STRIPS task is not translated: our own grounding
+(:mod:`up_llmflax.task.instantiate`, :mod:`.mutexes`, :mod:`.sas`) writes the search's input in a
+forked child, the translator's output at a fraction of its time.  FD's exit code becomes a
+:class:`~up_llmflax.results.Status`, and its log is kept on the
 outcome, together with what the attempt cost: ground operators, translator and search seconds.
 """
 
