@@ -1,16 +1,26 @@
 """Fast Downward's input (the SAS+ text its search reads) written from our own grounding.
 
-Fast Downward's translator spends most of a MazeNamo sub-task's time on what this module does
-more simply: it grounds the task (:func:`up_llmflax.task.instantiate.instantiate`), and instead of
-synthesising invariants to merge facts into multi-valued variables it gives every fact that can
-change a binary variable of its own (value 0 ``Atom p(a)``, value 1 ``NegatedAtom p(a)``), with no
-mutex groups.  A fact no reachable action changes is a constant: a precondition on it holds or
-rules the action out, and it is no variable.  An action whose effects change nothing is left out;
-an effect that sets what the precondition already requires becomes a prevail condition.  When an
-action both adds and deletes a fact, the add wins (PDDL's and Fast Downward's semantics).
+Fast Downward's translator spends most of a MazeNamo sub-task's time grounding and translating;
+this module writes what it would write, from :func:`up_llmflax.task.instantiate.instantiate`:
 
-The search is the same binary; only its input differs.  Costs: an action's cost must be a
-non-negative integer (a number, or a static function the task values); otherwise
+* **variables**: the mutex groups of :mod:`.mutexes` (FD's invariant synthesis), chosen largest
+  first, each a variable with a value per fact and ``<none of those>`` (left out when nothing
+  reaches it); every other fact that can change is a binary variable (``Atom p(a)`` /
+  ``NegatedAtom p(a)``), as is every fact a precondition or the goal needs false.  A fact no
+  reachable action changes is a constant: a condition on it holds or rules the action out.
+* **order**: the variables numbered as the translator numbers them (sorted by their facts), then
+  put in FD's causal-graph order (its ``variable_order`` code), those that cannot matter for the
+  goal left out; operators sorted by name, each one's conditions and effects sorted by the
+  numbering before the order, as the translator leaves them.  The search's time depends on this
+  order (see docs/BENCHMARKS.md); on the benchmark tasks we compared, the text from the initial
+  state on is the translator's, byte for byte.
+* **operators**: an effect that sets what the precondition requires is a prevail condition; an
+  action that changes nothing is left out; when an action both adds and deletes a fact, the add
+  wins (PDDL's and FD's semantics); a delete of a group's fact the precondition does not require
+  is a conditional effect (if it holds, the variable becomes ``<none of those>``).
+
+Without mutex groups (``lifted=None``) every variable is binary.  Costs: an action's cost must be
+a non-negative integer (a number, or a static function the task values); otherwise
 :class:`~up_llmflax.errors.UnsupportedProblemError` (the caller then uses FD's translator).
 """
 
