@@ -416,6 +416,7 @@ def _ground_work(task: Task, tmp: str, deadline: float) -> dict:
         Path("/proc/self/comm").write_text(GROUNDER_NAME)
     except OSError:
         pass
+    os.chdir(tmp)  # works in its call's folder, as every Fast Downward process of ours does
     t0 = time.monotonic()
     try:
         grounding = instantiate(task, deadline=deadline)
