@@ -114,7 +114,7 @@ def test_without_mutex_groups_every_variable_is_binary():
 def test_groups_cover_largest_first_and_leave_no_fact_twice():
     facts = {("a", str(i)) for i in range(6)}
     groups = [[("a", "0"), ("a", "1")], [("a", "1"), ("a", "2"), ("a", "3")], [("a", "4")], [("a", "0"), ("a", "5")]]
-    chosen = choose_groups(groups, facts)
+    chosen = choose_groups(groups)
     assert chosen[0] == [("a", "1"), ("a", "2"), ("a", "3")]
     flat = [f for g in chosen for f in g]
     assert len(flat) == len(set(flat)) and all(len(g) > 1 for g in chosen)
@@ -208,8 +208,10 @@ def test_what_the_grounding_does_not_take_goes_to_the_translator(direct, tmp_pat
     fractional = re.sub(r"\(= \(distance ([^)]*)\) (\d+)\)", r"(= (distance \1) \2.5)", costs, count=1)
     (tmp_path / "p.pddl").write_text(fractional)
     task = task_from_pddl(DATA / "features" / "costs_domain.pddl", tmp_path / "p.pddl")
+    assert not direct.direct_grounding(task)  # decided before any grounding
     out = direct.solve(task, 30)  # FD's translator rounds nothing either: it refuses, or plans
     assert "Direct grounding operators" not in out.log
+    assert "Parsing" in out.log  # the translator ran
     assert out.status in (Status.SOLVED, Status.ERROR)
 
 

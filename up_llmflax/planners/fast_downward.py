@@ -40,6 +40,8 @@ from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
 from .child import kill_group, run_forked, wait_pid
+from .cost import DIRECT_PRIORS
+from .sas import integer_costs
 from .reaper import REAPER, watched_dir
 
 log = logging.getLogger(__name__)
@@ -245,13 +247,12 @@ class FastDownward(SubtaskPlanner):
 
     def direct_grounding(self, task: Task) -> bool:
         """True when a call on ``task`` grounds it itself (``grounder="direct"``): a plain search
-        configuration, a typed STRIPS task, and ``translate_options`` (the translator's) not given."""
+        configuration, a typed STRIPS task with integer costs, and ``translate_options`` (the
+        translator's) not given."""
         return (self.grounder == "direct" and self.search_args is not None and not self.translate_options
-                and task.strips)
+                and task.strips and integer_costs(task))
 
     def cost_priors(self, task: Task) -> dict[str, float]:
-        from .cost import DIRECT_PRIORS
-
         return dict(DIRECT_PRIORS) if self.direct_grounding(task) else {}
 
     def solve(self, task: Task, time_limit: float, stop: threading.Event | None = None) -> PlanOutcome:
@@ -268,8 +269,8 @@ class FastDownward(SubtaskPlanner):
         handed to ``on_plan`` as soon as the file is complete; returns when the configuration has
         finished, the time is up or ``stop`` is set (the last plan, if any, in the outcome)."""
         start = time.monotonic()
-        if time_limit < MIN_CALL_SECONDS:
-            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
+        if _no_time(time_limit, None):
+            return _NOT_STARTED
         with watched_dir("llmflax-fd-") as tmp:
             d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
             Path(d).write_text(domain_pddl(task))
@@ -307,8 +308,8 @@ class FastDownward(SubtaskPlanner):
         the task has action costs, which the search then takes into account).  A set ``stop`` ends
         the call within :data:`TICK_SECONDS` (it then counts as timed out)."""
         start = time.monotonic()
-        if time_limit < MIN_CALL_SECONDS or (stop is not None and stop.is_set()):
-            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
+        if _no_time(time_limit, stop):
+            return _NOT_STARTED
         deadline = start + time_limit
         with watched_dir("llmflax-fd-") as tmp:
             return self._plan_in(tmp, domain_text, problem_text, start, deadline, action_costs,
@@ -335,8 +336,8 @@ class FastDownward(SubtaskPlanner):
         """The call with our own grounding (:mod:`.sas`) in a forked child, then FD's search; None
         when the task turns out to be beyond what that grounding writes (costs FD cannot take)."""
         start = time.monotonic()
-        if time_limit < MIN_CALL_SECONDS or (stop is not None and stop.is_set()):
-            return PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
+        if _no_time(time_limit, stop):
+            return _NOT_STARTED
         deadline = start + time_limit
         tick = None if stop is None else stop.is_set
         with watched_dir("llmflax-fd-") as tmp:
@@ -396,10 +397,20 @@ class FastDownward(SubtaskPlanner):
         return code, timed_out, (translate, searched)
 
 
+#: the outcome of a call that had no time to start
+_NOT_STARTED = PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
+
+
+def _no_time(time_limit: float, stop: threading.Event | None) -> bool:
+    return time_limit < MIN_CALL_SECONDS or (stop is not None and stop.is_set())
+
+
 #: who grounds a task for FD's search: FD's translator, or our own grounding written as its input
 GROUNDERS = ("translator", "direct")
 #: what the direct grounding prints: the ground operators it wrote (read like the translator's line)
 DIRECT_OPERATORS = "Direct grounding operators"
+#: what it prints for a goal unreachable in the delete relaxation (read like the translator's line)
+_DIRECT_UNSOLVABLE = "No relaxed solution! Generating unsolvable task (direct grounding: the goal is unreachable)"
 
 
 def _ground_work(task: Task, tmp: str, deadline: float) -> dict:
@@ -423,7 +434,7 @@ def _ground_work(task: Task, tmp: str, deadline: float) -> dict:
         t1 = time.monotonic()
         if not relaxed_goal_reached(task, grounding):
             print(f"Direct grounding: {len(grounding.actions)} ground actions [{t1 - t0:.3f}s wall-clock]")
-            print("No relaxed solution! Generating unsolvable task (direct grounding: the goal is unreachable)")
+            print(_DIRECT_UNSOLVABLE)
             return {"unsolvable": True}
         lifted = lifted_groups(task, grounding, tmp)
         t2 = time.monotonic()
@@ -437,7 +448,7 @@ def _ground_work(task: Task, tmp: str, deadline: float) -> dict:
           f"[{t1 - t0:.3f}s wall-clock]")
     print(f"Mutex groups (FD's invariant finder): {len(lifted)} [{t2 - t1:.3f}s wall-clock]")
     if sas.unsolvable:
-        print("No relaxed solution! Generating unsolvable task (direct grounding: the goal is unreachable)")
+        print(_DIRECT_UNSOLVABLE)
         return {"unsolvable": True}
     Path(tmp, "output.sas").write_text(sas.text)
     print(f"Direct grounding variables: {sas.variables}")

@@ -90,9 +90,9 @@ def ground_groups(lifted: list[list[tuple]], facts: set[tuple]) -> list[list[tup
     return out
 
 
-def choose_groups(groups: list[list[tuple]], facts: set[tuple]) -> list[list[tuple]]:
-    """A partial cover of ``facts`` by groups, largest first (as FD's translator chooses): a chosen
-    group's facts leave every other group; groups of one fact are not chosen."""
+def choose_groups(groups: list[list[tuple]]) -> list[list[tuple]]:
+    """A partial cover of the groups' facts, largest group first (as FD's translator chooses): a
+    chosen group's facts leave every other group; groups of one fact are not chosen."""
     live = [set(g) for g in groups]
     by_fact: dict[tuple, list[int]] = defaultdict(list)
     for i, g in enumerate(live):

@@ -49,6 +49,18 @@ def _atom(fact: tuple) -> str:
     return f"{fact[0]}({', '.join(fact[1:])})"
 
 
+def _whole(value) -> bool:
+    return value >= 0 and value == int(value)
+
+
+def integer_costs(task: Task) -> bool:
+    """True when every action cost the task can give is a non-negative integer (what Fast
+    Downward's input takes): checked on the schemas' numbers and the task's static values, before
+    any grounding."""
+    return all(_whole(a.cost) for a in task.actions if isinstance(a.cost, (int, float))) and \
+        all(_whole(v) for v in task.numeric.values())
+
+
 def _cost(task: Task, schema, args: tuple[str, ...], has_costs: bool) -> int:
     cost = schema.cost
     if cost is None:
@@ -59,7 +71,7 @@ def _cost(task: Task, schema, args: tuple[str, ...], has_costs: bool) -> int:
         if term not in task.numeric:
             raise UnsupportedProblemError(f"action {schema.name} {' '.join(args)}: no value for its cost {term}")
         cost = task.numeric[term]
-    if cost < 0 or cost != int(cost):
+    if not _whole(cost):
         raise UnsupportedProblemError(f"action {schema.name} {' '.join(args)}: cost {cost} is not a "
                                       "non-negative integer (Fast Downward's input needs one)")
     return int(cost)
@@ -113,7 +125,7 @@ def sas_task(task: Task, grounding: Grounding, lifted: list[list[tuple]] | None 
     variable_facts = {f for f in added if f not in init} | {f for f in deleted if f in init}
     negative = {f for *_, neg, _a, _d in ground for f in neg} | {lit.fact for lit in task.goal if not lit.positive}
     grounded = ground_groups(lifted, variable_facts) if lifted else []
-    chosen = choose_groups([[f for f in g if f not in negative] for g in grounded], variable_facts)
+    chosen = choose_groups([[f for f in g if f not in negative] for g in grounded])
     value: dict[tuple, tuple[int, int]] = {}   # fact -> (variable, value)
     domains: list[list[str]] = []
     initial: list[int] = []
