@@ -336,7 +336,10 @@ class Context:
         limit = self.time_left(until)
         self.tried[kept] = limit
         out = self.plan_on(stage, sub, until, detail)
-        self.cost.observe(kept, out, limit)
+        if self.aware and self.clock() < self.deadline:
+            # only a loop that predicts learns, and only while it can still use what it learns:
+            # the estimate of a set never predicted (the full task in `pure`) costs seconds
+            self.cost.observe(kept, out, limit)
         if out.status != Status.TIMEOUT:
             self.tried[kept] = float("inf")
         if not full:
