@@ -65,6 +65,22 @@ def _downward_dir() -> Path:
     return path
 
 
+#: search configurations of ours, named like FD's aliases and accepted wherever they are.
+#: ``lama-first-typed`` is ``lama-first`` with type-based exploration (Xie, Müller & Holte, AAAI
+#: 2014) as a fifth queue of its alternation: now and then it expands a state drawn at random from
+#: a bucket of (FF value, depth), which gets a greedy search off the plateaus where ``lama-first``
+#: wanders for seconds.  Boosted preferred-operator queues (1000, as LAMA's) keep it on
+#: ``lama-first``'s path while that makes progress, so on tasks without such plateaus both expand
+#: nearly the same states.
+SEARCH_ALIASES: dict[str, str] = {
+    "lama-first-typed": (
+        "let(hlm,eval_modify_costs(landmark_sum(lm_factory=lm_reasonable_orders_hps(lm_rhw()),pref=false),"
+        "cost_type=one),let(hff,eval_modify_costs(ff(),cost_type=one),"
+        "lazy(alt([single(hff),single(hff,pref_only=true),single(hlm),single(hlm,pref_only=true),"
+        "type_based([hff,g()])],boost=1000),preferred=[hff,hlm],cost_type=one,reopen_closed=false)))"),
+}
+
+
 @functools.lru_cache(maxsize=1)
 def fd_aliases() -> tuple[dict[str, list[str]], frozenset[str]]:
     """FD's own aliases (name -> search arguments, as its driver passes them) and portfolio names.
@@ -171,7 +187,8 @@ def _cpu_limit(pid: int, deadline: float) -> None:
 
 
 class FastDownward(SubtaskPlanner):
-    """A configured Fast Downward: an alias (default ``lama-first``) or a search string."""
+    """A configured Fast Downward: an alias (default ``lama-first``; FD's or one of
+    :data:`SEARCH_ALIASES`) or a search string."""
 
     name = "fast-downward"
     stoppable = True
@@ -218,25 +235,29 @@ class FastDownward(SubtaskPlanner):
         """The search binary's arguments when it can be run directly, else None (use the driver)."""
         if self.search:
             return ["--search", self.search]
+        if self.alias in SEARCH_ALIASES:
+            return ["--search", SEARCH_ALIASES[self.alias]]
         aliases, portfolios = fd_aliases()
         if self.alias in portfolios:
             return None
         if self.alias not in aliases:
             raise ConfigError(f"fd_alias: Fast Downward has no alias {self.alias!r}; aliases: "
-                              f"{', '.join(sorted(aliases))}; portfolios: {', '.join(sorted(portfolios))}")
+                              f"{', '.join(sorted([*aliases, *SEARCH_ALIASES]))}; portfolios: "
+                              f"{', '.join(sorted(portfolios))}")
         args = aliases[self.alias]
         return None if any(a.startswith("--if-") or a == "--always" for a in args) else args
 
     def command(self, domain: str, problem: str, plan: str) -> list[str]:
         """The driver's command line (for configurations the driver has to run)."""
         cmd = [self.python, str(self.driver), "--plan-file", plan]
-        if self.alias:
+        search = self.search or SEARCH_ALIASES.get(self.alias or "")
+        if self.alias and not search:
             cmd += ["--alias", self.alias]
         cmd += [domain, problem]
         if self.translate_options:
             cmd += ["--translate-options", *self.translate_options]
-        if self.search:
-            cmd += ["--search-options", "--search", self.search]
+        if search:
+            cmd += ["--search-options", "--search", search]
         return cmd
 
     def prepare(self) -> None:
