@@ -89,6 +89,26 @@ def test_alias_and_search_are_exclusive_and_an_unknown_alias_is_refused_at_once(
         fd.FastDownward(alias="lama-frist")
 
 
+@pytest.mark.parametrize("name", sorted(fd.SEARCH_ALIASES))
+def test_our_named_search_configurations_run_like_fd_aliases(name):
+    # FD parses each one (a typo in the string would make it refuse the tiny task), it plans on
+    # the translator's and on our grounding's input, and it is listed beside FD's own aliases
+    planner = fd.FastDownward(alias=name)
+    assert planner.search_args == ["--search", fd.SEARCH_ALIASES[name]]
+    planner._check_search()
+    task = task_from_pddl(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
+    for grounder in fd.GROUNDERS:
+        out = fd.FastDownward(alias=name, grounder=grounder).solve(task, 20)
+        assert out.status == Status.SOLVED and check_plan(task, out.plan).valid, (grounder, out.log[-500:])
+    # an alias, not a search string of the user's: tasks with costs get LAMA's cost+1 like lama-first
+    assert "cost_type=plusone" in " ".join(planner.cost_search_args())
+    # and the driver, when a caller goes through it, gets it as its search options
+    cmd = planner.command("d.pddl", "p.pddl", "plan")
+    assert "--alias" not in cmd and cmd[-2:] == ["--search", fd.SEARCH_ALIASES[name]]
+    with pytest.raises(ConfigError, match=f"no alias 'lama-frist'.*{name}"):
+        fd.FastDownward(alias="lama-frist")
+
+
 def test_search_configuration_and_anytime_plans(tmp_path):
     d, p = texts(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
     out = fd.FastDownward(alias=None, search="astar(blind())").plan(d, p, 20)

@@ -82,8 +82,6 @@ FIRST_SHARE = 0.1
 GROWTH = 2.0
 #: Grow also proposes these shares of the ring (the neighbours of the last set), best-scored first
 RING_PARTS = (("quarter ring", 0.25), ("half ring", 0.5))
-#: ``Budget.search_bound_full``: this many pruned sets in a row timed out in search
-SEARCH_BOUND_RUN = 2
 #: ``Budget.full_instead_share`` weighs sets only when the full task's predicted seconds past the
 #: start-up are at least this many (below, every choice costs about the same)
 FULL_INSTEAD_MIN_SECONDS = 0.5
@@ -116,10 +114,11 @@ class Budget:
     #: ours: Grow also proposes a quarter and a half of the ring around the last set (its
     #: best-scored neighbours), built on the diagnosed objects when there are some
     partial_rings: bool = True
-    #: ours: after ``SEARCH_BOUND_RUN`` pruned sets in a row timed out in search (the translator
+    #: ours: after ``search_bound_run`` pruned sets in a row timed out in search (the translator
     #: finished and search took most of the call), Grow plans the full task next with the time
     #: left, when it is predicted to fit: a larger pruned set only makes the search harder
     search_bound_full: bool = True
+    search_bound_run: int = 2
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -136,6 +135,9 @@ class Budget:
             raise ConfigError(f"full_task_factor must be positive, got {self.full_task_factor}")
         if not self.full_instead_share > 0:
             raise ConfigError(f"full_instead_share must be positive, got {self.full_instead_share}")
+        if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
+                or self.search_bound_run < 1:
+            raise ConfigError(f"search_bound_run must be a whole number of at least 1, got {self.search_bound_run!r}")
 
 
 #: the outcome of a call that was not made because it was predicted not to finish
@@ -232,7 +234,7 @@ class Context:
         """True when the last pruned sets timed out in search (``Budget.search_bound_full``) and
         the full task, not planned elsewhere and not yet tried with the time left now (a first
         short try of a task predicted cheap does not count), is predicted to fit in that time."""
-        if not (self.aware and self.budget.search_bound_full and self.search_timeouts >= SEARCH_BOUND_RUN):
+        if not (self.aware and self.budget.search_bound_full and self.search_timeouts >= self.budget.search_bound_run):
             return False
         if self.tried.get(self.everything, -1.0) >= self.time_left() - 0.5:
             return False
