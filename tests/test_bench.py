@@ -123,7 +123,7 @@ def test_report_orders_configurations_as_asked():
 def test_named_configurations_resolve_and_fingerprint_what_runs():
     manual = resolve("flax-manual")
     assert manual.params == {"config": "flax", "scorer": "gnn", "rules": "manual"} and manual.label == "Manual"
-    assert resolve("pure-fd").params == {"config": "pure", "fd_grounder": "translator"}
+    assert resolve("pure-fd").params == {"config": "pure", "fd_grounder": "translator", "fd_alias": "lama-first"}
     a = resolve("llm-flax", ConfigOptions(llm_rules="paper-gemma3-12b"))
     b = resolve("llm-flax", ConfigOptions(llm_rules="paper-qwen2.5-14b"))
     assert a.fingerprint() != b.fingerprint()

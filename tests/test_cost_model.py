@@ -274,8 +274,9 @@ class SearchBound:
 
 
 @pytest.mark.parametrize("budget, translate, search, full_seconds, tried_full, calls_before_full", [
-    (Budget(), 0.2, 1.5, 5.0, None, 2),                              # two search time-outs: the full task next
-    (Budget(), 0.2, 1.5, 5.0, 1.5, 2),                               # a first short try of it does not count
+    (Budget(), 0.2, 1.5, 5.0, None, 1),                              # a search time-out: the full task next
+    (Budget(search_bound_run=2), 0.2, 1.5, 5.0, None, 2),            # or after two in a row
+    (Budget(), 0.2, 1.5, 5.0, 1.5, 1),                               # a first short try of it does not count
     (Budget(), 0.2, 1.5, 5.0, 100.0, None),                          # it had as much time as is left
     (Budget(search_bound_full=False), 0.2, 1.5, 5.0, None, None),    # off: Grow keeps growing
     (Budget(), 1.5, 0.2, 5.0, None, None),                           # time-outs in translation are no sign
@@ -300,4 +301,5 @@ def test_sets_that_time_out_in_search_hand_over_to_the_full_task(maze10, budget,
         assert not any("timed out in search" in a.detail for a in ctx.attempts)
     else:
         assert planner.sizes[calls_before_full] == n and all(s < n for s in planner.sizes[:calls_before_full])
-        assert "2 pruned sets in a row timed out in search" in ctx.attempts[calls_before_full].detail
+        said = "a pruned set" if calls_before_full == 1 else f"{calls_before_full} pruned sets in a row"
+        assert f"{said} timed out in search" in ctx.attempts[calls_before_full].detail

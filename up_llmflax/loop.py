@@ -34,7 +34,7 @@ this problem's earlier calls), and
 * after Step 3, :class:`Grow` takes the next set from the failure: the diagnosed objects, a ring of
   neighbours (room to move a box) or its best-scored part, Step 1's set, the next threshold — the
   smallest that at least doubles the predicted cost and fits half the time left;
-* after two pruned sets in a row timed out in *search* (``Budget.search_bound_full``; the
+* after a pruned set timed out in *search* (``Budget.search_bound_full``, ``search_bound_run``; the
   translator finished and search took most of the call: SokomindPlus), Grow plans the full task
   next with all the time left when it is predicted to fit, since a larger pruned set only makes
   the search harder;
@@ -118,7 +118,10 @@ class Budget:
     #: finished and search took most of the call), Grow plans the full task next with the time
     #: left, when it is predicted to fit: a larger pruned set only makes the search harder
     search_bound_full: bool = True
-    search_bound_run: int = 2
+    #: 1 rather than 2: on generated SokomindPlus 15x15 problems 5-8-0 (a timed-out pruned set
+    #: there is nearly always unsolvable, with more states than a call can search), on MazeNamo
+    #: train_10x10 2-27-1
+    search_bound_run: int = 1
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -569,7 +572,8 @@ class Grow(Step):
         current, q = (ctx.last or frozenset(ctx.objects)) | ctx.task.protected_objects, ctx.threshold
         while ctx.time_left() >= MIN_CALL_SECONDS:
             if ctx.search_bound():
-                keep, why = everything, f"{ctx.search_timeouts} pruned sets in a row timed out in search"
+                n = ctx.search_timeouts
+                keep, why = everything, ("a pruned set" if n == 1 else f"{n} pruned sets in a row") + " timed out in search"
             else:
                 proposals = self._proposals(ctx, current, q)
                 keep = self._choose(ctx, current, proposals)

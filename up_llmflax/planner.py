@@ -50,7 +50,10 @@ DEFAULTS: dict[str, Any] = {
     "scorer_options": None,
     "timeout": 300.0,       # used when solve() is given no timeout
     "planner": "fast-downward",  # the sub-task planner (a name of up_llmflax.planners.PLANNERS)
-    "fd_alias": "lama-first",
+    # lama-first with type-based exploration (planners.fast_downward.SEARCH_ALIASES): on generated
+    # SokomindPlus 15x15 problems (our seeds) the loop 5-7-1 against lama-first, median 6.0 s against
+    # 10.7 s; on MazeNamo train_10x10 1-28-1
+    "fd_alias": "lama-first-typed",
     "fd_search": None,
     "fd_translate_options": (),
     "fd_fork_translator": True,  # FD's translator in a fork of this process (False: a fresh Python each call)

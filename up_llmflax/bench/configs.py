@@ -7,7 +7,7 @@ unified-planning OneshotPlanner, or Mimir) and the label the tables print.
 =====================  ==========================================================================
 ``default``            ``LLMFlaxPlanner()`` as it is (rules and scorer ``auto``), one core
 ``default-parallel``   the same with ``parallel=2``: plain FD on the full task beside the loop (two cores)
-``pure-fd``            Fast Downward (``lama-first``) alone on the full problem
+``pure-fd``            Fast Downward (``lama-first``, its translator) alone on the full problem
 ``ploi``               threshold decay on GNN scores, no rules (PLOI)
 ``flax-manual``        Flax: GNN scores + the hand-written rules (the paper's "Manual"), our loop
 ``flax-paper``         the same with the paper's loop (``config="paper"``: Steps 1-3 as written)
@@ -95,7 +95,7 @@ LABELS = {"default": "Default", "default-parallel": "Default, parallel=2 (two co
 FIXED = {
     "default": {},  # LLMFlaxPlanner() as it is: rules and scorer "auto" (shipped, else analytic and relaxed)
     "default-parallel": {"parallel": 2},  # uses two cores: never compare it with single-core rows as a peer
-    "pure-fd": {"config": "pure", "fd_grounder": "translator"},  # plain FD, its own translator, whatever our default
+    "pure-fd": {"config": "pure", "fd_grounder": "translator", "fd_alias": "lama-first"},  # plain FD, its own translator, whatever our default
     "ploi": {"config": "ploi", "scorer": "gnn"},
     "flax-manual": {"config": "flax", "scorer": "gnn", "rules": "manual"},
     "flax-paper": {"config": "paper", "scorer": "gnn", "rules": "manual"},

@@ -41,7 +41,7 @@ def add_parser(sub) -> None:
     s.add_argument("--scorer-model", help="a GNN model file (from llmflax train-gnn)")
     s.add_argument("--planner", default=DEFAULTS["planner"], metavar="|".join(PLANNERS.names()),
                    help="the sub-task planner (default fast-downward)")
-    s.add_argument("--fd-alias", default=DEFAULTS["fd_alias"], help="Fast Downward alias (default lama-first)")
+    s.add_argument("--fd-alias", default=DEFAULTS["fd_alias"], help=f"Fast Downward alias (default {DEFAULTS['fd_alias']})")
     s.add_argument("--parallel", type=int, choices=(1, 2), default=DEFAULTS["parallel"],
                    help="2: plain Fast Downward on the full task beside the loop, on a second core; the first "
                         "valid plan wins (default 1)")

@@ -1,7 +1,8 @@
 """Sub-task planners (floor 1): what the loop hands its pruned and relaxed tasks to.
 
 :data:`PLANNERS` is the registry (entry-point group ``llmflax.planners``); ``fast-downward``
-(the bundled Fast Downward of ``up-fast-downward``, ``lama-first`` by default) is the default,
+(the bundled Fast Downward of ``up-fast-downward``; ``lama-first`` by default, the engine's
+``lama-first-typed``) is the default,
 ``mimir`` is Mimir's lifted GBFS with FF (the optional extra ``mimir``, GPL-3).
 :func:`make_planner` builds any of them by name, and ``up:<engine>`` for any installed
 unified-planning OneshotPlanner (:mod:`.up_engine`).
