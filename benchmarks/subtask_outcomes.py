@@ -20,11 +20,14 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import statistics
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from up_llmflax.cli.common import key_value
+from up_llmflax.errors import ConfigError
 from up_llmflax.planner import LLMFlaxPlanner
 from up_llmflax.planners import PlanOutcome
 from up_llmflax.results import Status
@@ -96,23 +99,13 @@ def summary(rows: list[dict]) -> list[str]:
              f"{sum(r['verdict'] == 'undecided' for r in rows)} undecided"]
     if solvable:
         lines.append(f"search seconds of the solvable ones: max {max(solvable):.3f}, "
-                     f"median {sorted(solvable)[len(solvable) // 2]:.3f}")
+                     f"median {statistics.median(solvable):.3f}")
     lines.append(f"calls that timed out in the loop: {len(timed_out)} ({counts['solvable']} solvable, "
                  f"{counts['unsolvable']} unsolvable, {counts['undecided']} undecided)")
     lines += [f"  solvable after a time-out: {r['problem']} call {r['call']}, {r['objects']}/{r['of']} objects, "
               f"limit {r['limit']:.2f} s, search {r['rerun_search_seconds']:.2f} s with more time"
               for r in timed_out if r["verdict"] == "solvable" and r["rerun_search_seconds"] is not None]
     return lines
-
-
-def _param(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value
 
 
 def main(argv=None) -> int:
@@ -122,7 +115,7 @@ def main(argv=None) -> int:
     ap.add_argument("--limit", type=int, default=10, help="first N problems (default 10)")
     ap.add_argument("--timeout", type=float, default=10.0, help="the loop's timeout per problem (default 10)")
     ap.add_argument("--rerun-limit", type=float, default=20.0, help="seconds for each rerun (default 20)")
-    ap.add_argument("--param", type=_param, action="append", default=[], help="an engine parameter KEY=VALUE")
+    ap.add_argument("--param", type=lambda text: key_value(text, ConfigError), action="append", default=[], help="an engine parameter KEY=VALUE")
     ap.add_argument("-o", "--output", type=Path, help="write every call as a JSON line here")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)

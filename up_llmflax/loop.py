@@ -138,10 +138,9 @@ class Budget:
             raise ConfigError(f"full_task_factor must be positive, got {self.full_task_factor}")
         if not self.full_instead_share > 0:
             raise ConfigError(f"full_instead_share must be positive, got {self.full_instead_share}")
-        run = self.search_bound_run
-        if isinstance(run, bool) or not isinstance(run, (int, float)) or run < 1 or run != int(run):
-            raise ConfigError(f"search_bound_run must be a whole number of at least 1, got {run!r}")
-        object.__setattr__(self, "search_bound_run", int(run))  # parameters arrive as numbers
+        if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
+                or self.search_bound_run < 1:
+            raise ConfigError(f"search_bound_run must be a whole number of at least 1, got {self.search_bound_run!r}")
 
 
 #: the outcome of a call that was not made because it was predicted not to finish

@@ -129,22 +129,30 @@ def _number(p: Mapping[str, Any], key: str, *, positive: bool) -> float:
 _TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
 
 
-def _budget_value(key: str, flag: bool, value: Any) -> bool | float:
-    """A budget parameter as its field's type: a flag takes a bool or true/false (any case), a
-    number an int, float or numeric string (``inf`` too); anything else is a ConfigError."""
-    if flag:
+def _budget_value(key: str, kind: str, value: Any) -> bool | int | float:
+    """A budget parameter as its field's type (``kind``: "bool", "int" or "float"): a flag takes a
+    bool or true/false (any case), a number an int, float or numeric string (``inf`` too), a
+    count a whole number in any of those forms; anything else is a ConfigError."""
+    if kind == "bool":
         if isinstance(value, bool):
             return value
         text = str(value).strip().lower() if isinstance(value, (str, int)) else None
         if text in _TRUE or text in _FALSE:
             return text in _TRUE
         raise ConfigError(f"{key}: must be true or false, got {value!r}")
+    number = None
     if not isinstance(value, bool):
         try:
-            return float(value)
+            number = float(value)
         except (TypeError, ValueError):
             pass
-    raise ConfigError(f"{key}: must be a number, got {value!r}")
+    if number is None:
+        raise ConfigError(f"{key}: must be a number, got {value!r}")
+    if kind == "int":
+        if not number.is_integer():
+            raise ConfigError(f"{key}: must be a whole number, got {value!r}")
+        return int(number)
+    return number
 
 
 #: :func:`rule_choice`'s answer for rules synthesized in-process from the domain's actions
@@ -223,7 +231,7 @@ class LLMFlaxPlanner:
             raise ConfigError(f"seed: must be an integer, got {p['seed']!r}")
         check_parallel(p["parallel"])
         self.params = p
-        self.budget = Budget(**{f.name: _budget_value(f.name, f.type in (bool, "bool"), p[f.name])
+        self.budget = Budget(**{f.name: _budget_value(f.name, getattr(f.type, "__name__", f.type), p[f.name])
                                 for f in fields(Budget)})
         self.subtask_planner = self._subtask_planner(p)
         if not isinstance(p["rules"], (str, Path, RuleSet)):
