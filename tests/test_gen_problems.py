@@ -218,3 +218,20 @@ def test_cli_bad_input_exits_1(tmp_path):
                            "-o", str(tmp_path), "--walls", "0.9", "--heavy", "0.5"],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1 and "at most 1" in proc.stderr
+
+
+def test_beyond_keeps_what_fd_does_not_finish_and_nothing_else(tmp_path):
+    res = generate(tmp_path / "a", 10, 2, seed=3, difficulty="beyond", planner=FakePlanner(status="timeout"),
+                   validate=no_check)
+    assert [p["difficulty"] for p in res.kept] == ["beyond", "beyond"] and not res.bound_hit
+    assert all(p["fd_seconds"] is None and p["plan_length"] is None for p in res.kept)
+    index = json.loads((tmp_path / "a" / "index.json").read_text())
+    assert index["complete"] and index["parameters"]["difficulty"] == "beyond"
+    assert [p["sha256"] for p in index["problems"]] == [p["sha256"] for p in res.kept]
+    # solved (any class) and proven unsolvable candidates are refused, and say why
+    res = generate(tmp_path / "b", 10, 1, seed=3, difficulty="beyond", max_attempts=4,
+                   planner=FakePlanner(seconds=0.5), validate=no_check)
+    assert res.bound_hit and res.kept == [] and res.rejected["difficulty easy"] >= 1
+    res = generate(tmp_path / "c", 10, 1, seed=3, difficulty="beyond", max_attempts=3,
+                   planner=FakePlanner(status="unsolvable_proven"), validate=no_check)
+    assert res.kept == [] and res.rejected["fd unsolvable_proven"] >= 1

@@ -15,7 +15,7 @@ from collections import Counter
 
 from ..errors import ProblemGenerationError
 from ..generators import GENERATORS
-from ..generators.common import DIFFICULTIES
+from ..generators.common import BEYOND, DIFFICULTIES
 from ..generators.generate import generate_family
 from .common import EXIT_NO_RESULT, EXIT_OK, add_output, key_value
 
@@ -66,7 +66,9 @@ def add_parser(sub) -> None:
     ap.add_argument("--count", type=int, default=5, help="problems to keep (default 5)")
     ap.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     add_output(ap, "output folder", required=True, old=("--out",))
-    ap.add_argument("--difficulty", choices=DIFFICULTIES, help="keep only problems of this class")
+    ap.add_argument("--difficulty", choices=(*DIFFICULTIES, BEYOND),
+                    help="keep only problems of this class; beyond: plain FD does not finish within "
+                         "--fd-time-limit (no plan, so they may be unsolvable)")
     ap.add_argument("--fd-time-limit", type=float, help="seconds per FD call (default max(30, 3 x hard threshold))")
     ap.add_argument("--min-plan-length", type=int,
                     help="shortest accepted FD plan (default: the family's; 10, blocks/logistics/miconic 4)")
@@ -155,7 +157,7 @@ def cmd_gen_problems(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise ProblemGenerationError(f"{args.output}: {exc.strerror or exc}") from exc
     by = Counter(p["difficulty"] for p in res.kept)
-    summary = ", ".join(f"{d} {by[d]}" for d in DIFFICULTIES if by[d])
+    summary = ", ".join(f"{d} {by[d]}" for d in (*DIFFICULTIES, BEYOND) if by[d])
     sys.stdout.write(f"wrote {len(res.kept)} problems to {args.output} ({summary or 'none'}) from "
                      f"{res.attempts} candidates in {res.seconds:.0f}s\n")
     return EXIT_NO_RESULT if res.bound_hit else EXIT_OK

@@ -12,6 +12,9 @@ from ..errors import LLMFlaxError, ProblemGenerationError
 from .. import shipped
 
 DIFFICULTIES = ("easy", "medium", "hard", "expert")
+#: a class of its own, asked for by name only: plain FD did not finish within the time limit, so
+#: the problem may be unsolvable (the cheap dead-end checks passed); what pruning exists for
+BEYOND = "beyond"
 
 
 class CandidateRejected(LLMFlaxError):

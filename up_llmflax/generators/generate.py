@@ -40,7 +40,10 @@ goal is not walled off; SokomindPlus: every goal box and goal cell is in the rob
 component and no goal box is stuck against two perpendicular walls; the IPC variants need none,
 their goals are reachable by construction), plain Fast Downward
 (lama-first) solves it within the time limit, its plan validates on the full task and is at
-least ``min_plan_length`` steps long.  Its difficulty comes from FD's wall-clock time
+least ``min_plan_length`` steps long.  ``difficulty="beyond"`` keeps the opposite: candidates
+plain FD does *not* finish within the time limit (it neither solved them nor proved them
+unsolvable), with no FD plan, so no length check and no guarantee they are solvable: problems
+for tuning a pruning planner on what plain FD cannot do.  Its difficulty comes from FD's wall-clock time
 (:func:`classify`) with per-domain, per-size thresholds (``default_thresholds`` of each domain;
 ``--thresholds`` overrides).  **The thresholds and so the labels depend on the machine and its
 load**; the PDDL does not.  With ``difficulty`` set, candidates of other classes are skipped, so
@@ -64,7 +67,7 @@ from ..planners.fast_downward import FastDownward
 from ..results import Status
 from ..task.from_pddl import task_from_pddl
 from ..task.validate import check_plan
-from .common import DIFFICULTIES, CandidateRejected, ProblemFamily, classify, derive_seed
+from .common import BEYOND, DIFFICULTIES, CandidateRejected, ProblemFamily, classify, derive_seed
 
 log = logging.getLogger(__name__)
 
@@ -108,8 +111,9 @@ class _Settings:
               thresholds, max_attempts) -> _Settings:
         if count < 1:
             raise ProblemGenerationError(f"count must be at least 1, got {count}")
-        if difficulty is not None and difficulty not in DIFFICULTIES:
-            raise ProblemGenerationError(f"difficulty must be one of {', '.join(DIFFICULTIES)}, got {difficulty!r}")
+        if difficulty is not None and difficulty not in (*DIFFICULTIES, BEYOND):
+            raise ProblemGenerationError(f"difficulty must be one of {', '.join((*DIFFICULTIES, BEYOND))}, "
+                                         f"got {difficulty!r}")
         if min_plan_length is None:
             min_plan_length = family.min_plan_length
         if min_plan_length < 0:
@@ -175,6 +179,12 @@ class _Run:
             return self.reject(k, why, logging.DEBUG)
         text = family.to_pddl(instance)
         outcome = planner.plan(domain_text, text, s.fd_time_limit)
+        if s.difficulty == BEYOND:
+            if outcome.status != Status.TIMEOUT:
+                label = classify(outcome.seconds, s.thresholds) if outcome.status == Status.SOLVED else None
+                return self.reject(k, f"difficulty {label}" if label else f"fd {outcome.status}",
+                                   detail=f"FD {outcome.status} after {outcome.seconds:.1f}s, want beyond")
+            return self.keep(k, text, cand_seed, instance, BEYOND, None, None)
         if outcome.status != Status.SOLVED:
             return self.reject(k, f"fd {outcome.status}", detail=f"FD {outcome.status} after {outcome.seconds:.1f}s")
         plan = tuple(tuple(step) for step in outcome.plan)
@@ -187,14 +197,22 @@ class _Run:
         why = validate(domain_file, text, plan)
         if why:
             return self.reject(k, "invalid plan", logging.ERROR, f"FD's plan does not validate: {why}")
+        self.keep(k, text, cand_seed, instance, label, outcome.seconds, len(plan))
+
+    def keep(self, k: int, text: str, cand_seed: int, instance, label: str, fd_seconds: float | None,
+             plan_length: int | None) -> None:
+        """Write candidate ``k`` as the next problem and add it to the index (``fd_seconds`` and
+        ``plan_length`` are None for a ``beyond`` problem: FD gave no plan)."""
         n = len(self.kept)
         name = f"problem_{n}.pddl"
         (self.out / name).write_text(text)
         self.kept.append({"file": name, "candidate": k, "seed": cand_seed, "difficulty": label,
-                          "fd_seconds": round(outcome.seconds, 3), "plan_length": len(plan),
-                          **family.describe(instance), "sha256": hashlib.sha256(text.encode()).hexdigest()})
-        log.info("problem_%d <- candidate %d: %s, FD %.2fs, plan %d steps (%d/%d)",
-                 n, k, label, outcome.seconds, len(plan), n + 1, s.count)
+                          "fd_seconds": None if fd_seconds is None else round(fd_seconds, 3),
+                          "plan_length": plan_length, **self.family.describe(instance),
+                          "sha256": hashlib.sha256(text.encode()).hexdigest()})
+        fd = (f"FD {fd_seconds:.2f}s, plan {plan_length} steps" if fd_seconds is not None
+              else f"FD did not finish in {self.settings.fd_time_limit:g}s")
+        log.info("problem_%d <- candidate %d: %s, %s (%d/%d)", n, k, label, fd, n + 1, self.settings.count)
         self.write_index(False)
 
     def message(self) -> str:
