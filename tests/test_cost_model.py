@@ -281,6 +281,8 @@ class SearchBound:
     (Budget(search_bound_full=False), 0.2, 1.5, 5.0, None, None),    # off: Grow keeps growing
     (Budget(), 1.5, 0.2, 5.0, None, None),                           # time-outs in translation are no sign
     (Budget(), 0.2, 1.5, 500.0, None, None),                         # the full task does not fit in the time left
+    (Budget(search_bound_room=20), 0.2, 1.5, 5.0, None, None),       # it fits, but leaves too little room to search
+    (Budget(search_bound_room=20), 0.2, 1.5, 5.0 / 1.3, None, 1),    # it leaves room enough
 ])
 def test_sets_that_time_out_in_search_hand_over_to_the_full_task(maze10, budget, translate, search, full_seconds,
                                                                  tried_full, calls_before_full):

@@ -122,6 +122,10 @@ class Budget:
     #: there is nearly always unsolvable, with more states than a call can search), on MazeNamo
     #: train_10x10 2-27-1
     search_bound_run: int = 1
+    #: ours: ``search_bound_full`` plans the full task only when this many times the time kept for
+    #: it (its predicted seconds with a margin) fits in the time left: above 1, the full task's
+    #: translation must leave room for its search, else Grow goes on with pruned sets
+    search_bound_room: float = 1.0
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -138,6 +142,8 @@ class Budget:
             raise ConfigError(f"full_task_factor must be positive, got {self.full_task_factor}")
         if not self.full_instead_share > 0:
             raise ConfigError(f"full_instead_share must be positive, got {self.full_instead_share}")
+        if not self.search_bound_room >= 1:
+            raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
                 or self.search_bound_run < 1:
             raise ConfigError(f"search_bound_run must be a whole number of at least 1, got {self.search_bound_run!r}")
@@ -241,7 +247,8 @@ class Context:
             return False
         if self.tried.get(self.everything, -1.0) >= self.time_left() - 0.5:
             return False
-        return self.full_reserve() > 0  # predicted to fit, and not planned elsewhere
+        need = self.full_reserve()  # > 0: predicted to fit, and not planned elsewhere
+        return need > 0 and self.budget.search_bound_room * need <= self.time_left()
 
     def pruned_until(self, until: float) -> float:
         """``until`` for a pruned call: not into the time kept for the full task."""
