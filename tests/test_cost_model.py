@@ -7,6 +7,7 @@ from types import SimpleNamespace
 import pytest
 
 from conftest import MAZE_DOMAIN, shared_path
+from up_llmflax.errors import ConfigError
 from up_llmflax.loop import Budget, Grow
 from up_llmflax.planners import PlanOutcome
 from up_llmflax.planners.cost import START_UP, CostModel
@@ -105,7 +106,6 @@ def test_the_full_task_factor_can_restore_the_full_task_always(maze10):
 
 
 def test_the_full_task_factor_must_be_positive():
-    from up_llmflax.errors import ConfigError
 
     with pytest.raises(ConfigError, match="full_task_factor must be positive"):
         Budget(full_task_factor=0)
@@ -169,7 +169,6 @@ def test_a_pruned_set_that_costs_nearly_the_full_task_is_replaced_by_it(maze10, 
 
 
 def test_the_full_instead_share_must_be_positive():
-    from up_llmflax.errors import ConfigError
 
     with pytest.raises(ConfigError, match="full_instead_share must be positive"):
         Budget(full_instead_share=0)
@@ -250,7 +249,6 @@ def test_flag_parameters_read_true_and_false(value, expected):
                                              ({"gamma": "fast"}, "gamma: must be a number"),
                                              ({"gamma": True}, "gamma: must be a number")])
 def test_budget_parameters_of_the_wrong_type_are_named(params, message):
-    from up_llmflax.errors import ConfigError
     from up_llmflax.planner import LLMFlaxPlanner
 
     with pytest.raises(ConfigError, match=message):
@@ -305,3 +303,49 @@ def test_sets_that_time_out_in_search_hand_over_to_the_full_task(maze10, budget,
         assert planner.sizes[calls_before_full] == n and all(s < n for s in planner.sizes[:calls_before_full])
         said = "a pruned set" if calls_before_full == 1 else f"{calls_before_full} pruned sets in a row"
         assert f"{said} timed out in search" in ctx.attempts[calls_before_full].detail
+
+
+class SearchBoundClocked(SearchBound):
+    """SearchBound on a clock: every call takes its seconds (the full task uses all its limit and times out)."""
+
+    def __init__(self, task, now):
+        super().__init__(task)
+        self.now, self.limits = now, []
+
+    def solve(self, task, time_limit):
+        self.limits.append(time_limit)
+        if len(task.objects) == self.n:
+            self.sizes.append(self.n)
+            self.now.t += time_limit
+            return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "", 1000, 0.1, time_limit - 0.1)
+        out = super().solve(task, time_limit)
+        self.now.t += out.seconds
+        return out
+
+
+@pytest.mark.parametrize("share", [1.0, 0.5])
+def test_the_full_task_after_a_search_time_out_gets_its_share_and_pruned_sets_the_rest(maze10, share):
+    from up_llmflax.loop import Context
+    from up_llmflax.rules import EMPTY_RULES
+
+    now = SimpleNamespace(t=0.0)
+    planner = SearchBoundClocked(maze10, now)
+    ctx = Context(task=maze10, given_scores=dict.fromkeys(maze10.objects, 0.5), rules=EMPTY_RULES, planner=planner,
+                  budget=Budget(search_bound_share=share), start=0.0, timeout=100.0, clock=lambda: now.t,
+                  cost=Table(maze10, 1.0, 5.0))
+    ctx.last = growing_sets(maze10, 8)[0]
+    Grow().run(ctx)
+    n = len(maze10.objects)
+    first = planner.sizes.index(n)
+    assert first == 1  # one pruned search time-out, then the full task
+    left = 100.0 - 1.7  # the pruned call took translate + search
+    assert planner.limits[first] == pytest.approx(share * left, abs=1e-6)
+    after = planner.sizes[first + 1:]
+    if share == 1.0:
+        assert after == [] and planner.sizes.count(n) == 1
+    else:
+        assert after and all(s < n for s in after)  # the rest went to pruned sets, the full task not again
+        assert f"{share:g} of the time left" in ctx.attempts[first].detail
+        assert ctx.full_reserve() == 0.0
+    with pytest.raises(ConfigError, match="search_bound_share"):
+        Budget(search_bound_share=0)

@@ -126,6 +126,10 @@ class Budget:
     #: it (its predicted seconds with a margin) fits in the time left: above 1, the full task's
     #: translation must leave room for its search, else Grow goes on with pruned sets
     search_bound_room: float = 1.0
+    #: ours: the share of the time left that ``search_bound_full`` gives the full task; below 1,
+    #: when the full task times out in it, Grow goes on with pruned sets in the rest (a hedge for
+    #: tasks whose full search is hopeless but a mid-size set solves)
+    search_bound_share: float = 1.0
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -142,6 +146,8 @@ class Budget:
             raise ConfigError(f"full_task_factor must be positive, got {self.full_task_factor}")
         if not self.full_instead_share > 0:
             raise ConfigError(f"full_instead_share must be positive, got {self.full_instead_share}")
+        if not 0 < self.search_bound_share <= 1:
+            raise ConfigError(f"search_bound_share must be in (0, 1], got {self.search_bound_share}")
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
@@ -193,6 +199,9 @@ class Context:
     stop: Callable[[], bool] | None = None
     #: pruned sets in a row whose call timed out in search (see ``Budget.search_bound_full``)
     search_timeouts: int = 0
+    #: True once the full task had its share after search time-outs (``Budget.search_bound_share``)
+    #: and timed out: no time is kept for it from then on
+    full_share_spent: bool = False
     _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -223,7 +232,8 @@ class Context:
     def full_reserve(self) -> float:
         """Seconds kept for the full task: its predicted cost (with a margin) when that fits in the
         time left, else nothing (then it only gets what is left at the end)."""
-        if not self.aware or self.tried.get(self.everything) == float("inf") or self.full_is_elsewhere():
+        if not self.aware or self.tried.get(self.everything) == float("inf") or self.full_is_elsewhere() \
+                or self.full_share_spent:
             return 0.0
         need = RESERVE_FACTOR * self.cost.predict(self.everything)
         return need if need <= self.time_left() else 0.0
@@ -577,18 +587,26 @@ class Grow(Step):
         everything = ctx.everything
         current, q = (ctx.last or frozenset(ctx.objects)) | ctx.task.protected_objects, ctx.threshold
         while ctx.time_left() >= MIN_CALL_SECONDS:
+            until, share = ctx.deadline, 1.0
             if ctx.search_bound():
                 n = ctx.search_timeouts
                 keep, why = everything, ("a pruned set" if n == 1 else f"{n} pruned sets in a row") + " timed out in search"
+                share = ctx.budget.search_bound_share
+                if share < 1:
+                    until = ctx.clock() + share * ctx.time_left()
+                    why += f", {share:g} of the time left"
             else:
                 proposals = self._proposals(ctx, current, q)
                 keep = self._choose(ctx, current, proposals)
                 why = "" if keep == everything else self._why(keep, proposals)
             full = keep == everything
             # a pruned set stops at the full task's reserve and at a few times its predicted cost
-            out, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline, why)
+            out, plan = ctx.subtask_attempt(self.name, keep, until, why)
             if plan is not None:
                 return plan
+            if full and share < 1 and out is not None and out.status == Status.TIMEOUT:
+                ctx.full_share_spent = True  # the rest goes to pruned sets
+                continue
             if ctx.proven_unsolvable or full:
                 break
             current, q = keep, q * ctx.budget.gamma
