@@ -1,4 +1,5 @@
-"""``llmflax gen-problems``: problems of a registered family that plain Fast Downward solves.
+"""``llmflax gen-problems``: problems of a registered family that plain Fast Downward solves (or,
+with ``--difficulty beyond``, does not finish).
 
 The families and their parameters are described in :mod:`up_llmflax.generators` (``--family``
 picks one of :data:`~up_llmflax.generators.GENERATORS`; ``--domain FILE`` overrides its domain
@@ -60,7 +61,8 @@ def add_parser(sub) -> None:
                     "Fast Downward solves, in the shipped benchmarks' PDDL form, or object-rich "
                     "Blocks, Logistics or Miconic problems in the IPC form, with an "
                     "index.json. Same seed and parameters give the same PDDL; difficulty labels "
-                    "come from FD's time on this machine.")
+                    "come from FD's time on this machine. --difficulty beyond keeps the problems plain "
+                    "FD does not finish instead.")
     ap.add_argument("--family", default="mazenamo", metavar="|".join(GENERATORS.names()),
                     help="which benchmark domain's problems to generate (default mazenamo)")
     ap.add_argument("--count", type=int, default=5, help="problems to keep (default 5)")

@@ -182,6 +182,8 @@ class _Run:
         if s.difficulty == BEYOND:
             if outcome.status != Status.TIMEOUT:
                 label = classify(outcome.seconds, s.thresholds) if outcome.status == Status.SOLVED else None
+                if label:
+                    self.solved_by_class[label] += 1
                 return self.reject(k, f"difficulty {label}" if label else f"fd {outcome.status}",
                                    detail=f"FD {outcome.status} after {outcome.seconds:.1f}s, want beyond")
             return self.keep(k, text, cand_seed, instance, BEYOND, None, None)
