@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -357,6 +358,13 @@ def test_cli_writes_tables_csv_json_and_resumes(tmp_path):
     data = json.loads((folder / "results.json").read_text())
     assert len(data["rows"]) == 4 and {s["sr"] for s in data["summaries"]} == {1.0}
     assert (folder / "rows.csv").read_text().splitlines()[0].startswith("benchmark,suite,")
+    # per-stage costs: a dict per row in rows.jsonl, JSON in rows.csv, a table in tables.md
+    first = json.loads((folder / "rows.jsonl").read_text().splitlines()[0])
+    assert first["stage_costs"]["pure"]["calls"] == 1 and first["stage_costs"]["pure"]["ground_operators"] > 0
+    with open(folder / "rows.csv", newline="") as f:
+        from_csv = [r["stage_costs"] for r in csv.DictReader(f)]
+    assert [json.loads(c) if c else {} for c in from_csv] == [r.get("stage_costs", {}) for r in data["rows"]]
+    assert "## Cost per stage (means per run)" in (folder / "tables.md").read_text()
     again = bench(*args, "-v")
     assert again.returncode == 0 and "resuming: 4 of 4 runs" in again.stderr
     assert len((folder / "rows.jsonl").read_text().splitlines()) == 4
@@ -612,3 +620,36 @@ def test_the_engine_steps_benchmark_measures_every_step_of_a_tree(tmp_path):
     bad = subprocess.run([sys.executable, REPO / "benchmarks" / "engine_steps.py", "--domain", DOORS / "domain.pddl",
                           "--problems", DOORS / "problem.pddl", "--trees", str(tmp_path)], capture_output=True, text=True)
     assert bad.returncode == 2 and "not a checkout" in bad.stderr
+
+
+def test_stage_costs_sum_a_runs_calls_per_stage_and_the_table_averages_over_runs():
+    from up_llmflax.bench.aggregate import stage_cost_table
+    from up_llmflax.results import Attempt, PlanningResult, Status
+
+    attempts = (Attempt("scoring", 9, Status.SCORED, 0.1),  # no planner call: not counted
+                Attempt("step1", 5, Status.TIMEOUT, 1.5, ground_operators=100, translate_seconds=0.2,
+                        search_seconds=1.3),
+                Attempt("step1", 6, Status.SKIPPED, 0.0),
+                Attempt("fallback", 7, Status.SOLVED, 0.5, ground_operators=300, translate_seconds=0.3,
+                        search_seconds=0.1),
+                Attempt("step1", 7, Status.UNSOLVABLE_PROVEN, 0.2, ground_operators=50, translate_seconds=0.1,
+                        search_seconds=0.0))
+    result = PlanningResult(Status.SOLVED, (), "fallback", attempts, 2.3, 9)
+    costs = result.stage_costs()
+    assert list(costs) == ["step1", "fallback"]
+    assert costs["step1"] == {"calls": 2, "ground_operators": 150, "translate_seconds": pytest.approx(0.3),
+                              "search_seconds": pytest.approx(1.3)}
+    assert result.planner_costs() == {"ground_operators": 450, "translate_seconds": pytest.approx(0.6),
+                                      "search_seconds": pytest.approx(1.4)}
+    one = {**row("s", "flax", True, 2.3, problem="p0"), "stage_costs": costs}
+    # the second run never reached the fallback, and comes as rows.csv's JSON text
+    other = {**row("s", "flax", True, 1.0, problem="p1"),
+             "stage_costs": json.dumps({"step1": {"calls": 1, "ground_operators": 50, "translate_seconds": 0.1,
+                                                  "search_seconds": 0.1}})}
+    table = stage_cost_table([one, other, row("s", "pure-fd", True, 3.0, problem="p0")], ["flax"])
+    lines = table.splitlines()
+    assert lines[0].startswith("| Task | Config | stage | planner calls |")
+    assert "| flax | step1 | 1.5 | 100 | 0.20 | 0.70 |" in lines[2]
+    assert "| flax | fallback | 0.5 | 150 | 0.15 | 0.05 |" in lines[3]
+    assert len(lines) == 4  # pure-fd's row reports no stage costs
+    assert stage_cost_table([row("s", "flax", True, 1.0)]) == ""

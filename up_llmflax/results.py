@@ -46,6 +46,10 @@ class Status(StrEnum):
         return self in (Status.UNSOLVABLE_PROVEN, Status.UNSOLVABLE_INCOMPLETE)
 
 
+#: what a planner call reports it cost (see :class:`Attempt`)
+COST_KEYS = ("ground_operators", "translate_seconds", "search_seconds")
+
+
 @dataclass(frozen=True)
 class Attempt:
     """One sub-task planner call (or a step that decided not to make one) and what came of it."""
@@ -133,10 +137,23 @@ class PlanningResult:
 
     def planner_costs(self) -> dict[str, float]:
         """Ground operators, translator and search seconds summed over the attempts that report them."""
-        out = {"ground_operators": 0.0, "translate_seconds": 0.0, "search_seconds": 0.0}
+        out = dict.fromkeys(COST_KEYS, 0.0)
+        for costs in self.stage_costs().values():
+            for k in COST_KEYS:
+                out[k] += costs[k]
+        return out
+
+    def stage_costs(self) -> dict[str, dict[str, float]]:
+        """Stage -> its planner calls (attempts that report a cost) and their ground operators,
+        translator and search seconds, summed; stages in the order they first ran."""
+        out: dict[str, dict[str, float]] = {}
         for a in self.attempts:
-            for k in out:
-                out[k] += getattr(a, k) or 0
+            if all(getattr(a, k) is None for k in COST_KEYS):
+                continue
+            costs = out.setdefault(a.stage, {"calls": 0, **dict.fromkeys(COST_KEYS, 0.0)})
+            costs["calls"] += 1
+            for k in COST_KEYS:
+                costs[k] += getattr(a, k) or 0
         return out
 
     # ------------------------------------------------------------------ serialisation

@@ -25,6 +25,7 @@ Tables (Markdown):
 
 from __future__ import annotations
 
+import json
 import math
 import statistics
 from collections.abc import Iterable, Sequence
@@ -223,6 +224,52 @@ def cost_table(summaries: Sequence[Summary]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the order stages are shown in (others follow in the order met)
+STAGE_ORDER = ("pure", "scoring", "step1", "recovery", "step2", "step3", "fallback", "ploi", "parallel")
+
+
+def _stage_costs(row: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """A row's per-stage costs (a dict in rows.jsonl, JSON text in rows.csv; {} when absent)."""
+    value = row.get("stage_costs")
+    if isinstance(value, str):
+        try:
+            value = json.loads(value) if value else {}
+        except ValueError:
+            value = {}
+    return value if isinstance(value, dict) else {}
+
+
+def stage_cost_table(rows: Sequence[dict[str, Any]], order: Sequence[str] | None = None) -> str:
+    """Per task, configuration and stage: planner calls, ground operators, translator and search
+    seconds, means per run over all the configuration's runs on the task (a run that never reached
+    a stage counts 0 for it); empty when no row reports them."""
+    cells: dict[tuple[str, str], list[dict]] = {}
+    labels: dict[str, str] = {}
+    for r in rows:
+        cells.setdefault((r["suite_label"] if r.get("suite_label") else r["suite"], r["config"]), []).append(r)
+        labels[r["config"]] = r.get("config_label") or r["config"]
+    rank = {c: i for i, c in enumerate(order or ())}
+    suites = list(dict.fromkeys(k[0] for k in cells))
+    lines = []
+    for suite in suites:
+        configs = sorted((c for s_, c in cells if s_ == suite), key=lambda c: rank.get(c, len(rank)))
+        for config in configs:
+            runs = [_stage_costs(r) for r in cells[(suite, config)]]
+            stages = list(dict.fromkeys(st for run in runs for st in run))
+            stages.sort(key=lambda st: STAGE_ORDER.index(st) if st in STAGE_ORDER else len(STAGE_ORDER))
+            for st in stages:
+                mean = {k: statistics.fmean(run.get(st, {}).get(k, 0.0) for run in runs)
+                        for k in ("calls", "ground_operators", "translate_seconds", "search_seconds")}
+                lines.append(f"| {suite} | {labels[config]} | {st} | {mean['calls']:.1f} | "
+                             f"{mean['ground_operators']:.0f} | {mean['translate_seconds']:.2f} | "
+                             f"{mean['search_seconds']:.2f} |")
+    if not lines:
+        return ""
+    head = ["| Task | Config | stage | planner calls | ground operators | translate s | search s |",
+            "|---|---|---|---|---|---|---|"]
+    return "\n".join(head + lines) + "\n"
+
+
 #: a time within this factor of the other counts as a tie in the win/loss count
 TIE = 1.1
 
@@ -360,5 +407,8 @@ def report(rows: Sequence[dict[str, Any]], order: Sequence[str] | None = None, h
     costs = cost_table(summaries)
     if costs:
         parts += ["## Cost: what the planner calls cost (means per run)", "", costs]
+    per_stage = stage_cost_table(rows, order)
+    if per_stage:
+        parts += ["## Cost per stage (means per run)", "", per_stage]
     parts += ["## Provenance: what the rows measured", "", provenance]
     return "\n".join(parts)

@@ -124,6 +124,8 @@ def _solve_up(spec: ConfigSpec, problem, timeout: float, phase_file: str | None 
                     "ground_operators": int(costs["ground_operators"]),
                     "translate_seconds": round(costs["translate_seconds"], 3),
                     "search_seconds": round(costs["search_seconds"], 3),
+                    "stage_costs": {stage: {k: round(v, 3) for k, v in c.items()}
+                                    for stage, c in result.stage_costs().items()},
                     **{f"{stage}_objects": n for stage, n in result.last_objects().items()}})
     if res.plan is not None and out["status"] == Status.SOLVED:
         out["plan"] = res.plan

@@ -118,7 +118,8 @@ def _write_outputs(folder: Path, rows: list[dict], order: Sequence[str], header:
     with open(folder / "rows.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=FIELDS, extrasaction="ignore")
         w.writeheader()
-        w.writerows(rows)
+        # a dict column (stage_costs) goes in as JSON, not as Python's repr
+        w.writerows({k: json.dumps(v) if isinstance(v, dict) else v for k, v in r.items()} for r in rows)
     (folder / "results.json").write_text(json.dumps(
         {"rows": rows, "summaries": [s.to_json() for s in summarize(rows)]}, indent=1, default=str))
     text = report(rows, order, header)
