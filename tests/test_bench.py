@@ -649,7 +649,7 @@ def test_stage_costs_sum_a_runs_calls_per_stage_and_the_table_averages_over_runs
     table = stage_cost_table([one, other, row("s", "pure-fd", True, 3.0, problem="p0")], ["flax"])
     lines = table.splitlines()
     assert lines[0].startswith("| Task | Config | stage | planner calls |")
-    assert "| flax | step1 | 1.5 | 100 | 0.20 | 0.70 |" in lines[2]
-    assert "| flax | fallback | 0.5 | 150 | 0.15 | 0.05 |" in lines[3]
+    assert lines[2] == "| s | flax | step1 | 1.5 | 100 | 0.20 | 0.70 |"
+    assert lines[3] == "|  |  | fallback | 0.5 | 150 | 0.15 | 0.05 |"
     assert len(lines) == 4  # pure-fd's row reports no stage costs
     assert stage_cost_table([row("s", "flax", True, 1.0)]) == ""

@@ -257,10 +257,11 @@ def stage_cost_table(rows: Sequence[dict[str, Any]], order: Sequence[str] | None
             runs = [_stage_costs(r) for r in cells[(suite, config)]]
             stages = list(dict.fromkeys(st for run in runs for st in run))
             stages.sort(key=lambda st: STAGE_ORDER.index(st) if st in STAGE_ORDER else len(STAGE_ORDER))
-            for st in stages:
+            for i, st in enumerate(stages):
                 mean = {k: statistics.fmean(run.get(st, {}).get(k, 0.0) for run in runs)
                         for k in ("calls", "ground_operators", "translate_seconds", "search_seconds")}
-                lines.append(f"| {suite} | {labels[config]} | {st} | {mean['calls']:.1f} | "
+                task = suite if i == 0 and config == configs[0] else ""  # each name once, as in the other tables
+                lines.append(f"| {task} | {labels[config] if i == 0 else ''} | {st} | {mean['calls']:.1f} | "
                              f"{mean['ground_operators']:.0f} | {mean['translate_seconds']:.2f} | "
                              f"{mean['search_seconds']:.2f} |")
     if not lines:
