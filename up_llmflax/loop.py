@@ -37,7 +37,8 @@ this problem's earlier calls), and
 * after a pruned set timed out in *search* (``Budget.search_bound_full``, ``search_bound_run``; the
   translator finished and search took most of the call: SokomindPlus), Grow plans the full task
   next with all the time left when it is predicted to fit, since a larger pruned set only makes
-  the search harder;
+  the search harder (``search_bound_room`` and ``search_bound_share`` hedge that bet: off by
+  default, see :class:`Budget`);
 * the full task keeps the time it is predicted to need whenever that fits in the time left (a
   problem plain Fast Downward solves must not be lost to pruned attempts), goes first when it
   is predicted to be cheap (and, with ``Budget.full_instead_share``, off by default, replaces a
@@ -124,11 +125,15 @@ class Budget:
     search_bound_run: int = 1
     #: ours: ``search_bound_full`` plans the full task only when this many times the time kept for
     #: it (its predicted seconds with a margin) fits in the time left: above 1, the full task's
-    #: translation must leave room for its search, else Grow goes on with pruned sets
+    #: translation must leave room for its search, else Grow goes on with pruned sets.  At 3 it
+    #: changed nothing on generated problems plain FD does not finish (MazeNamo 15x15, SokomindPlus
+    #: 18x18): there the full task's translation is cheap and its search is what fails
     search_bound_room: float = 1.0
     #: ours: the share of the time left that ``search_bound_full`` gives the full task; below 1,
     #: when the full task times out in it, Grow goes on with pruned sets in the rest (a hedge for
-    #: tasks whose full search is hopeless but a mid-size set solves)
+    #: tasks whose full search is hopeless but a mid-size set solves).  At 0.5, on 29 generated
+    #: SokomindPlus 15x15/18x18 problems: 22 solved against 23 (6-20-3); where the full task is what
+    #: solves, it needs most of the time
     search_bound_share: float = 1.0
 
     def __post_init__(self):
