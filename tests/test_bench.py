@@ -653,3 +653,7 @@ def test_stage_costs_sum_a_runs_calls_per_stage_and_the_table_averages_over_runs
     assert lines[3] == "|  |  | fallback | 0.5 | 150 | 0.15 | 0.05 |"
     assert len(lines) == 4  # pure-fd's row reports no stage costs
     assert stage_cost_table([row("s", "flax", True, 1.0)]) == ""
+    from up_llmflax.errors import BenchError
+
+    with pytest.raises(BenchError, match="stage_costs of the row s/p0/flax is not JSON"):
+        stage_cost_table([{**one, "stage_costs": "{'step1': 1}"}])

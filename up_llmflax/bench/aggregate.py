@@ -32,6 +32,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..errors import BenchError
+
 COST_FIELDS = ("attempts", "ground_operators", "translate_seconds", "search_seconds")
 STAGE_FIELDS = ("step1_objects", "step2_objects", "step3_objects", "fallback_objects", "ploi_objects",
                 "recovery_objects")
@@ -234,8 +236,9 @@ def _stage_costs(row: dict[str, Any]) -> dict[str, dict[str, float]]:
     if isinstance(value, str):
         try:
             value = json.loads(value) if value else {}
-        except ValueError:
-            value = {}
+        except ValueError as exc:
+            raise BenchError(f"stage_costs of the row {row.get('suite')}/{row.get('problem')}/{row.get('config')} "
+                             f"is not JSON: {value[:80]!r} ({exc})") from exc
     return value if isinstance(value, dict) else {}
 
 

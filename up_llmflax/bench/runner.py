@@ -67,8 +67,8 @@ THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NU
 FIELDS = ["benchmark", "suite", "suite_label", "group", "level", "problem", "config", "config_label", "engine",
           "timeout", "seed", "status", "solved", "seconds", "wall_seconds", "plan_length", "plan_valid", "stage",
           "total_objects", "step1_objects", "step2_objects", "step3_objects", "fallback_objects", "ploi_objects",
-          "recovery_objects", "attempts", "ground_operators", "translate_seconds", "search_seconds", "stage_costs", "llm_seconds",
-          "max_rss_mb", "engine_status", "error", "fingerprint", "content_key", "code_version", "commit", "run",
+          "recovery_objects", "attempts", "ground_operators", "translate_seconds", "search_seconds", "stage_costs",
+          "llm_seconds", "max_rss_mb", "engine_status", "error", "fingerprint", "content_key", "code_version", "commit", "run",
           "finished"]
 
 
