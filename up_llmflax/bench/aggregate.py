@@ -246,25 +246,21 @@ def stage_cost_table(rows: Sequence[dict[str, Any]], order: Sequence[str] | None
     """Per task, configuration and stage: planner calls, ground operators, translator and search
     seconds, means per run over all the configuration's runs on the task (a run that never reached
     a stage counts 0 for it); empty when no row reports them."""
-    cells: dict[tuple[str, str], list[dict]] = {}
-    labels: dict[str, str] = {}
-    for r in rows:
-        cells.setdefault((r["suite_label"] if r.get("suite_label") else r["suite"], r["config"]), []).append(r)
-        labels[r["config"]] = r.get("config_label") or r["config"]
-    rank = {c: i for i, c in enumerate(order or ())}
-    suites = list(dict.fromkeys(k[0] for k in cells))
+    configs = _configs(rows, order)
+    labels = {r["config"]: r.get("config_label") or r["config"] for r in rows}
     lines = []
-    for suite in suites:
-        configs = sorted((c for s_, c in cells if s_ == suite), key=lambda c: rank.get(c, len(rank)))
-        for config in configs:
-            runs = [_stage_costs(r) for r in cells[(suite, config)]]
+    for suite, per in _by_problem(rows).items():
+        here = [c for c in configs if c in per]
+        label = next(iter(per[here[0]].values())).get("suite_label") or suite
+        for c in here:
+            runs = [_stage_costs(r) for r in per[c].values()]
             stages = list(dict.fromkeys(st for run in runs for st in run))
             stages.sort(key=lambda st: STAGE_ORDER.index(st) if st in STAGE_ORDER else len(STAGE_ORDER))
             for i, st in enumerate(stages):
                 mean = {k: statistics.fmean(run.get(st, {}).get(k, 0.0) for run in runs)
                         for k in ("calls", "ground_operators", "translate_seconds", "search_seconds")}
-                task = suite if i == 0 and config == configs[0] else ""  # each name once, as in the other tables
-                lines.append(f"| {task} | {labels[config] if i == 0 else ''} | {st} | {mean['calls']:.1f} | "
+                task = label if i == 0 and c == here[0] else ""  # each name once, as in the other tables
+                lines.append(f"| {task} | {labels[c] if i == 0 else ''} | {st} | {mean['calls']:.1f} | "
                              f"{mean['ground_operators']:.0f} | {mean['translate_seconds']:.2f} | "
                              f"{mean['search_seconds']:.2f} |")
     if not lines:
