@@ -39,6 +39,10 @@ this problem's earlier calls), and
   next with all the time left when it is predicted to fit, since a larger pruned set only makes
   the search harder (``search_bound_room`` and ``search_bound_share`` hedge that bet: off by
   default, see :class:`Budget`);
+* with ``Budget.full_task_resume`` the full task is one call, paused when its time is up (its
+  processes stopped, :class:`~up_llmflax.planners.gate.PausableCall`) and resumed by every later
+  full-task attempt, so a short first try or a share of the time is never thrown away; with
+  ``search_bound_share`` below 1, Grow then alternates pruned calls with turns of the full task;
 * the full task keeps the time it is predicted to need whenever that fits in the time left (a
   problem plain Fast Downward solves must not be lost to pruned attempts), goes first when it
   is predicted to be cheap (and, with ``Budget.full_instead_share``, off by default, replaces a
@@ -62,6 +66,7 @@ from .errors import ConfigError
 from .planners import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
 from .planners.cost import CostModel
 from .planners.fast_downward import FastDownward
+from .planners.gate import PausableCall
 from .results import Attempt, PlanningResult, Status
 from .rules import EMPTY_RULES, RuleSet
 from .rules.apply import apply_relaxation, complementary_expand
@@ -135,6 +140,13 @@ class Budget:
     #: SokomindPlus 15x15/18x18 problems: 22 solved against 23 (6-20-3); where the full task is what
     #: solves, it needs most of the time
     search_bound_share: float = 1.0
+    #: ours: the full task is planned by one call that is paused, not ended, when its time is up
+    #: (its processes stopped, its progress kept: :class:`~.planners.gate.PausableCall`), and
+    #: every later full-task attempt resumes it.  With ``search_bound_share`` below 1 the full
+    #: task then keeps that share of the time after its first turn: every pruned call Grow makes
+    #: is followed by a turn of the full task in that proportion.  Needs a planner whose calls can
+    #: be stopped (Fast Downward); with another, or with ``parallel=2``, it has no effect
+    full_task_resume: bool = False
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -207,6 +219,11 @@ class Context:
     #: True once the full task had its share after search time-outs (``Budget.search_bound_share``)
     #: and timed out: no time is kept for it from then on
     full_share_spent: bool = False
+    #: the full task's one call when it is resumed (``Budget.full_task_resume``), and what makes it
+    full_run: PausableCall | None = None
+    pausable: Callable[..., PausableCall] = PausableCall
+    #: True when the last call ``plan_on`` made was a turn of the paused full task that ended paused
+    paused: bool = False
     _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -232,6 +249,16 @@ class Context:
 
     def full_is_elsewhere(self) -> bool:
         return self.full_elsewhere is not None and self.full_elsewhere()
+
+    def resumes_full(self) -> bool:
+        """True when full-task attempts resume one paused call (``Budget.full_task_resume``)."""
+        return self.aware and self.budget.full_task_resume and getattr(self.planner, "stoppable", False) \
+            and not self.full_is_elsewhere() and not (self.full_run is not None and self.full_run.done)
+
+    def finish(self) -> None:
+        """End what the loop left running (the paused full task); its processes are gone after."""
+        if self.full_run is not None:
+            self.full_run.finish()
 
     # ------------------------------------------------------------------ the cost model's advice
     def full_reserve(self) -> float:
@@ -292,8 +319,16 @@ class Context:
         """Run the sub-task planner on ``task`` until the absolute time ``until``."""
         t0 = self.clock()
         limit = self.time_left(until)
+        self.paused = False
         if limit < MIN_CALL_SECONDS:  # a planner is never handed a limit it cannot start with
             out = PlanOutcome(Status.TIMEOUT, None, 0.0, None, "not started: no time left")
+        elif len(task.objects) == len(self.task.objects) and self.resumes_full():
+            if self.full_run is None:  # its hard limit is the deadline: it only runs in its turns
+                self.full_run = self.pausable(self.planner, task, self.time_left(), clock=self.clock)
+            out = self.full_run.run_for(limit)
+            self.paused = not self.full_run.done
+            if self.paused:
+                detail = (f"{detail}; " if detail else "") + out.log
         else:
             out = self.planner.solve(task, limit)
         self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects),
@@ -346,8 +381,9 @@ class Context:
             return _SKIPPED, None
         if not full:
             until = self.pruned_until(until)
-        if self.tried.get(kept, -1.0) >= self.time_left(until) - 0.5:
-            return None, None
+        resumed = full and self.full_run is not None and self.resumes_full()
+        if self.tried.get(kept, -1.0) >= self.time_left(until) - 0.5 and not resumed:
+            return None, None  # (a paused full task goes on from where it was: never the same call again)
         if self.aware:
             predicted = self.cost.predict(kept)
             available = self.time_left(until)
@@ -363,7 +399,7 @@ class Context:
         limit = self.time_left(until)
         self.tried[kept] = limit
         out = self.plan_on(stage, sub, until, detail)
-        if self.aware and self.clock() < self.deadline:
+        if self.aware and self.clock() < self.deadline and not self.paused:
             # only a loop that predicts learns, and only while it can still use what it learns:
             # the estimate of a set never predicted (the full task in `pure`) costs seconds
             self.cost.observe(kept, out, limit)
@@ -614,8 +650,25 @@ class Grow(Step):
                 continue
             if ctx.proven_unsolvable or full:
                 break
+            plan = self._full_turn(ctx, out)
+            if plan is not None:
+                return plan
             current, q = keep, q * ctx.budget.gamma
         return None
+
+    def _full_turn(self, ctx: Context, out: PlanOutcome | None):
+        """After a pruned call, once the full task had its share and was paused: its turn, sized so
+        that it keeps ``search_bound_share`` of the time (``Budget.full_task_resume``)."""
+        share = ctx.budget.search_bound_share
+        if not (ctx.full_share_spent and share < 1 and ctx.full_run is not None and ctx.resumes_full()) \
+                or out is None or out.seconds <= 0 or ctx.proven_unsolvable:
+            return None
+        turn = min(ctx.time_left(), out.seconds * share / (1 - share))
+        if turn < MIN_CALL_SECONDS:
+            return None
+        _, plan = ctx.subtask_attempt(self.name, ctx.everything, ctx.clock() + turn,
+                                      f"the full task's turn: {share:g} of the time")
+        return plan
 
     @staticmethod
     def _proposals(ctx: Context, current: frozenset[str], q: float) -> dict[str, frozenset[str]]:
@@ -722,13 +775,16 @@ def run_loop(task: Task, *, config: str = "flax",
                   attempts=list(preface), aware=config in ("flax", "full"), full_elsewhere=full_elsewhere,
                   stop=stop)
     plan, stage = None, None
-    for step in steps if steps is not None else configuration(config, budget):
-        if ctx.time_left() < MIN_CALL_SECONDS or ctx.proven_unsolvable:
-            break
-        plan = step.run(ctx)
-        if plan is not None:
-            stage = step.name
-            break
+    try:
+        for step in steps if steps is not None else configuration(config, budget):
+            if ctx.time_left() < MIN_CALL_SECONDS or ctx.proven_unsolvable:
+                break
+            plan = step.run(ctx)
+            if plan is not None:
+                stage = step.name
+                break
+    finally:
+        ctx.finish()
     seconds = ctx.clock() - ctx.start
     if plan is not None:
         status, message = Status.SOLVED, f"solved by {stage}"

@@ -39,6 +39,7 @@ from ..results import Status
 from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
+from . import gate
 from .child import kill_group, run_forked, wait_pid
 from .cost import DIRECT_PRIORS
 from .sas import integer_costs
@@ -157,8 +158,10 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
     REAPER.add_group(proc.pid)  # killed even if this process is
     _cpu_limit(proc.pid, deadline)
     try:
+        gate.enter(proc.pid)  # a paused call's process waits stopped (see .gate)
         timed_out = not _wait_until(proc, deadline, tick)
     finally:
+        gate.leave(proc.pid)
         kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
         proc.wait()
         with _LIVE_LOCK:

@@ -1,0 +1,190 @@
+"""A planner call that runs only while it is given time, and loses nothing while it waits.
+
+On one core the loop cannot plan the full task beside its pruned sets without halving what each
+call gets (its caps are wall-clock), and a full-task call that is cut short to give pruned sets
+their turn used to lose everything it had done: the grounding and the search so far.
+:class:`PausableCall` runs one planner call in a thread of its own whose processes are *stopped*
+(SIGSTOP) whenever its :class:`Gate` is closed and go on (SIGCONT) when it opens again; a stopped
+process uses no CPU, so the call's progress is kept and the pruned calls have the core to
+themselves.  :meth:`PausableCall.run_for` gives it time; :meth:`PausableCall.finish` ends it and
+waits until its processes are gone.
+
+A call is gated through :func:`gated`: the planner code that starts processes
+(:func:`.child.run_forked` and Fast Downward's ``_run``) registers each process group with the
+gate of the thread it runs in (:func:`enter` / :func:`leave`), and a group that starts while the
+gate is closed is stopped at once.  The Python of the calling thread itself (between a planner's
+phases) is not stopped; it only starts the next process, which the gate then stops.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+from ..results import Status
+from ..task.model import Task
+from .base import PlanOutcome, SubtaskPlanner
+
+log = logging.getLogger(__name__)
+
+_local = threading.local()
+
+
+class Gate:
+    """Open: the registered process groups run; closed: they are stopped (SIGSTOP)."""
+
+    def __init__(self, is_open: bool = True):
+        self._lock = threading.Lock()
+        self._open = is_open
+        self._groups: set[int] = set()
+
+    @property
+    def is_open(self) -> bool:
+        return self._open
+
+    @property
+    def groups(self) -> frozenset[int]:
+        """The process groups registered now."""
+        with self._lock:
+            return frozenset(self._groups)
+
+    def add(self, pgid: int) -> None:
+        with self._lock:
+            self._groups.add(pgid)
+            if not self._open:
+                _signal(pgid, signal.SIGSTOP)
+
+    def discard(self, pgid: int) -> None:
+        with self._lock:
+            self._groups.discard(pgid)
+
+    def open(self) -> None:
+        with self._lock:
+            self._open = True
+            for pgid in self._groups:
+                _signal(pgid, signal.SIGCONT)
+
+    def close(self) -> None:
+        with self._lock:
+            self._open = False
+            for pgid in self._groups:
+                _signal(pgid, signal.SIGSTOP)
+
+
+def _signal(pgid: int, sig: int) -> None:
+    try:
+        os.killpg(pgid, sig)
+    except (ProcessLookupError, PermissionError):  # the group has just ended
+        pass
+
+
+@contextlib.contextmanager
+def gated(gate: Gate) -> Iterator[Gate]:
+    """Planner calls made in this thread inside the block register their processes with ``gate``."""
+    previous = getattr(_local, "gate", None)
+    _local.gate, _local.pid = gate, os.getpid()
+    try:
+        yield gate
+    finally:
+        _local.gate = previous
+
+
+def current() -> Gate | None:
+    """The gate of this thread's planner calls, if any (never one inherited by a forked child)."""
+    gate = getattr(_local, "gate", None)
+    return gate if gate is not None and getattr(_local, "pid", None) == os.getpid() else None
+
+
+def enter(pgid: int) -> None:
+    """A planner call of this thread started the process group ``pgid``."""
+    gate = current()
+    if gate is not None:
+        gate.add(pgid)
+
+
+def leave(pgid: int) -> None:
+    """The process group ``pgid`` of this thread's planner call is gone (or about to be killed)."""
+    gate = current()
+    if gate is not None:
+        gate.discard(pgid)
+
+
+class PausableCall:
+    """``planner.solve(task, time_limit)`` in a thread of its own that runs only inside
+    :meth:`run_for`; the planner must be :attr:`~.base.SubtaskPlanner.stoppable` (its ``stop``
+    event is how :meth:`finish` ends it).  ``time_limit`` is wall-clock from the first
+    :meth:`run_for`, pauses included: the call's hard limit, not the time it is given."""
+
+    def __init__(self, planner: SubtaskPlanner, task: Task, time_limit: float,
+                 clock: Callable[[], float] = time.monotonic):
+        if not planner.stoppable:
+            raise ValueError(f"{planner.name} cannot be paused: its calls take no stop event")
+        self.planner = planner
+        self.task = task
+        self.time_limit = time_limit
+        self.clock = clock
+        self.gate = Gate(is_open=False)
+        self._stop = threading.Event()
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.outcome: PlanOutcome | None = None
+        #: seconds the call has had to run (the sum of its slices)
+        self.given = 0.0
+        #: slices it has had
+        self.slices = 0
+
+    @property
+    def started(self) -> bool:
+        return self._thread is not None
+
+    @property
+    def done(self) -> bool:
+        return self._done.is_set()
+
+    def _run(self) -> None:
+        with gated(self.gate):
+            try:
+                out = self.planner.solve(self.task, self.time_limit, stop=self._stop)
+            except Exception as exc:  # the loop gets an ERROR outcome, not a dead thread
+                log.warning("the paused call on %s failed: %s", self.task.name, exc)
+                out = PlanOutcome(Status.ERROR, None, self.given, None, str(exc))
+        self.outcome = out
+        self._done.set()
+
+    def run_for(self, seconds: float) -> PlanOutcome:
+        """Let the call run for at most ``seconds`` (less when it ends first), then pause it.  The
+        call's own outcome once it has ended; else a TIMEOUT outcome of this slice that says it is
+        paused (no costs: they are known when the call ends)."""
+        if self.done:
+            return self.outcome
+        t0 = self.clock()
+        self.gate.open()
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="llmflax-paused-call", daemon=True)
+            self._thread.start()
+        try:
+            self._done.wait(max(0.0, seconds))
+        finally:
+            self.gate.close()
+        spent = self.clock() - t0
+        self.given += spent
+        self.slices += 1
+        if self.done:
+            return self.outcome
+        return PlanOutcome(Status.TIMEOUT, None, spent, None,
+                           f"paused after {self.given:.1f}s in {self.slices} slice(s); its progress is kept")
+
+    def finish(self) -> None:
+        """End the call if it is still going and wait until its processes are gone."""
+        if self._thread is None:
+            return
+        self._stop.set()  # the call's wait sees it within a tick and kills its group, stopped or not
+        self._thread.join()
+
+
+__all__ = ["Gate", "PausableCall", "current", "enter", "gated", "leave"]
