@@ -327,8 +327,12 @@ class Context:
                 self.full_run = self.pausable(self.planner, task, self.time_left(), clock=self.clock)
             out = self.full_run.run_for(limit)
             self.paused = not self.full_run.done
+            run = self.full_run
             if self.paused:
                 detail = (f"{detail}; " if detail else "") + out.log
+            elif run.slices > 1:
+                detail = (f"{detail}; " if detail else "") + (
+                    f"ended in its turn {run.slices}, {run.given:.1f}s given in all (its phase seconds count the pauses)")
         else:
             out = self.planner.solve(task, limit)
         self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects),
