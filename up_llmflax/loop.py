@@ -37,12 +37,13 @@ this problem's earlier calls), and
 * after a pruned set timed out in *search* (``Budget.search_bound_full``, ``search_bound_run``; the
   translator finished and search took most of the call: SokomindPlus), Grow plans the full task
   next with all the time left when it is predicted to fit, since a larger pruned set only makes
-  the search harder (``search_bound_room`` and ``search_bound_share`` hedge that bet: off by
-  default, see :class:`Budget`);
-* with ``Budget.full_task_resume`` the full task is one call, paused when its time is up (its
-  processes stopped, :class:`~up_llmflax.planners.gate.PausableCall`) and resumed by every later
-  full-task attempt, so a short first try or a share of the time is never thrown away; with
-  ``search_bound_share`` below 1, Grow then alternates pruned calls with turns of the full task;
+  the search harder; but it gets three quarters of the time left (``search_bound_share``), then
+  Grow alternates pruned calls with turns of the full task in that proportion, a hedge for the
+  tasks a mid-size set solves and the full search does not (``search_bound_room`` is another,
+  off by default, see :class:`Budget`);
+* the full task is one call, paused when its time is up (its processes stopped,
+  :class:`~up_llmflax.planners.gate.PausableCall`) and resumed by every later full-task attempt
+  (``Budget.full_task_resume``), so a short first try or a turn is never thrown away;
 * the full task keeps the time it is predicted to need whenever that fits in the time left (a
   problem plain Fast Downward solves must not be lost to pruned attempts), goes first when it
   is predicted to be cheap (and, with ``Budget.full_instead_share``, off by default, replaces a
@@ -136,17 +137,19 @@ class Budget:
     search_bound_room: float = 1.0
     #: ours: the share of the time left that ``search_bound_full`` gives the full task; below 1,
     #: when the full task times out in it, Grow goes on with pruned sets in the rest (a hedge for
-    #: tasks whose full search is hopeless but a mid-size set solves).  At 0.5, on 29 generated
-    #: SokomindPlus 15x15/18x18 problems: 22 solved against 23 (6-20-3); where the full task is what
-    #: solves, it needs most of the time
-    search_bound_share: float = 1.0
+    #: tasks whose full search is hopeless but a mid-size set solves).  Without
+    #: ``full_task_resume``, at 0.5 on 29 generated SokomindPlus 15x15/18x18 problems: 22 solved
+    #: against 23 (6-20-3), since where the full task is what solves it needs most of the time and
+    #: lost what it had done.  With it (the default), 0.75 kept every problem on 28 generated ones
+    #: (22/28 both, 3-23-2 against the full task with all the time left) and on 42 MazeNamo ones
+    search_bound_share: float = 0.75
     #: ours: the full task is planned by one call that is paused, not ended, when its time is up
     #: (its processes stopped, its progress kept: :class:`~.planners.gate.PausableCall`), and
     #: every later full-task attempt resumes it.  With ``search_bound_share`` below 1 the full
     #: task then keeps that share of the time after its first turn: every pruned call Grow makes
     #: is followed by a turn of the full task in that proportion.  Needs a planner whose calls can
     #: be stopped (Fast Downward); with another, or with ``parallel=2``, it has no effect
-    full_task_resume: bool = False
+    full_task_resume: bool = True
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
