@@ -131,8 +131,9 @@ class ClockedPausable:
         self.turns.append(seconds)
         return PlanOutcome(Status.TIMEOUT, None, seconds, None, "paused; its progress is kept")
 
-    def finish(self):
-        self.finished = True
+    def finish(self):  # ended at the loop's end: its costs come now
+        self.finished, self.done = True, True
+        self.outcome = PlanOutcome(Status.TIMEOUT, None, sum(self.turns), None, "", 123_456, 9.0, 60.0)
 
 
 class StoppableClocked(SearchBoundClocked):
@@ -162,6 +163,9 @@ def test_a_resumed_full_task_keeps_its_share_of_the_time_after_its_first_turn(tr
     for before, turn in zip(pruned_after, run.turns[1:]):  # and each was followed by the full task's turn
         assert turn == pytest.approx(min(before.seconds * share / (1 - share), turn))
     assert all("progress is kept" in a.detail for a in full)
+    # the call's costs, known at its end, are on its last turn only (not counted once a turn)
+    assert [a.ground_operators for a in full] == [None] * (len(full) - 1) + [123_456]
+    assert full[-1].search_seconds == 60.0 and "ended unfinished when the loop ended" in full[-1].detail
     assert sum(run.turns) >= share * (100.0 - 1.7) - 1e-6
     assert now.t == pytest.approx(100.0, abs=0.1)  # the time was used to the end
 

@@ -58,6 +58,7 @@ comparison.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -259,9 +260,26 @@ class Context:
             and not self.full_is_elsewhere() and not (self.full_run is not None and self.full_run.done)
 
     def finish(self) -> None:
-        """End what the loop left running (the paused full task); its processes are gone after."""
-        if self.full_run is not None:
-            self.full_run.finish()
+        """End what the loop left running (the paused full task); its processes are gone after.
+        A paused call's costs are known only at its end: its last turn's attempt gets them."""
+        run = self.full_run
+        if run is None:
+            return
+        ended_here = not run.done  # else the turn it ended in has its costs already
+        run.finish()
+        out = run.outcome
+        turns = self._paused_turns()
+        if ended_here and out is not None and turns:
+            i = turns[-1]
+            self.attempts[i] = dataclasses.replace(
+                self.attempts[i], detail=self.attempts[i].detail + "; ended unfinished when the loop ended",
+                ground_operators=out.ground_operators, translate_seconds=out.translate_seconds,
+                search_seconds=out.search_seconds)
+
+    def _paused_turns(self) -> list[int]:
+        """Indexes of the attempts that were turns of the full task and ended paused, with no costs."""
+        return [i for i, a in enumerate(self.attempts) if a.kept == self.everything
+                and a.detail.endswith(PausableCall.PAUSED) and a.ground_operators is None]
 
     # ------------------------------------------------------------------ the cost model's advice
     def full_reserve(self) -> float:
@@ -332,7 +350,7 @@ class Context:
             self.paused = not self.full_run.done
             run = self.full_run
             if self.paused:
-                detail = (f"{detail}; " if detail else "") + out.log
+                detail = (f"{detail}; " if detail else "") + out.log  # ends with PausableCall.PAUSED
             elif run.slices > 1:
                 detail = (f"{detail}; " if detail else "") + (
                     f"ended in its turn {run.slices}, {run.given:.1f}s given in all (its phase seconds count the pauses)")

@@ -120,6 +120,9 @@ class PausableCall:
     event is how :meth:`finish` ends it).  ``time_limit`` is wall-clock from the first
     :meth:`run_for`, pauses included: the call's hard limit, not the time it is given."""
 
+    #: how the log of a turn that ended paused ends
+    PAUSED = "; its progress is kept"
+
     def __init__(self, planner: SubtaskPlanner, task: Task, time_limit: float,
                  clock: Callable[[], float] = time.monotonic):
         if not planner.stoppable:
@@ -177,7 +180,7 @@ class PausableCall:
         if self.done:
             return self.outcome
         return PlanOutcome(Status.TIMEOUT, None, spent, None,
-                           f"paused after {self.given:.1f}s in {self.slices} slice(s); its progress is kept")
+                           f"paused after {self.given:.1f}s in {self.slices} turn(s){self.PAUSED}")
 
     def finish(self) -> None:
         """End the call if it is still going and wait until its processes are gone."""
