@@ -35,6 +35,14 @@ def _ours(tmp: Path) -> list[psutil.Process]:
     return out
 
 
+def _alive(pid: int) -> bool:
+    """True while the process exists and is not a zombie."""
+    try:
+        return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
 def _leftovers(tmp: Path) -> list[str]:
     return sorted(str(p) for p in tmp.glob("llmflax-*"))
 
@@ -107,6 +115,36 @@ def test_a_killed_api_user_leaves_no_fast_downward_behind(tmp_path, sig):
     proc = _start([sys.executable, "-c", API, str(domain), str(shared_path(*BIG))], tmp_path)
     proc.send_signal(sig)
     proc.wait(timeout=10)
+    assert _wait_for(lambda: not _ours(tmp_path), 10), [p.cmdline() for p in _ours(tmp_path)]
+    assert _wait_for(lambda: not _leftovers(tmp_path), 10), _leftovers(tmp_path)
+
+
+PAUSED = textwrap.dedent("""
+    import sys, time
+    from up_llmflax.planners.fast_downward import FastDownward
+    from up_llmflax.planners.gate import PausableCall
+    from up_llmflax.task.from_pddl import task_from_pddl
+    call = PausableCall(FastDownward(alias="lama-first-typed", grounder="direct"), task_from_pddl(sys.argv[1], sys.argv[2]), 120)
+    call.run_for(1.0)
+    print(*sorted(call.gate.groups), flush=True)
+    time.sleep(120)
+""")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_killed_process_leaves_no_paused_fast_downward_behind(tmp_path, sig):
+    # a paused full-task call (full_task_resume): its processes wait stopped, and stopped
+    # processes must die with their owner as running ones do
+    domain = shared_path("benchmarks", "mazenamo", "domain.pddl")
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    proc = subprocess.Popen([sys.executable, "-c", PAUSED, str(domain), str(shared_path(*BIG))], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    groups = [int(g) for g in proc.stdout.readline().split()]
+    assert groups, proc.stderr.read() if proc.poll() is not None else "no process group was paused"
+    assert all(psutil.Process(g).status() == psutil.STATUS_STOPPED for g in groups)
+    proc.send_signal(sig)
+    proc.wait(timeout=10)
+    assert _wait_for(lambda: not any(_alive(g) for g in groups), 10)
     assert _wait_for(lambda: not _ours(tmp_path), 10), [p.cmdline() for p in _ours(tmp_path)]
     assert _wait_for(lambda: not _leftovers(tmp_path), 10), _leftovers(tmp_path)
 
