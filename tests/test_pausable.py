@@ -97,11 +97,16 @@ def test_fast_downward_paused_in_short_turns_goes_on_and_its_plan_is_valid(train
         assert out.status == Status.TIMEOUT and "progress is kept" in out.log
         groups = call.gate.groups
         stopped_seen |= bool(groups) and all(becomes(g, "T", 2.0) for g in groups)
+        time.sleep(0.1)  # paused meanwhile: more time stopped than running
     call.finish()
     assert call.done and call.slices > 3, call.slices
     assert stopped_seen  # its processes waited stopped between the turns
     assert out.status == Status.SOLVED and check_plan(train_task, out.plan).valid
     assert out.ground_operators  # the call's costs come with its end
+    # its phases count the time they ran, not the pauses (over twice as long as the turns here)
+    paused = call.gate.closed_seconds()
+    assert paused > 2 * call.given
+    assert out.translate_seconds + out.search_seconds < call.given + 0.5 * paused, (out, call.given, paused)
     assert fd_processes() == [] and fd_temp_dirs() == []
 
 

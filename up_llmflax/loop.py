@@ -353,7 +353,7 @@ class Context:
                 detail = (f"{detail}; " if detail else "") + out.log  # ends with PausableCall.PAUSED
             elif run.slices > 1:
                 detail = (f"{detail}; " if detail else "") + (
-                    f"ended in its turn {run.slices}, {run.given:.1f}s given in all (its phase seconds count the pauses)")
+                    f"ended in its turn {run.slices}, {run.given:.1f}s given in all")
         else:
             out = self.planner.solve(task, limit)
         self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects),

@@ -358,8 +358,9 @@ class FastDownward(SubtaskPlanner):
 
     def _solve_grounded(self, task: Task, time_limit: float, stop: threading.Event | None) -> PlanOutcome | None:
         """The call with our own grounding (:mod:`.sas`) in a forked child, then FD's search; None
-        when the task turns out to be beyond what that grounding writes (costs FD cannot take)."""
-        start = time.monotonic()
+        when the task turns out to be beyond what that grounding writes (costs FD cannot take).
+        A paused call's phase seconds leave out its pauses (:mod:`.gate`)."""
+        start, paused0 = time.monotonic(), gate.paused_seconds()
         if _no_time(time_limit, stop):
             return _NOT_STARTED
         deadline = start + time_limit
@@ -371,7 +372,7 @@ class FastDownward(SubtaskPlanner):
                 run = run_forked(functools.partial(_ground_work, task, tmp, deadline), tmp, deadline, stop=tick)
                 log_file.write(run.log.encode("utf-8", "replace"))
                 log_file.flush()
-                translate = time.monotonic() - start
+                translate = time.monotonic() - start - (gate.paused_seconds() - paused0)
                 result = run.result or {}
                 if result.get("unsupported"):
                     log.debug("direct grounding refused the task (%s); using the translator", result["unsupported"])
@@ -393,23 +394,23 @@ class FastDownward(SubtaskPlanner):
     def _search(self, tmp: str, plan: str, log_file, deadline: float, search: list[str],
                 tick: Callable[[], bool] | None) -> tuple[int | None, bool, float]:
         """FD's search on ``tmp/output.sas``; (exit code, timed out, seconds)."""
-        t1 = time.monotonic()
+        t1, paused1 = time.monotonic(), gate.paused_seconds()
         with open(os.path.join(tmp, "output.sas"), "rb") as sas:
             code, timed_out = _run([str(self.search_binary), *search, "--internal-plan-file", plan],
                                    tmp, log_file, deadline, stdin=sas, tick=tick)
-        return code, timed_out, time.monotonic() - t1
+        return code, timed_out, time.monotonic() - t1 - (gate.paused_seconds() - paused1)
 
     def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str],
                 tick: Callable[[], bool] | None = None):
         """Translator, then search; (exit code, timed out, phase seconds)."""
-        t0 = time.monotonic()
+        t0, paused0 = time.monotonic(), gate.paused_seconds()
         args = [d, p, "--sas-file", "output.sas", *self.translate_options]
         if self.fork_translator:
             code, timed_out = _translate_forked(args, tmp, log_file, deadline, tick)
         else:
             code, timed_out = _run([self.python, "-m", "fast_downward.translate", *args], tmp, log_file, deadline,
                                    tick=tick)
-        translate = time.monotonic() - t0
+        translate = time.monotonic() - t0 - (gate.paused_seconds() - paused0)  # a paused call's pauses are not its cost
         if timed_out:
             return None, True, (translate, None)
         if code != 0:

@@ -38,10 +38,13 @@ _local = threading.local()
 class Gate:
     """Open: the registered process groups run; closed: they are stopped (SIGSTOP)."""
 
-    def __init__(self, is_open: bool = True):
+    def __init__(self, is_open: bool = True, clock: Callable[[], float] = time.monotonic):
         self._lock = threading.Lock()
         self._open = is_open
         self._groups: set[int] = set()
+        self._clock = clock
+        self._closed_total = 0.0  # seconds spent closed before the current closing
+        self._closed_at = None if is_open else clock()
 
     @property
     def is_open(self) -> bool:
@@ -66,14 +69,25 @@ class Gate:
     def open(self) -> None:
         with self._lock:
             self._open = True
+            if self._closed_at is not None:
+                self._closed_total += self._clock() - self._closed_at
+                self._closed_at = None
             for pgid in self._groups:
                 _signal(pgid, signal.SIGCONT)
 
     def close(self) -> None:
         with self._lock:
             self._open = False
+            if self._closed_at is None:
+                self._closed_at = self._clock()
             for pgid in self._groups:
                 _signal(pgid, signal.SIGSTOP)
+
+    def closed_seconds(self) -> float:
+        """Seconds the gate has been closed so far (the time its calls' processes were stopped)."""
+        with self._lock:
+            now = self._clock() - self._closed_at if self._closed_at is not None else 0.0
+            return self._closed_total + now
 
 
 def _signal(pgid: int, sig: int) -> None:
@@ -98,6 +112,13 @@ def current() -> Gate | None:
     """The gate of this thread's planner calls, if any (never one inherited by a forked child)."""
     gate = getattr(_local, "gate", None)
     return gate if gate is not None and getattr(_local, "pid", None) == os.getpid() else None
+
+
+def paused_seconds() -> float:
+    """Seconds this thread's planner call has been paused so far (0 when it is not gated): a
+    planner subtracts what passed during a phase from the phase's wall-clock seconds."""
+    gate = current()
+    return 0.0 if gate is None else gate.closed_seconds()
 
 
 def enter(pgid: int) -> None:
@@ -190,4 +211,4 @@ class PausableCall:
         self._thread.join()
 
 
-__all__ = ["Gate", "PausableCall", "current", "enter", "gated", "leave"]
+__all__ = ["Gate", "PausableCall", "current", "enter", "gated", "leave", "paused_seconds"]
