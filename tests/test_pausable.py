@@ -184,3 +184,4 @@ def test_the_engine_takes_the_parameter_and_its_plan_is_valid_on_the_problem():
     assert result.plan is not None and up_validate(problem, result.plan)
     assert fd_processes() == [] and fd_temp_dirs() == []
     assert LLMFlaxPlanner(full_task_resume=True).budget.full_task_resume
+    assert not LLMFlaxPlanner(full_task_resume=False).budget.full_task_resume  # the default is true: off must reach it

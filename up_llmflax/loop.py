@@ -228,6 +228,8 @@ class Context:
     pausable: Callable[..., PausableCall] = PausableCall
     #: True when the last call ``plan_on`` made was a turn of the paused full task that ended paused
     paused: bool = False
+    #: the attempt of the full task's last turn that ended paused (it gets the call's costs at the end)
+    paused_turn: int | None = None
     _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -267,19 +269,12 @@ class Context:
             return
         ended_here = not run.done  # else the turn it ended in has its costs already
         run.finish()
-        out = run.outcome
-        turns = self._paused_turns()
-        if ended_here and out is not None and turns:
-            i = turns[-1]
+        out, i = run.outcome, self.paused_turn
+        if ended_here and out is not None and i is not None:
             self.attempts[i] = dataclasses.replace(
                 self.attempts[i], detail=self.attempts[i].detail + "; ended unfinished when the loop ended",
                 ground_operators=out.ground_operators, translate_seconds=out.translate_seconds,
                 search_seconds=out.search_seconds)
-
-    def _paused_turns(self) -> list[int]:
-        """Indexes of the attempts that were turns of the full task and ended paused, with no costs."""
-        return [i for i, a in enumerate(self.attempts) if a.kept == self.everything
-                and a.detail.endswith(PausableCall.PAUSED) and a.ground_operators is None]
 
     # ------------------------------------------------------------------ the cost model's advice
     def full_reserve(self) -> float:
@@ -346,11 +341,11 @@ class Context:
         elif len(task.objects) == len(self.task.objects) and self.resumes_full():
             if self.full_run is None:  # its hard limit is the deadline: it only runs in its turns
                 self.full_run = self.pausable(self.planner, task, self.time_left(), clock=self.clock)
-            out = self.full_run.run_for(limit)
-            self.paused = not self.full_run.done
             run = self.full_run
+            out = run.run_for(limit)
+            self.paused = not run.done
             if self.paused:
-                detail = (f"{detail}; " if detail else "") + out.log  # ends with PausableCall.PAUSED
+                detail = (f"{detail}; " if detail else "") + out.log
             elif run.slices > 1:
                 detail = (f"{detail}; " if detail else "") + (
                     f"ended in its turn {run.slices}, {run.given:.1f}s given in all")
@@ -358,6 +353,8 @@ class Context:
             out = self.planner.solve(task, limit)
         self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects),
                     outcome=out)
+        if self.paused:
+            self.paused_turn = len(self.attempts) - 1
         if out.status in (Status.ERROR, Status.MEMOUT):
             tail = out.log_tail(15)
             name = self.planner.name

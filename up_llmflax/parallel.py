@@ -18,24 +18,23 @@ stage ``parallel`` in the trace.
 
 from __future__ import annotations
 
-import logging
 import threading
 import time
 
 from .errors import ConfigError
 from .planners import PlanOutcome, SubtaskPlanner
 from .planners.fast_downward import FastDownward
+from .planners.gate import PausableCall
 from .results import Attempt, Status
 from .task import Task
 from .task.validate import check_plan
-
-log = logging.getLogger(__name__)
 
 STAGE = "parallel"
 
 
 class FullTaskRun:
-    """Fast Downward on all of ``task`` in a background thread, for at most ``time_limit`` seconds."""
+    """Fast Downward on all of ``task`` in a background thread, for at most ``time_limit`` seconds
+    (a :class:`~.planners.gate.PausableCall` that is never paused)."""
 
     def __init__(self, task: Task, planner: FastDownward, time_limit: float):
         self.task = task
@@ -43,41 +42,36 @@ class FullTaskRun:
         self.time_limit = time_limit
         #: set when the run has a definitive answer (a valid plan, or the task proven unsolvable)
         self.won = threading.Event()
-        self._stop = threading.Event()
-        self._done = threading.Event()
-        self.outcome: PlanOutcome | None = None
         self.plan_cost: float | None = None
         self.rejected = ""  # why a plan Fast Downward returned is not valid on the full task
         self.seconds = 0.0
-        self._thread = threading.Thread(target=self._run, name="llmflax-parallel-fd", daemon=True)
+        self._call = PausableCall(planner, task, time_limit, on_end=self._judge)
 
     def start(self) -> "FullTaskRun":
         self._t0 = time.monotonic()
-        self._thread.start()
+        self._call.start()
         return self
 
-    def _run(self) -> None:
-        try:
-            out = self.planner.solve(self.task, self.time_limit, stop=self._stop)
-        except Exception as exc:  # a crash beside the loop must never cost the loop its run
-            log.warning("%s: Fast Downward on the full task failed: %s", STAGE, exc)
-            out = PlanOutcome(Status.ERROR, None, time.monotonic() - self._t0, None, str(exc))
+    def _judge(self, out: PlanOutcome) -> None:
+        """In the run's thread, as it ends: check its plan on the full task and say if it won."""
         if out.status == Status.SOLVED:
             check = check_plan(self.task, out.plan)
             if check.valid:
                 self.plan_cost = check.cost
             else:
                 self.rejected = check.message
-        self.outcome = out
         self.seconds = time.monotonic() - self._t0
-        if self.plan is not None or out.status == Status.UNSOLVABLE_PROVEN:
+        if (out.status == Status.SOLVED and not self.rejected) or out.status == Status.UNSOLVABLE_PROVEN:
             self.won.set()
-        self._done.set()
+
+    @property
+    def outcome(self) -> PlanOutcome | None:
+        return self._call.outcome
 
     @property
     def running(self) -> bool:
         """True until the run has ended (however it ended)."""
-        return not self._done.is_set()
+        return not self._call.done
 
     @property
     def plan(self) -> tuple[tuple[str, ...], ...] | None:
@@ -87,12 +81,11 @@ class FullTaskRun:
 
     def wait(self, until: float) -> None:
         """Wait for the run's end, at most until the absolute time ``until``."""
-        self._done.wait(max(0.0, until - time.monotonic()))
+        self._call.wait(until - time.monotonic())
 
     def finish(self) -> None:
         """Stop the run if it is still going and wait until Fast Downward is gone."""
-        self._stop.set()
-        self._thread.join()
+        self._call.finish()
 
     def attempt(self, stopped_by_loop: bool) -> Attempt:
         out = self.outcome

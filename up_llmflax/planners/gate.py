@@ -38,13 +38,12 @@ _local = threading.local()
 class Gate:
     """Open: the registered process groups run; closed: they are stopped (SIGSTOP)."""
 
-    def __init__(self, is_open: bool = True, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, is_open: bool = True):
         self._lock = threading.Lock()
         self._open = is_open
         self._groups: set[int] = set()
-        self._clock = clock
         self._closed_total = 0.0  # seconds spent closed before the current closing
-        self._closed_at = None if is_open else clock()
+        self._closed_at = None if is_open else time.monotonic()
 
     @property
     def is_open(self) -> bool:
@@ -70,7 +69,7 @@ class Gate:
         with self._lock:
             self._open = True
             if self._closed_at is not None:
-                self._closed_total += self._clock() - self._closed_at
+                self._closed_total += time.monotonic() - self._closed_at
                 self._closed_at = None
             for pgid in self._groups:
                 _signal(pgid, signal.SIGCONT)
@@ -79,14 +78,14 @@ class Gate:
         with self._lock:
             self._open = False
             if self._closed_at is None:
-                self._closed_at = self._clock()
+                self._closed_at = time.monotonic()
             for pgid in self._groups:
                 _signal(pgid, signal.SIGSTOP)
 
     def closed_seconds(self) -> float:
         """Seconds the gate has been closed so far (the time its calls' processes were stopped)."""
         with self._lock:
-            now = self._clock() - self._closed_at if self._closed_at is not None else 0.0
+            now = time.monotonic() - self._closed_at if self._closed_at is not None else 0.0
             return self._closed_total + now
 
 
@@ -137,21 +136,22 @@ def leave(pgid: int) -> None:
 
 class PausableCall:
     """``planner.solve(task, time_limit)`` in a thread of its own that runs only inside
-    :meth:`run_for`; the planner must be :attr:`~.base.SubtaskPlanner.stoppable` (its ``stop``
-    event is how :meth:`finish` ends it).  ``time_limit`` is wall-clock from the first
-    :meth:`run_for`, pauses included: the call's hard limit, not the time it is given."""
-
-    #: how the log of a turn that ended paused ends
-    PAUSED = "; its progress is kept"
+    :meth:`run_for` (or, once :meth:`start` is called, until it ends: ``parallel=2``'s run beside
+    the loop); the planner must be :attr:`~.base.SubtaskPlanner.stoppable` (its ``stop`` event is
+    how :meth:`finish` ends it).  ``time_limit`` is wall-clock from the start, pauses included:
+    the call's hard limit, not the time it is given.  ``on_end``, if given, is called in the
+    call's thread with its outcome before :attr:`done` is set."""
 
     def __init__(self, planner: SubtaskPlanner, task: Task, time_limit: float,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic,
+                 on_end: Callable[[PlanOutcome], None] | None = None):
         if not planner.stoppable:
             raise ValueError(f"{planner.name} cannot be paused: its calls take no stop event")
         self.planner = planner
         self.task = task
         self.time_limit = time_limit
         self.clock = clock
+        self.on_end = on_end
         self.gate = Gate(is_open=False)
         self._stop = threading.Event()
         self._done = threading.Event()
@@ -171,14 +171,30 @@ class PausableCall:
         return self._done.is_set()
 
     def _run(self) -> None:
+        t0 = self.clock()
         with gated(self.gate):
             try:
                 out = self.planner.solve(self.task, self.time_limit, stop=self._stop)
-            except Exception as exc:  # the loop gets an ERROR outcome, not a dead thread
-                log.warning("the paused call on %s failed: %s", self.task.name, exc)
-                out = PlanOutcome(Status.ERROR, None, self.given, None, str(exc))
+            except Exception as exc:  # the caller gets an ERROR outcome, not a dead thread
+                log.warning("%s on the full task %s failed: %s", self.planner.name, self.task.name, exc)
+                out = PlanOutcome(Status.ERROR, None, self.clock() - t0, None, str(exc))
+        if self.on_end is not None:
+            self.on_end(out)
         self.outcome = out
         self._done.set()
+
+    def start(self) -> "PausableCall":
+        """Let the call run (started if it was not) until it ends, :meth:`run_for` pauses it or
+        :meth:`finish` ends it."""
+        self.gate.open()
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="llmflax-planner-call", daemon=True)
+            self._thread.start()
+        return self
+
+    def wait(self, seconds: float) -> bool:
+        """Wait at most ``seconds`` for the call's end; True when it has ended."""
+        return self._done.wait(max(0.0, seconds))
 
     def run_for(self, seconds: float) -> PlanOutcome:
         """Let the call run for at most ``seconds`` (less when it ends first), then pause it.  The
@@ -187,12 +203,9 @@ class PausableCall:
         if self.done:
             return self.outcome
         t0 = self.clock()
-        self.gate.open()
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._run, name="llmflax-paused-call", daemon=True)
-            self._thread.start()
+        self.start()
         try:
-            self._done.wait(max(0.0, seconds))
+            self.wait(seconds)
         finally:
             self.gate.close()
         spent = self.clock() - t0
@@ -201,7 +214,7 @@ class PausableCall:
         if self.done:
             return self.outcome
         return PlanOutcome(Status.TIMEOUT, None, spent, None,
-                           f"paused after {self.given:.1f}s in {self.slices} turn(s){self.PAUSED}")
+                           f"paused after {self.given:.1f}s in {self.slices} turn(s); its progress is kept")
 
     def finish(self) -> None:
         """End the call if it is still going and wait until its processes are gone."""
