@@ -657,3 +657,38 @@ def test_stage_costs_sum_a_runs_calls_per_stage_and_the_table_averages_over_runs
 
     with pytest.raises(BenchError, match="stage_costs of the row s/p0/flax is not JSON"):
         stage_cost_table([{**one, "stage_costs": "{'step1': 1}"}])
+
+
+def test_kill_session_returns_only_when_no_process_of_the_session_is_alive(tmp_path):
+    """The worker, a child and a grandchild that ignores SIGTERM: all of them are gone (none alive,
+    not even a moment later) when kill_session returns, and the killed leader is left to its parent."""
+    import psutil
+
+    from up_llmflax.bench.runner import _session_members, kill_session
+
+    script = ("import os, signal, subprocess, sys, time\n"
+              "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
+              "if len(sys.argv) < 2:\n"
+              "    subprocess.Popen([sys.executable, __file__, 'child'])\n"
+              "    subprocess.Popen([sys.executable, __file__, 'child'])\n"
+              "open(os.path.join(os.path.dirname(__file__), f'up-{os.getpid()}'), 'w').close()\n"
+              "time.sleep(120)\n")
+    (tmp_path / "s.py").write_text(script)
+    leader = subprocess.Popen([sys.executable, str(tmp_path / "s.py")], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30
+        while len(list(tmp_path.glob("up-*"))) < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        members = _session_members(leader.pid)
+        assert len(members) == 3 and leader.pid in members
+        kill_session(leader.pid)
+        def alive(pid: int) -> bool:
+            try:
+                return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+            except psutil.NoSuchProcess:
+                return False
+
+        assert [p for p in members if alive(p)] == [] and _session_members(leader.pid) == []
+    finally:
+        leader.kill()
+        leader.wait()

@@ -23,6 +23,7 @@ configuration happens to overlap with a heavy neighbour.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import logging
@@ -124,7 +125,8 @@ def make_jobs(configs: Sequence[ConfigSpec], suites: Sequence[Suite], benchmark:
 
 # ---------------------------------------------------------------------------------- one job
 def _session_members(sid: int) -> list[int]:
-    """PIDs of every live process in session ``sid`` (Linux /proc)."""
+    """PIDs of every live process in session ``sid`` (Linux /proc); zombies (state Z: dead, only
+    waiting to be reaped) and dead ones (X) are not live."""
     pids = []
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
@@ -135,22 +137,37 @@ def _session_members(sid: int) -> list[int]:
         except OSError:
             continue
         fields = stat[stat.rfind(")") + 2:].split()  # after "pid (comm) "
-        if len(fields) > 3 and int(fields[3]) == sid:
+        if len(fields) > 3 and int(fields[3]) == sid and fields[0] not in ("Z", "X"):
             pids.append(int(entry))
     return pids
 
 
-def kill_session(sid: int) -> None:
-    """SIGKILL a job's worker and everything it started (each FD call has its own group, same session)."""
-    for _ in range(3):  # a process forked during the sweep is caught by the next one
-        members = _session_members(sid) if os.path.isdir("/proc") else [sid]
+KILL_WAIT = 10.0  # seconds kill_session waits for a killed session to be gone
+
+
+def kill_session(sid: int, wait: float = KILL_WAIT) -> None:
+    """SIGKILL a job's worker and everything it started (each FD call has its own group, same
+    session), and return only once none of them is alive, or after ``wait`` seconds (logged).
+
+    A SIGKILLed process lives on until the kernel has torn it down (a translator holding
+    gigabytes takes a moment), so one sweep is not enough: sweeps repeat, which also catches a
+    process forked during the previous one."""
+    if not os.path.isdir("/proc"):
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(sid, signal.SIGKILL)
+        return
+    end = time.monotonic() + wait
+    while True:
+        members = _session_members(sid)
         if not members:
             return
+        if time.monotonic() > end:
+            log.warning("session %d: %d process(es) still alive %.0fs after SIGKILL: %s", sid, len(members),
+                        wait, members[:10])
+            return
         for pid in members:
-            try:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.kill(pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
         time.sleep(0.05)
 
 
