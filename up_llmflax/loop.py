@@ -65,7 +65,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from .errors import ConfigError
-from .planners import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
+from .planners import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner, cpu_cap
 from .planners.cost import CostModel
 from .planners.fast_downward import FastDownward
 from .planners.gate import PausableCall
@@ -82,6 +82,10 @@ log = logging.getLogger(__name__)
 SKIP_FACTOR = 1.5
 #: a pruned call gets at most this many times its predicted seconds (and at least CAP_MIN seconds)
 CAP_FACTOR, CAP_MIN = 3.0, 1.5
+#: with ``Budget.cpu_caps``, a pruned call whose cap is c CPU seconds may take at most this many
+#: times c wall-clock seconds (plus CAP_WALL_SLACK): a call on a machine busy enough to give it
+#: under half a core ends at that bound as before
+CAP_WALL_FACTOR, CAP_WALL_SLACK = 2.0, 0.5
 #: the full task is kept this many times its predicted seconds, and tried first when cheaper than
 #: ``Budget.full_first_seconds`` and FIRST_SHARE of T
 RESERVE_FACTOR = 1.25
@@ -151,6 +155,11 @@ class Budget:
     #: is followed by a turn of the full task in that proportion.  Needs a planner whose calls can
     #: be stopped (Fast Downward); with another, or with ``parallel=2``, it has no effect
     full_task_resume: bool = True
+    #: ours: a pruned call's cap (CAP_FACTOR times its predicted seconds, at least CAP_MIN)
+    #: counts the CPU seconds of its own processes, not wall-clock seconds
+    #: (:mod:`~.planners.cpu_cap`), so what a neighbour on the machine takes does not decide which
+    #: sets "time out"; the call's wall-clock bound is then CAP_WALL_FACTOR times its cap
+    cpu_caps: bool = False
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -171,6 +180,9 @@ class Budget:
             raise ConfigError(f"search_bound_share must be in (0, 1], got {self.search_bound_share}")
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
+        for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
                 or self.search_bound_run < 1:
             raise ConfigError(f"search_bound_run must be a whole number of at least 1, got {self.search_bound_run!r}")
@@ -331,8 +343,10 @@ class Context:
         log.info("%s: %d/%d objects -> %s in %.2fs%s%s", stage, objects, len(self.task.objects), status,
                  seconds, f" ({detail})" if detail else "", a.cost_text())
 
-    def plan_on(self, stage: str, task: Task, until: float, detail: str = "") -> PlanOutcome:
-        """Run the sub-task planner on ``task`` until the absolute time ``until``."""
+    def plan_on(self, stage: str, task: Task, until: float, detail: str = "",
+                cpu: float | None = None) -> PlanOutcome:
+        """Run the sub-task planner on ``task`` until the absolute time ``until``, and until its
+        processes have used ``cpu`` CPU seconds when that is given (:mod:`~.planners.cpu_cap`)."""
         t0 = self.clock()
         limit = self.time_left(until)
         self.paused = False
@@ -350,7 +364,10 @@ class Context:
                 detail = (f"{detail}; " if detail else "") + (
                     f"ended in its turn {run.slices}, {run.given:.1f}s given in all")
         else:
-            out = self.planner.solve(task, limit)
+            with cpu_cap.capped(cpu) as cap:
+                out = self.planner.solve(task, limit)
+            if cap is not None and cap.reached and out.status == Status.TIMEOUT:
+                detail = (f"{detail}; " if detail else "") + f"its CPU cap of {cpu:.1f}s reached"
         self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects),
                     outcome=out)
         if self.paused:
@@ -401,6 +418,7 @@ class Context:
         if full and self.full_is_elsewhere():
             self.record(stage, len(kept), Status.SKIPPED, 0.0, "the full task runs beside the loop")
             return _SKIPPED, None
+        cpu = None
         if not full:
             until = self.pruned_until(until)
         resumed = full and self.full_run is not None and self.resumes_full()
@@ -415,12 +433,19 @@ class Context:
                 self.tried[kept] = available
                 return _SKIPPED, None
             if not full:
-                until = min(until, self.clock() + max(CAP_MIN, CAP_FACTOR * predicted))
+                cap = max(CAP_MIN, CAP_FACTOR * predicted)
+                if self.budget.cpu_caps:
+                    cpu = cap
+                    until = min(until, self.clock() + CAP_WALL_FACTOR * cap + CAP_WALL_SLACK)
+                else:
+                    until = min(until, self.clock() + cap)
             detail = f"{detail}, " if detail else ""
             detail += f"predicted {predicted:.1f}s"
         limit = self.time_left(until)
+        if cpu is not None:
+            limit = min(limit, cpu)  # what the call had: a set is tried again only with more
         self.tried[kept] = limit
-        out = self.plan_on(stage, sub, until, detail)
+        out = self.plan_on(stage, sub, until, detail, cpu=cpu)
         if self.aware and self.clock() < self.deadline and not self.paused:
             # only a loop that predicts learns, and only while it can still use what it learns:
             # the estimate of a set never predicted (the full task in `pure`) costs seconds

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import PlannerError
-from . import gate
+from . import cpu_cap, gate
 from .reaper import REAPER
 
 log = logging.getLogger(__name__)
@@ -189,13 +189,15 @@ def run_forked(work: Callable[[], dict[str, Any]], tmp: str, hard_deadline: floa
         os.close(log_fd)
         log_fd = -1
         gate.enter(pid)  # a paused call's child waits stopped (see .gate)
-        ended = wait_pid(pid, hard_deadline, stop)
+        cpu_cap.enter(pid)  # a capped call's child ends at its CPU seconds (see .cpu_cap)
+        ended = wait_pid(pid, hard_deadline, cpu_cap.watch(should_stop))
     finally:
         try:
             if log_fd >= 0:
                 os.close(log_fd)
             if pid > 0:
                 gate.leave(pid)
+                cpu_cap.leave(pid)
                 kill_group(pid)  # before reaping: whatever the work started in the group goes too
                 try:
                     os.kill(pid, signal.SIGKILL)  # the child itself, should its group not exist yet

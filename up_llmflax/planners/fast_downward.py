@@ -39,7 +39,7 @@ from ..results import Status
 from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
-from . import gate
+from . import cpu_cap, gate
 from .child import kill_group, run_forked, wait_pid
 from .cost import DIRECT_PRIORS
 from .sas import integer_costs
@@ -159,9 +159,11 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
     _cpu_limit(proc.pid, deadline)
     try:
         gate.enter(proc.pid)  # a paused call's process waits stopped (see .gate)
-        timed_out = not _wait_until(proc, deadline, tick)
+        cpu_cap.enter(proc.pid)  # a capped call's process ends at its CPU seconds (see .cpu_cap)
+        timed_out = not _wait_until(proc, deadline, cpu_cap.watch(tick))
     finally:
         gate.leave(proc.pid)
+        cpu_cap.leave(proc.pid)
         kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
         proc.wait()
         with _LIVE_LOCK:
@@ -172,11 +174,14 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
 
 def _wait_until(proc: subprocess.Popen, deadline: float, tick: Callable[[], bool] | None = None) -> bool:
     """Wait for ``proc`` to end, at most until ``deadline`` (or until ``tick()``, called about every
-    :data:`TICK_SECONDS`, says stop); True if it ended (see :func:`.child.wait_pid`)."""
+    :data:`TICK_SECONDS`, says stop); True if it ended (see :func:`.child.wait_pid`).  It is not
+    reaped: until the caller reaps it, its CPU seconds can still be read (:mod:`.cpu_cap`)."""
     if wait_pid(proc.pid, deadline, tick, TICK_SECONDS):
-        proc.wait()
         return True
-    return proc.poll() is not None
+    try:
+        return os.waitid(os.P_PID, proc.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
+    except ChildProcessError:  # reaped already
+        return True
 
 
 def _cpu_limit(pid: int, deadline: float) -> None:
