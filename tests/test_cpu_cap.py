@@ -159,3 +159,14 @@ def test_a_pruned_call_gets_its_cap_in_cpu_seconds_and_twice_that_on_the_clock(t
         assert list(ctx.tried.values()) == [cap]  # tried with its cap: again only with more than that
     else:
         assert cap is None and limit == CAP_FACTOR * 1.0 and list(ctx.tried.values()) == [limit]
+
+
+def test_a_capped_calls_phase_seconds_are_its_processes_cpu_seconds(train_task):
+    """What the cost model learns from is what the cap counts: the phases' CPU seconds add up to
+    what the cap saw, within the reading of the last tick."""
+    fd = FastDownward(alias="lama-first-typed", grounder="direct")
+    with cpu_cap.capped(120.0) as cap:
+        out = fd.solve(train_task, 120)
+    assert out.status == Status.SOLVED
+    assert out.translate_seconds > 0 and out.search_seconds > 0
+    assert out.translate_seconds + out.search_seconds == pytest.approx(cap.used(), abs=0.02)

@@ -97,7 +97,7 @@ def test_fast_downward_paused_in_short_turns_goes_on_and_its_plan_is_valid(train
         assert out.status == Status.TIMEOUT and "progress is kept" in out.log
         groups = call.gate.groups
         stopped_seen |= bool(groups) and all(becomes(g, "T", 2.0) for g in groups)
-        time.sleep(0.1)  # paused meanwhile: more time stopped than running
+        time.sleep(0.2)  # paused meanwhile: about four times as long stopped as running
     call.finish()
     assert call.done and call.slices > 3, call.slices
     assert stopped_seen  # its processes waited stopped between the turns

@@ -26,7 +26,9 @@ class PlanOutcome:
     seconds: float
     exit_code: int | None
     log: str
-    #: what the call cost, where the planner tells (None: not reached or not known)
+    #: what the call cost, where the planner tells (None: not reached or not known); a phase's
+    #: seconds are wall-clock seconds less pauses, or its processes' CPU seconds when the call ran
+    #: under a CPU cap (:mod:`.cpu_cap`, the loop's ``cpu_caps``)
     ground_operators: int | None = None
     translate_seconds: float | None = None
     search_seconds: float | None = None

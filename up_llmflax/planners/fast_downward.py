@@ -364,8 +364,9 @@ class FastDownward(SubtaskPlanner):
     def _solve_grounded(self, task: Task, time_limit: float, stop: threading.Event | None) -> PlanOutcome | None:
         """The call with our own grounding (:mod:`.sas`) in a forked child, then FD's search; None
         when the task turns out to be beyond what that grounding writes (costs FD cannot take).
-        A paused call's phase seconds leave out its pauses (:mod:`.gate`)."""
-        start, paused0 = time.monotonic(), gate.paused_seconds()
+        A paused call's phase seconds leave out its pauses (:mod:`.gate`); a CPU-capped call's are
+        its processes' CPU seconds (:class:`_PhaseClock`)."""
+        start, phase = time.monotonic(), _PhaseClock()
         if _no_time(time_limit, stop):
             return _NOT_STARTED
         deadline = start + time_limit
@@ -377,7 +378,7 @@ class FastDownward(SubtaskPlanner):
                 run = run_forked(functools.partial(_ground_work, task, tmp, deadline), tmp, deadline, stop=tick)
                 log_file.write(run.log.encode("utf-8", "replace"))
                 log_file.flush()
-                translate = time.monotonic() - start - (gate.paused_seconds() - paused0)
+                translate = phase.seconds()
                 result = run.result or {}
                 if result.get("unsupported"):
                     log.debug("direct grounding refused the task (%s); using the translator", result["unsupported"])
@@ -399,23 +400,23 @@ class FastDownward(SubtaskPlanner):
     def _search(self, tmp: str, plan: str, log_file, deadline: float, search: list[str],
                 tick: Callable[[], bool] | None) -> tuple[int | None, bool, float]:
         """FD's search on ``tmp/output.sas``; (exit code, timed out, seconds)."""
-        t1, paused1 = time.monotonic(), gate.paused_seconds()
+        phase = _PhaseClock()
         with open(os.path.join(tmp, "output.sas"), "rb") as sas:
             code, timed_out = _run([str(self.search_binary), *search, "--internal-plan-file", plan],
                                    tmp, log_file, deadline, stdin=sas, tick=tick)
-        return code, timed_out, time.monotonic() - t1 - (gate.paused_seconds() - paused1)
+        return code, timed_out, phase.seconds()
 
     def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str],
                 tick: Callable[[], bool] | None = None):
         """Translator, then search; (exit code, timed out, phase seconds)."""
-        t0, paused0 = time.monotonic(), gate.paused_seconds()
+        phase = _PhaseClock()
         args = [d, p, "--sas-file", "output.sas", *self.translate_options]
         if self.fork_translator:
             code, timed_out = _translate_forked(args, tmp, log_file, deadline, tick)
         else:
             code, timed_out = _run([self.python, "-m", "fast_downward.translate", *args], tmp, log_file, deadline,
                                    tick=tick)
-        translate = time.monotonic() - t0 - (gate.paused_seconds() - paused0)  # a paused call's pauses are not its cost
+        translate = phase.seconds()
         if timed_out:
             return None, True, (translate, None)
         if code != 0:
@@ -425,6 +426,22 @@ class FastDownward(SubtaskPlanner):
             return 10, False, (translate, 0.0)  # FD's "translate unsolvable": no search needed
         code, timed_out, searched = self._search(tmp, plan, log_file, deadline, search, tick)
         return code, timed_out, (translate, searched)
+
+
+class _PhaseClock:
+    """The seconds of a phase of a call: the CPU seconds of its processes when the call is
+    CPU-capped (:mod:`.cpu_cap`: the loop's cost model then learns what the cap counts), else
+    wall-clock seconds less the time the call was paused (:mod:`.gate`: pauses are not its cost)."""
+
+    def __init__(self):
+        self.cap = cpu_cap.current()
+        self.cpu0 = self.cap.used() if self.cap is not None else 0.0
+        self.t0, self.paused0 = time.monotonic(), gate.paused_seconds()
+
+    def seconds(self) -> float:
+        if self.cap is not None:
+            return self.cap.used() - self.cpu0
+        return time.monotonic() - self.t0 - (gate.paused_seconds() - self.paused0)
 
 
 #: the outcome of a call that had no time to start
