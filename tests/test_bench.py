@@ -222,7 +222,17 @@ def test_run_job_solves_and_checks_the_plan_with_up(tmp_path, private_tempdir):
     assert r["status"] == "solved" and r["solved"] is True and r["plan_valid"] is True
     assert r["plan_length"] == 4 and 0 < r["seconds"] <= r["wall_seconds"]
     assert r["config_label"] == "Pure FD" and r["total_objects"] == 8 and r["max_rss_mb"] > 10
+    assert "cpu" not in r  # not pinned
     assert list(private_tempdir.iterdir()) == []
+
+
+def test_a_pinned_run_records_its_core(tmp_path):
+    import os
+
+    core = sorted(os.sched_getaffinity(0))[-1]
+    job = Job(resolve("pure-fd"), "doors", two_problem_suites(tmp_path)[0], DOORS / "problem.pddl", 7)
+    r = run_job(job.to_json(), cpu=core)
+    assert r["status"] == "solved" and r["cpu"] == core
 
 
 def test_a_worker_error_becomes_a_row_with_its_message(tmp_path):

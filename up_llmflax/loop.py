@@ -23,7 +23,8 @@ this problem's earlier calls), and
 
 * a call predicted not to finish in the time it would get is not made (the trace says so);
 * a pruned set gets at most a few times its predicted cost, so an unsolvable set whose search
-  stalls does not eat the budget;
+  stalls does not eat the budget (with ``Budget.cpu_caps``, counted in the CPU seconds of the
+  call's own processes: :mod:`~up_llmflax.planners.cpu_cap`);
 * Step 1 decays the threshold in steps that at least double the predicted cost (DifficultLogistics'
   many distinct scores no longer mean one call per object), and stops when the next set cannot
   finish in its sub-budget; when its first set is already every object (the scores leave nothing
@@ -157,9 +158,13 @@ class Budget:
     full_task_resume: bool = True
     #: ours: a pruned call's cap (CAP_FACTOR times its predicted seconds, at least CAP_MIN)
     #: counts the CPU seconds of its own processes, not wall-clock seconds
-    #: (:mod:`~.planners.cpu_cap`), so what a neighbour on the machine takes does not decide which
-    #: sets "time out"; the call's wall-clock bound is then CAP_WALL_FACTOR times its cap
-    cpu_caps: bool = False
+    #: (:mod:`~.planners.cpu_cap`), and the cost model learns CPU seconds from such calls, so what
+    #: a neighbour on the machine takes does not decide which sets "time out"; the call's
+    #: wall-clock bound is then CAP_WALL_FACTOR times its cap.  On 20 generated SokomindPlus
+    #: problems beside a CPU hog on each core, the loop made the decisions of the quiet run on
+    #: 20 and 19 of them in two runs (wall-clock caps: 16 and 18); on the quiet machine the times
+    #: tie (0-20-0)
+    cpu_caps: bool = True
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:

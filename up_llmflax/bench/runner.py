@@ -69,7 +69,7 @@ FIELDS = ["benchmark", "suite", "suite_label", "group", "level", "problem", "con
           "timeout", "seed", "status", "solved", "seconds", "wall_seconds", "plan_length", "plan_valid", "stage",
           "total_objects", "step1_objects", "step2_objects", "step3_objects", "fallback_objects", "ploi_objects",
           "recovery_objects", "attempts", "ground_operators", "translate_seconds", "search_seconds", "stage_costs",
-          "llm_seconds", "max_rss_mb", "engine_status", "error", "fingerprint", "content_key", "code_version", "commit", "run",
+          "llm_seconds", "max_rss_mb", "cpu", "engine_status", "error", "fingerprint", "content_key", "code_version", "commit", "run",
           "finished"]
 
 
@@ -232,6 +232,8 @@ def run_job(job: dict[str, Any], grace: float = DEFAULT_GRACE, cpu: int | None =
                 "fingerprint": spec.fingerprint(), "content": job.get("content", {}),
                 "content_key": job.get("content_key", ""),
                 "code_version": job.get("content", {}).get("code", "")})
+    if cpu is not None:
+        row["cpu"] = cpu  # the core a pinned run had: configurations side by side may differ by it
     limit = float(job["timeout"]) + grace
     tmp = tempfile.mkdtemp(prefix="llmflax-bench-")
     REAPER.add_dir(tmp)
