@@ -170,3 +170,21 @@ def test_a_capped_calls_phase_seconds_are_its_processes_cpu_seconds(train_task):
     assert out.status == Status.SOLVED
     assert out.translate_seconds > 0 and out.search_seconds > 0
     assert out.translate_seconds + out.search_seconds == pytest.approx(cap.used(), abs=0.02)
+
+
+def test_without_proc_the_loop_caps_on_the_clock(train_task, monkeypatch):
+    """Where CPU seconds cannot be read, a CPU cap would never be reached: the loop falls back to
+    wall-clock caps rather than to twice their length."""
+    from test_cost_model import Table, growing_sets
+    from up_llmflax.loop import CAP_FACTOR, Context
+    from up_llmflax.rules import EMPTY_RULES
+
+    assert cpu_cap.available()  # here: the other tests rely on it
+    monkeypatch.setattr(cpu_cap, "available", lambda: False)
+    planner = Capture()
+    ctx = Context(task=train_task, given_scores=dict.fromkeys(train_task.objects, 0.5), rules=EMPTY_RULES,
+                  planner=planner, budget=Budget(cpu_caps=True), start=0.0, timeout=100.0, clock=lambda: 0.0,
+                  cost=Table(train_task, pruned=1.0, full=500.0))
+    ctx.subtask_attempt("step1", growing_sets(train_task, 2)[0], until=100.0)
+    ((_, limit, cap),) = planner.calls
+    assert cap is None and limit == CAP_FACTOR * 1.0

@@ -439,7 +439,7 @@ class Context:
                 return _SKIPPED, None
             if not full:
                 cap = max(CAP_MIN, CAP_FACTOR * predicted)
-                if self.budget.cpu_caps:
+                if self.budget.cpu_caps and cpu_cap.available():
                     cpu = cap
                     until = min(until, self.clock() + CAP_WALL_FACTOR * cap + CAP_WALL_SLACK)
                 else:

@@ -13,7 +13,8 @@ registers each process group with the cap of the thread it runs in (:func:`enter
 :func:`leave`, beside the gate's of :mod:`.gate`) and waits with :func:`watch`, which says stop
 once the groups' CPU seconds reach the cap.  A group's seconds are its leader's, its children's
 that the leader reaped, and those of its live descendants (read from ``/proc``).  Where there is
-no ``/proc`` a cap is never reached, and the wall-clock deadline alone ends the call.
+no ``/proc`` (:func:`available` is false) a cap is never reached; the loop then caps its calls on
+the clock as before.
 """
 
 from __future__ import annotations
@@ -25,6 +26,11 @@ from collections.abc import Callable, Iterator
 
 _local = threading.local()
 _TICKS = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def available() -> bool:
+    """True where a process's CPU seconds can be read (Linux ``/proc``)."""
+    return os.path.isfile("/proc/self/stat")
 
 
 def _stat_seconds(pid: int) -> float | None:
@@ -163,4 +169,4 @@ def watch(stop: Callable[[], bool] | None) -> Callable[[], bool] | None:
     return lambda: stop() or cap.exceeded()
 
 
-__all__ = ["CpuCap", "capped", "current", "enter", "leave", "process_tree_seconds", "watch"]
+__all__ = ["CpuCap", "available", "capped", "current", "enter", "leave", "process_tree_seconds", "watch"]
