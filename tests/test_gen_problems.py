@@ -171,6 +171,34 @@ def test_difficulty_bound_gives_up_with_a_clear_message(tmp_path, caplog):
     assert index["complete"] is False and index["problems"] == [] and index["attempts"] == 6
 
 
+class SlowPlanner(FakePlanner):
+    """A FakePlanner whose every call takes ``wall`` seconds of the clock."""
+
+    def __init__(self, wall, **kw):
+        super().__init__(**kw)
+        self.wall = wall
+
+    def plan(self, domain_text, problem_text, time_limit):
+        import time
+
+        time.sleep(self.wall)
+        return super().plan(domain_text, problem_text, time_limit)
+
+
+def test_a_time_budget_stops_drawing_candidates_and_says_so(tmp_path, caplog):
+    planner = SlowPlanner(0.3, seconds=0.2)  # every candidate "easy": none is kept for "hard"
+    with caplog.at_level("WARNING", logger="up_llmflax.generators.generate"):
+        res = generate(tmp_path, 10, 3, seed=0, difficulty="hard", max_attempts=1000, max_seconds=1.0,
+                       planner=planner, validate=no_check)
+    assert res.bound_hit and res.kept == [] and 1 <= res.attempts < 1000
+    assert "gave up after 1s (--max-seconds)" in res.message and "Raise --max-seconds" in res.message
+    assert f"from {res.attempts} candidates" in res.message and res.message in caplog.text
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert index["complete"] is False and index["parameters"]["max_seconds"] == 1.0
+    with pytest.raises(ProblemGenerationError, match="max_seconds must be a positive number"):
+        generate(tmp_path, 10, 1, max_seconds=0, planner=planner, validate=no_check)
+
+
 def test_short_plans_unsolved_and_invalid_plans_are_rejected(tmp_path):
     res = generate(tmp_path / "a", 8, 1, max_attempts=3, planner=FakePlanner(length=3), validate=no_check)
     assert res.bound_hit and res.rejected["plan too short"] + res.rejected["goal walled off"] == 3

@@ -271,6 +271,7 @@ def test_cli_blocks_writes_problems_and_index(tmp_path):
     (["--family", "blocks", "--blocks", "1"], 1, "blocks must satisfy"),
     (["--family", "logistics", "--planes", "0"], 1, "planes must be an integer of at least 1, got 0"),
     (["--family", "miconic", "--passengers", "x"], 64, "MIN,MAX"),
+    (["--family", "blocks", "--max-seconds", "0"], 1, "max_seconds must be a positive number of seconds, got 0"),
 ])
 def test_cli_bad_input_exits_with_a_message(tmp_path, args, code, message):
     proc = _cli("-o", str(tmp_path), *args, timeout=60)

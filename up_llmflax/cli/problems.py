@@ -79,6 +79,9 @@ def add_parser(sub) -> None:
                          "e.g. MazeNamo 10x10 1.5,4,10; they depend on the machine)")
     ap.add_argument("--max-attempts", type=int,
                     help="candidates to draw at most (default 20*count+20 with --difficulty, else 5*count+20)")
+    ap.add_argument("--max-seconds", type=float,
+                    help="stop drawing candidates after this many seconds (looked at between candidates: "
+                         "the last one may run up to --fd-time-limit longer)")
     ap.add_argument("--domain", dest="domain_file",
                     help="domain file (default: the shipped domains/<family>/domain.pddl)")
     ap.add_argument("-v", "--verbose", action="count", default=0, help="-v: every kept problem; -vv: every candidate")
@@ -155,7 +158,8 @@ def cmd_gen_problems(args: argparse.Namespace) -> int:
     try:
         res = generate_family(family, args.output, args.count, args.seed, difficulty=args.difficulty,
                               fd_time_limit=args.fd_time_limit, min_plan_length=args.min_plan_length,
-                              thresholds=args.thresholds, max_attempts=args.max_attempts, domain_file=args.domain_file)
+                              thresholds=args.thresholds, max_attempts=args.max_attempts, domain_file=args.domain_file,
+                              max_seconds=args.max_seconds)
     except OSError as exc:
         raise ProblemGenerationError(f"{args.output}: {exc.strerror or exc}") from exc
     by = Counter(p["difficulty"] for p in res.kept)

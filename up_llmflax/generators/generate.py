@@ -105,10 +105,11 @@ class _Settings:
     min_plan_length: int
     thresholds: tuple[float, float, float]
     max_attempts: int
+    max_seconds: float | None = None
 
     @classmethod
     def check(cls, family: ProblemFamily, count: int, seed: int, difficulty, fd_time_limit, min_plan_length,
-              thresholds, max_attempts) -> _Settings:
+              thresholds, max_attempts, max_seconds=None) -> _Settings:
         if count < 1:
             raise ProblemGenerationError(f"count must be at least 1, got {count}")
         if difficulty is not None and difficulty not in (*DIFFICULTIES, BEYOND):
@@ -131,7 +132,10 @@ class _Settings:
                                          f"({thresholds[2]:g} s), got {fd_time_limit:g}")
         if max_attempts is None:
             max_attempts = 20 * count + 20 if difficulty else 5 * count + 20
-        return cls(count, seed, difficulty, float(fd_time_limit), min_plan_length, thresholds, max_attempts)
+        if max_seconds is not None and not (isinstance(max_seconds, (int, float)) and max_seconds > 0):
+            raise ProblemGenerationError(f"max_seconds must be a positive number of seconds, got {max_seconds!r}")
+        return cls(count, seed, difficulty, float(fd_time_limit), min_plan_length, thresholds, max_attempts,
+                   None if max_seconds is None else float(max_seconds))
 
 
 @dataclass
@@ -145,12 +149,15 @@ class _Run:
     rejected: Counter = field(default_factory=Counter)
     solved_by_class: Counter = field(default_factory=Counter)
     attempts: int = 0
+    #: True when the run stopped at ``max_seconds`` rather than at ``max_attempts``
+    out_of_time: bool = False
 
     def write_index(self, final: bool) -> None:
         s = self.settings
         params = {**self.family.parameters(), "difficulty": s.difficulty, "fd_time_limit": s.fd_time_limit,
                   "min_plan_length": s.min_plan_length, "thresholds": list(s.thresholds),
-                  "max_attempts": s.max_attempts, "planner": "fast-downward lama-first"}
+                  "max_attempts": s.max_attempts, "max_seconds": s.max_seconds,
+                  "planner": "fast-downward lama-first"}
         # MazeNamo's index has no "domain" key (its format predates the other domains)
         head = {} if self.family.name == "mazenamo" else {"domain": self.family.name}
         index = {"generator": "up_llmflax.generators", **head, "format": FORMAT_VERSION,
@@ -224,19 +231,24 @@ class _Run:
             return f"kept {s.count} {want}problems from {self.attempts} candidates"
         drawn = ", ".join(f"{d} {self.solved_by_class[d]}" for d in DIFFICULTIES)
         reasons = ", ".join(f"{r} {c}" for r, c in sorted(self.rejected.items())) or "none"
-        return (f"gave up after {self.attempts} attempts (--max-attempts {s.max_attempts}): kept "
-                f"{len(self.kept)} of {s.count} {want}problems; solved candidates by difficulty: "
-                f"{drawn}; rejected: {reasons}. Raise --max-attempts, or change --difficulty "
-                f"or the thresholds (they depend on this machine's speed)")
+        bound, flag = ((f"{s.max_seconds:g}s (--max-seconds)", "--max-seconds") if self.out_of_time
+                       else (f"{self.attempts} attempts (--max-attempts {s.max_attempts})", "--max-attempts"))
+        return (f"gave up after {bound}: kept {len(self.kept)} of {s.count} {want}problems from "
+                f"{self.attempts} candidates; solved candidates by difficulty: {drawn}; rejected: {reasons}. "
+                f"Raise {flag}, or change --difficulty or the thresholds (they depend on this machine's speed)")
 
 
 def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed: int = 0, *,
                     difficulty: str | None = None, fd_time_limit: float | None = None,
                     min_plan_length: int | None = None, thresholds: Sequence[float] | None = None,
                     max_attempts: int | None = None, domain_file: str | Path | None = None,
-                    planner=None, validate: Callable[[Path, str, object], str] | None = None) -> Result:
-    """Draw candidates 0, 1, ... of ``family`` until ``count`` are kept or ``max_attempts`` are
-    drawn; write ``out_dir/problem_N.pddl`` and ``out_dir/index.json``.
+                    planner=None, validate: Callable[[Path, str, object], str] | None = None,
+                    max_seconds: float | None = None) -> Result:
+    """Draw candidates 0, 1, ... of ``family`` until ``count`` are kept, ``max_attempts`` are
+    drawn or ``max_seconds`` have passed; write ``out_dir/problem_N.pddl`` and ``out_dir/index.json``.
+
+    ``max_seconds`` is looked at between candidates: a candidate started in time is planned to its
+    end (at most ``fd_time_limit``), so a run may end up to that much later.
 
     ``min_plan_length`` defaults to the family's (``ProblemFamily.min_plan_length``).
 
@@ -245,7 +257,7 @@ def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed
     :func:`up_llmflax.task.validate.check_plan` on the parsed problem (both are injectable for tests).
     """
     settings = _Settings.check(family, count, seed, difficulty, fd_time_limit, min_plan_length, thresholds,
-                               max_attempts)
+                               max_attempts, max_seconds)
     domain_file = Path(domain_file) if domain_file else family.domain_file()
     domain_text = domain_file.read_text()
     planner = planner or FastDownward()
@@ -257,6 +269,9 @@ def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed
     run = _Run(family, settings, out)
     start = time.monotonic()
     while len(run.kept) < count and run.attempts < settings.max_attempts:
+        if settings.max_seconds is not None and time.monotonic() - start >= settings.max_seconds:
+            run.out_of_time = True
+            break
         run.attempts += 1
         run.candidate(run.attempts - 1, planner, domain_text, domain_file, validate or _validate)
     bound_hit = len(run.kept) < count
