@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import PlannerError
-from . import cpu_cap, gate
+from . import cpu_cap, scope
 from .reaper import REAPER
 
 log = logging.getLogger(__name__)
@@ -188,16 +188,14 @@ def run_forked(work: Callable[[], dict[str, Any]], tmp: str, hard_deadline: floa
         masked = None
         os.close(log_fd)
         log_fd = -1
-        gate.enter(pid)  # a paused call's child waits stopped (see .gate)
-        cpu_cap.enter(pid)  # a capped call's child ends at its CPU seconds (see .cpu_cap)
+        scope.started(pid)  # paused call: the child waits stopped (.gate); capped: it ends at its CPU seconds
         ended = wait_pid(pid, hard_deadline, cpu_cap.watch(should_stop))
     finally:
         try:
             if log_fd >= 0:
                 os.close(log_fd)
             if pid > 0:
-                gate.leave(pid)
-                cpu_cap.leave(pid)
+                scope.ending(pid)
                 kill_group(pid)  # before reaping: whatever the work started in the group goes too
                 try:
                     os.kill(pid, signal.SIGKILL)  # the child itself, should its group not exist yet

@@ -9,12 +9,12 @@ verdict on a quiet machine and on a busy one.  The wall-clock deadline the call 
 its outer bound.
 
 The planner code that starts processes (:func:`.child.run_forked` and Fast Downward's ``_run``)
-registers each process group with the cap of the thread it runs in (:func:`enter` /
-:func:`leave`, beside the gate's of :mod:`.gate`) and waits with :func:`watch`, which says stop
-once the groups' CPU seconds reach the cap.  A group's seconds are its leader's, its children's
-that the leader reaped, and those of its live descendants (read from ``/proc``).  Where there is
-no ``/proc`` (:func:`available` is false) a cap is never reached; the loop then caps its calls on
-the clock as before.
+registers each process group with the cap of the thread it runs in (:func:`.scope.started` /
+:func:`.scope.ending`, as with the gate of :mod:`.gate`) and waits with :func:`watch`, which
+says stop once the groups' CPU seconds reach the cap.  A group's seconds are its leader's, its
+children's that the leader reaped, and those of its live descendants (read from ``/proc``).
+Where there is no ``/proc`` (:func:`available` is false) a cap is never reached; the loop then
+caps its calls on the clock as before.
 """
 
 from __future__ import annotations
@@ -24,7 +24,8 @@ import os
 import threading
 from collections.abc import Callable, Iterator
 
-_local = threading.local()
+from .scope import ThreadScoped
+
 _TICKS = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
@@ -122,6 +123,9 @@ class CpuCap:
         return self.reached
 
 
+_SCOPE: ThreadScoped[CpuCap] = ThreadScoped()
+
+
 @contextlib.contextmanager
 def capped(seconds: float | None) -> Iterator[CpuCap | None]:
     """Planner calls made in this thread inside the block end (as timed out) once their processes
@@ -129,33 +133,13 @@ def capped(seconds: float | None) -> Iterator[CpuCap | None]:
     if seconds is None:
         yield None
         return
-    previous = getattr(_local, "cap", None)
-    cap = CpuCap(seconds)
-    _local.cap, _local.pid = cap, os.getpid()
-    try:
+    with _SCOPE.bound(CpuCap(seconds)) as cap:
         yield cap
-    finally:
-        _local.cap = previous
 
 
 def current() -> CpuCap | None:
     """The CPU cap of this thread's planner calls, if any (never one inherited by a forked child)."""
-    cap = getattr(_local, "cap", None)
-    return cap if cap is not None and getattr(_local, "pid", None) == os.getpid() else None
-
-
-def enter(pgid: int) -> None:
-    """A planner call of this thread started the process group led by ``pgid``."""
-    cap = current()
-    if cap is not None:
-        cap.add(pgid)
-
-
-def leave(pgid: int) -> None:
-    """The group led by ``pgid`` has ended or is about to be killed (its leader not reaped yet)."""
-    cap = current()
-    if cap is not None:
-        cap.discard(pgid)
+    return _SCOPE.current()
 
 
 def watch(stop: Callable[[], bool] | None) -> Callable[[], bool] | None:
@@ -169,4 +153,4 @@ def watch(stop: Callable[[], bool] | None) -> Callable[[], bool] | None:
     return lambda: stop() or cap.exceeded()
 
 
-__all__ = ["CpuCap", "available", "capped", "current", "enter", "leave", "process_tree_seconds", "watch"]
+__all__ = ["CpuCap", "available", "capped", "current", "process_tree_seconds", "watch"]

@@ -39,7 +39,7 @@ from ..results import Status
 from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
-from . import cpu_cap, gate
+from . import cpu_cap, gate, scope
 from .child import kill_group, run_forked, wait_pid
 from .cost import DIRECT_PRIORS
 from .sas import integer_costs
@@ -158,12 +158,10 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
     REAPER.add_group(proc.pid)  # killed even if this process is
     _cpu_limit(proc.pid, deadline)
     try:
-        gate.enter(proc.pid)  # a paused call's process waits stopped (see .gate)
-        cpu_cap.enter(proc.pid)  # a capped call's process ends at its CPU seconds (see .cpu_cap)
+        scope.started(proc.pid)  # paused call: it waits stopped (.gate); capped: it ends at its CPU seconds
         timed_out = not _wait_until(proc, deadline, cpu_cap.watch(tick))
     finally:
-        gate.leave(proc.pid)
-        cpu_cap.leave(proc.pid)
+        scope.ending(proc.pid)
         kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
         proc.wait()
         with _LIVE_LOCK:

@@ -11,8 +11,8 @@ waits until its processes are gone.
 
 A call is gated through :func:`gated`: the planner code that starts processes
 (:func:`.child.run_forked` and Fast Downward's ``_run``) registers each process group with the
-gate of the thread it runs in (:func:`enter` / :func:`leave`), and a group that starts while the
-gate is closed is stopped at once.  The Python of the calling thread itself (between a planner's
+gate of the thread it runs in (:func:`.scope.started` / :func:`.scope.ending`), and a group that
+starts while the gate is closed is stopped at once.  The Python of the calling thread itself (between a planner's
 phases) is not stopped; it only starts the next process, which the gate then stops.
 """
 
@@ -24,16 +24,14 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 from ..results import Status
 from ..task.model import Task
 from .base import PlanOutcome, SubtaskPlanner
+from .scope import ThreadScoped
 
 log = logging.getLogger(__name__)
-
-_local = threading.local()
-
 
 class Gate:
     """Open: the registered process groups run; closed: they are stopped (SIGSTOP)."""
@@ -96,21 +94,17 @@ def _signal(pgid: int, sig: int) -> None:
         pass
 
 
-@contextlib.contextmanager
-def gated(gate: Gate) -> Iterator[Gate]:
+_SCOPE: ThreadScoped[Gate] = ThreadScoped()
+
+
+def gated(gate: Gate) -> contextlib.AbstractContextManager[Gate]:
     """Planner calls made in this thread inside the block register their processes with ``gate``."""
-    previous = getattr(_local, "gate", None)
-    _local.gate, _local.pid = gate, os.getpid()
-    try:
-        yield gate
-    finally:
-        _local.gate = previous
+    return _SCOPE.bound(gate)
 
 
 def current() -> Gate | None:
     """The gate of this thread's planner calls, if any (never one inherited by a forked child)."""
-    gate = getattr(_local, "gate", None)
-    return gate if gate is not None and getattr(_local, "pid", None) == os.getpid() else None
+    return _SCOPE.current()
 
 
 def paused_seconds() -> float:
@@ -118,20 +112,6 @@ def paused_seconds() -> float:
     planner subtracts what passed during a phase from the phase's wall-clock seconds."""
     gate = current()
     return 0.0 if gate is None else gate.closed_seconds()
-
-
-def enter(pgid: int) -> None:
-    """A planner call of this thread started the process group ``pgid``."""
-    gate = current()
-    if gate is not None:
-        gate.add(pgid)
-
-
-def leave(pgid: int) -> None:
-    """The process group ``pgid`` of this thread's planner call is gone (or about to be killed)."""
-    gate = current()
-    if gate is not None:
-        gate.discard(pgid)
 
 
 class PausableCall:
@@ -224,4 +204,4 @@ class PausableCall:
         self._thread.join()
 
 
-__all__ = ["Gate", "PausableCall", "current", "enter", "gated", "leave", "paused_seconds"]
+__all__ = ["Gate", "PausableCall", "current", "gated", "paused_seconds"]
