@@ -216,6 +216,19 @@ def leftover_processes(tmp: Path) -> list[int]:
     return out
 
 
+def describe_processes(pids: list[int]) -> list[str]:
+    """What each process is (for a failure message)."""
+    import psutil
+
+    out = []
+    for pid in pids:
+        try:
+            out.append(f"{pid}: {' '.join(psutil.Process(pid).cmdline())[:200]}")
+        except psutil.Error:
+            out.append(f"{pid}: gone")
+    return out
+
+
 def test_run_job_solves_and_checks_the_plan_with_up(tmp_path, private_tempdir):
     job = Job(resolve("pure-fd"), "doors", two_problem_suites(tmp_path)[0], DOORS / "problem.pddl", 7)
     r = run_job(job.to_json())
@@ -493,7 +506,12 @@ def test_sigterm_stops_the_run_kills_its_jobs_and_keeps_finished_rows(tmp_path, 
     assert "interrupted" in err
     rows = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
     assert [(r["problem"], r["status"]) for r in rows] == [("problem_0", "solved")]
-    assert leftover_processes(private_tempdir) == []
+    # the runner's watchdog (planners/reaper.py, a session of its own) sees its end a moment later
+    # and exits after its last sweep: wait for it as for any process that ends by itself
+    end = time.monotonic() + 10
+    while leftover_processes(private_tempdir) and time.monotonic() < end:
+        time.sleep(0.1)
+    assert leftover_processes(private_tempdir) == [], describe_processes(leftover_processes(private_tempdir))
     assert list(private_tempdir.iterdir()) == []
 
 
