@@ -263,3 +263,37 @@ def test_beyond_keeps_what_fd_does_not_finish_and_nothing_else(tmp_path):
     res = generate(tmp_path / "c", 10, 1, seed=3, difficulty="beyond", max_attempts=3,
                    planner=FakePlanner(status="unsolvable_proven"), validate=no_check)
     assert res.kept == [] and res.rejected["fd unsolvable_proven"] >= 1
+
+
+def test_loop_hard_keeps_only_what_the_loop_does_not_solve_in_step1_and_checks_it_before_fd(tmp_path):
+    stages = iter(["step1", "pure", "fallback", "step1", None, "step3"])
+    seen = []
+
+    def loop_check(domain_file, text, timeout):
+        seen.append((text, timeout))
+        return next(stages), 0.25
+
+    planner = FakePlanner()
+    res = generate(tmp_path, 10, 3, seed=4, loop_hard=7.5, loop_check=loop_check, planner=planner, validate=no_check)
+    assert not res.bound_hit and res.attempts == 6 and len(seen) == 6
+    assert planner.calls == 3  # FD only on the three the loop found hard
+    assert all(t == 7.5 for _, t in seen)
+    assert res.rejected == Counter({"loop solves in step1": 2, "loop solves in pure": 1})
+    assert [p["loop_stage"] for p in res.kept] == ["fallback", None, "step3"]
+    assert [p["candidate"] for p in res.kept] == [2, 4, 5]
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert index["parameters"]["loop_hard"] == 7.5
+    assert [(p["loop_stage"], p["loop_seconds"]) for p in index["problems"]] == \
+        [("fallback", 0.25), (None, 0.25), ("step3", 0.25)]
+    assert (tmp_path / "problem_1.pddl").read_text() == seen[4][0]
+    for bad in (0, -1, True, "10"):
+        with pytest.raises(ProblemGenerationError, match="loop_hard must be a positive timeout"):
+            generate(tmp_path, 10, 1, loop_hard=bad, planner=planner, validate=no_check)
+
+
+@pytest.mark.slow
+def test_loop_hard_runs_the_default_planner_and_names_its_stage(tmp_path):
+    # 8x8 problems are all solved by Step 1 (or plain FD first): none is kept, and the rejections say so
+    res = generate(tmp_path, 8, 1, seed=2, loop_hard=5.0, max_attempts=3, planner=FakePlanner(), validate=no_check)
+    assert res.bound_hit and res.kept == [] and res.attempts == 3
+    assert set(res.rejected) <= {"loop solves in step1", "loop solves in pure"} and sum(res.rejected.values()) == 3

@@ -272,6 +272,8 @@ def test_cli_blocks_writes_problems_and_index(tmp_path):
     (["--family", "logistics", "--planes", "0"], 1, "planes must be an integer of at least 1, got 0"),
     (["--family", "miconic", "--passengers", "x"], 64, "MIN,MAX"),
     (["--family", "blocks", "--max-seconds", "0"], 1, "max_seconds must be a positive number of seconds, got 0"),
+    (["--family", "blocks", "--loop-hard", "-3"], 1, "loop_hard must be a positive timeout in seconds, got -3.0"),
+    (["--family", "blocks", "--loop-hard", "soon"], 64, "--loop-hard: invalid float value"),
 ])
 def test_cli_bad_input_exits_with_a_message(tmp_path, args, code, message):
     proc = _cli("-o", str(tmp_path), *args, timeout=60)

@@ -82,6 +82,9 @@ def add_parser(sub) -> None:
     ap.add_argument("--max-seconds", type=float,
                     help="stop drawing candidates after this many seconds (looked at between candidates: "
                          "the last one may run up to --fd-time-limit longer)")
+    ap.add_argument("--loop-hard", type=float, metavar="SECONDS",
+                    help="keep only problems our default planner, given SECONDS, does not solve in Step 1 "
+                         "(or by plain FD first): checked before FD's call; the index records its stage")
     ap.add_argument("--domain", dest="domain_file",
                     help="domain file (default: the shipped domains/<family>/domain.pddl)")
     ap.add_argument("-v", "--verbose", action="count", default=0, help="-v: every kept problem; -vv: every candidate")
@@ -159,7 +162,7 @@ def cmd_gen_problems(args: argparse.Namespace) -> int:
         res = generate_family(family, args.output, args.count, args.seed, difficulty=args.difficulty,
                               fd_time_limit=args.fd_time_limit, min_plan_length=args.min_plan_length,
                               thresholds=args.thresholds, max_attempts=args.max_attempts, domain_file=args.domain_file,
-                              max_seconds=args.max_seconds)
+                              max_seconds=args.max_seconds, loop_hard=args.loop_hard)
     except OSError as exc:
         raise ProblemGenerationError(f"{args.output}: {exc.strerror or exc}") from exc
     by = Counter(p["difficulty"] for p in res.kept)

@@ -48,6 +48,15 @@ for tuning a pruning planner on what plain FD cannot do.  Its difficulty comes f
 ``--thresholds`` overrides).  **The thresholds and so the labels depend on the machine and its
 load**; the PDDL does not.  With ``difficulty`` set, candidates of other classes are skipped, so
 which candidates are kept can also depend on timing.
+
+``loop_hard=T`` adds a filter by the difficulty for *our* planner rather than for plain FD: a
+candidate is kept only when the default :class:`~up_llmflax.planner.LLMFlaxPlanner`, with a
+timeout of T seconds, does not solve it in its first stages (plain FD on a task predicted cheap,
+Step 1's threshold decay: :data:`EASY_STAGES`).  It runs before FD, so the many candidates Step 1
+solves in a second are rejected without FD's call.  Generated MazeNamo problems of the dev suites'
+make-up are nearly all solved by Step 1, where a third of the dev 15x15 hard ones are not: the
+filter selects by what separates configurations of the loop.  Like FD's time, the loop's stage can
+depend on the machine's speed and load.
 """
 
 from __future__ import annotations
@@ -73,6 +82,9 @@ log = logging.getLogger(__name__)
 
 FORMAT_VERSION = 1
 
+#: the stages of a plan that makes a candidate "easy for the loop" (``loop_hard``)
+EASY_STAGES = ("pure", "step1")
+
 
 @dataclass
 class Result:
@@ -83,6 +95,19 @@ class Result:
     bound_hit: bool
     message: str
     seconds: float
+
+
+def _loop_check(domain_file: Path, problem_text: str, timeout: float) -> tuple[str | None, float]:
+    """Run the default planner on the problem: (the stage of its plan or None, seconds)."""
+    from ..planner import LLMFlaxPlanner  # floor 3, loaded only by a run that filters by it
+
+    with tempfile.TemporaryDirectory(prefix="llmflax-gen-") as tmp:
+        p = Path(tmp) / "problem.pddl"
+        p.write_text(problem_text)
+        task = task_from_pddl(domain_file, p)
+    t0 = time.monotonic()
+    result = LLMFlaxPlanner().solve_task(task, timeout=timeout)
+    return (result.stage if result.plan is not None else None), time.monotonic() - t0
 
 
 def _validate(domain_file: Path, problem_text: str, plan) -> str:
@@ -106,10 +131,11 @@ class _Settings:
     thresholds: tuple[float, float, float]
     max_attempts: int
     max_seconds: float | None = None
+    loop_hard: float | None = None
 
     @classmethod
     def check(cls, family: ProblemFamily, count: int, seed: int, difficulty, fd_time_limit, min_plan_length,
-              thresholds, max_attempts, max_seconds=None) -> _Settings:
+              thresholds, max_attempts, max_seconds=None, loop_hard=None) -> _Settings:
         if count < 1:
             raise ProblemGenerationError(f"count must be at least 1, got {count}")
         if difficulty is not None and difficulty not in (*DIFFICULTIES, BEYOND):
@@ -134,8 +160,12 @@ class _Settings:
             max_attempts = 20 * count + 20 if difficulty else 5 * count + 20
         if max_seconds is not None and not (isinstance(max_seconds, (int, float)) and max_seconds > 0):
             raise ProblemGenerationError(f"max_seconds must be a positive number of seconds, got {max_seconds!r}")
+        if loop_hard is not None and not (isinstance(loop_hard, (int, float)) and not isinstance(loop_hard, bool)
+                                          and loop_hard > 0):
+            raise ProblemGenerationError(f"loop_hard must be a positive timeout in seconds, got {loop_hard!r}")
         return cls(count, seed, difficulty, float(fd_time_limit), min_plan_length, thresholds, max_attempts,
-                   None if max_seconds is None else float(max_seconds))
+                   None if max_seconds is None else float(max_seconds),
+                   None if loop_hard is None else float(loop_hard))
 
 
 @dataclass
@@ -156,7 +186,7 @@ class _Run:
         s = self.settings
         params = {**self.family.parameters(), "difficulty": s.difficulty, "fd_time_limit": s.fd_time_limit,
                   "min_plan_length": s.min_plan_length, "thresholds": list(s.thresholds),
-                  "max_attempts": s.max_attempts, "max_seconds": s.max_seconds,
+                  "max_attempts": s.max_attempts, "max_seconds": s.max_seconds, "loop_hard": s.loop_hard,
                   "planner": "fast-downward lama-first"}
         # MazeNamo's index has no "domain" key (its format predates the other domains)
         head = {} if self.family.name == "mazenamo" else {"domain": self.family.name}
@@ -173,7 +203,7 @@ class _Run:
         self.rejected[why] += 1
         log.log(level, "candidate %d: %s", k, detail or why)
 
-    def candidate(self, k: int, planner, domain_text: str, domain_file: Path, validate) -> None:
+    def candidate(self, k: int, planner, domain_text: str, domain_file: Path, validate, loop_check=None) -> None:
         """Draw, filter, plan, label and validate candidate ``k``; keep it or count why not."""
         family, s = self.family, self.settings
         cand_seed = derive_seed(s.seed, k, family.name)
@@ -185,6 +215,13 @@ class _Run:
         if why:
             return self.reject(k, why, logging.DEBUG)
         text = family.to_pddl(instance)
+        loop = {}
+        if s.loop_hard is not None:
+            stage, seconds = loop_check(domain_file, text, s.loop_hard)
+            if stage in EASY_STAGES:
+                return self.reject(k, f"loop solves in {stage}",
+                                   detail=f"the default planner solves it in {stage} in {seconds:.2f}s, want harder")
+            loop = {"loop_stage": stage, "loop_seconds": round(seconds, 3)}
         outcome = planner.plan(domain_text, text, s.fd_time_limit)
         if s.difficulty == BEYOND:
             if outcome.status != Status.TIMEOUT:
@@ -193,7 +230,7 @@ class _Run:
                     self.solved_by_class[label] += 1
                 return self.reject(k, f"difficulty {label}" if label else f"fd {outcome.status}",
                                    detail=f"FD {outcome.status} after {outcome.seconds:.1f}s, want beyond")
-            return self.keep(k, text, cand_seed, instance, BEYOND, None, None)
+            return self.keep(k, text, cand_seed, instance, BEYOND, None, None, loop)
         if outcome.status != Status.SOLVED:
             return self.reject(k, f"fd {outcome.status}", detail=f"FD {outcome.status} after {outcome.seconds:.1f}s")
         plan = tuple(tuple(step) for step in outcome.plan)
@@ -206,18 +243,19 @@ class _Run:
         why = validate(domain_file, text, plan)
         if why:
             return self.reject(k, "invalid plan", logging.ERROR, f"FD's plan does not validate: {why}")
-        self.keep(k, text, cand_seed, instance, label, outcome.seconds, len(plan))
+        self.keep(k, text, cand_seed, instance, label, outcome.seconds, len(plan), loop)
 
     def keep(self, k: int, text: str, cand_seed: int, instance, label: str, fd_seconds: float | None,
-             plan_length: int | None) -> None:
+             plan_length: int | None, loop: dict) -> None:
         """Write candidate ``k`` as the next problem and add it to the index (``fd_seconds`` and
-        ``plan_length`` are None for a ``beyond`` problem: FD gave no plan)."""
+        ``plan_length`` are None for a ``beyond`` problem: FD gave no plan; ``loop``: the loop's
+        stage and seconds when the run filters by them)."""
         n = len(self.kept)
         name = f"problem_{n}.pddl"
         (self.out / name).write_text(text)
         self.kept.append({"file": name, "candidate": k, "seed": cand_seed, "difficulty": label,
                           "fd_seconds": None if fd_seconds is None else round(fd_seconds, 3),
-                          "plan_length": plan_length, **self.family.describe(instance),
+                          "plan_length": plan_length, **loop, **self.family.describe(instance),
                           "sha256": hashlib.sha256(text.encode()).hexdigest()})
         fd = (f"FD {fd_seconds:.2f}s, plan {plan_length} steps" if fd_seconds is not None
               else f"FD did not finish in {self.settings.fd_time_limit:g}s")
@@ -243,7 +281,8 @@ def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed
                     min_plan_length: int | None = None, thresholds: Sequence[float] | None = None,
                     max_attempts: int | None = None, domain_file: str | Path | None = None,
                     planner=None, validate: Callable[[Path, str, object], str] | None = None,
-                    max_seconds: float | None = None) -> Result:
+                    max_seconds: float | None = None, loop_hard: float | None = None,
+                    loop_check: Callable[[Path, str, float], tuple[str | None, float]] | None = None) -> Result:
     """Draw candidates 0, 1, ... of ``family`` until ``count`` are kept, ``max_attempts`` are
     drawn or ``max_seconds`` have passed; write ``out_dir/problem_N.pddl`` and ``out_dir/index.json``.
 
@@ -255,9 +294,12 @@ def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed
     ``planner`` (default ``FastDownward()``) needs ``plan(domain_text, problem_text, limit)``
     returning an outcome with ``status``, ``plan``, ``seconds``; ``validate`` defaults to
     :func:`up_llmflax.task.validate.check_plan` on the parsed problem (both are injectable for tests).
+    ``loop_hard`` (seconds) keeps only candidates the default planner does not solve in
+    :data:`EASY_STAGES` within that timeout; ``loop_check(domain_file, problem_text, timeout)``
+    returns the stage of its plan (None: no plan) and its seconds (default: the planner's run).
     """
     settings = _Settings.check(family, count, seed, difficulty, fd_time_limit, min_plan_length, thresholds,
-                               max_attempts, max_seconds)
+                               max_attempts, max_seconds, loop_hard)
     domain_file = Path(domain_file) if domain_file else family.domain_file()
     domain_text = domain_file.read_text()
     planner = planner or FastDownward()
@@ -273,7 +315,8 @@ def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed
             run.out_of_time = True
             break
         run.attempts += 1
-        run.candidate(run.attempts - 1, planner, domain_text, domain_file, validate or _validate)
+        run.candidate(run.attempts - 1, planner, domain_text, domain_file, validate or _validate,
+                      loop_check or _loop_check)
     bound_hit = len(run.kept) < count
     message = run.message()
     if bound_hit:
