@@ -305,6 +305,44 @@ def test_sets_that_time_out_in_search_hand_over_to_the_full_task(maze10, budget,
         assert f"{said} timed out in search" in ctx.attempts[calls_before_full].detail
 
 
+class SmallerUnsolvable(SearchBound):
+    """Pruned sets of the sizes in ``unsolvable`` are proven to have no plan, others time out in
+    search; the full task finds none either."""
+
+    def __init__(self, task, unsolvable):
+        super().__init__(task)
+        self.unsolvable = unsolvable
+
+    def solve(self, task, time_limit):
+        if len(task.objects) not in self.unsolvable:
+            return super().solve(task, time_limit)
+        self.sizes.append(len(task.objects))
+        return PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 0.1, 12, "", 100, 0.05, 0.05)
+
+
+@pytest.mark.parametrize("carry, order, full_next", [
+    (True, "big, small", True),     # a smaller set without a plan says nothing about the big one's search
+    (False, "big, small", False),   # off: the run of search time-outs ends there
+    (True, "big, small, bigger-unsolvable", False),  # a set as large as the one that timed out ends it
+    (True, "small", False),         # no time-out before it: nothing to carry
+])
+def test_a_smaller_set_proven_unsolvable_carries_the_search_time_out(maze10, carry, order, full_next):
+    from up_llmflax.loop import Context
+    from up_llmflax.rules import EMPTY_RULES
+
+    sets = growing_sets(maze10, 4)
+    small, big, bigger = sets[0], sets[2], sets[3]
+    planner = SmallerUnsolvable(maze10, {len(small), len(bigger)})
+    now = SimpleNamespace(t=0.0)
+    ctx = Context(task=maze10, given_scores=dict.fromkeys(maze10.objects, 0.5), rules=EMPTY_RULES, planner=planner,
+                  budget=Budget(search_bound_carry=carry), start=0.0, timeout=100.0, clock=lambda: now.t,
+                  cost=Table(maze10, 1.0, 5.0))
+    for name in order.split(", "):
+        ctx.subtask_attempt("step3", {"big": big, "small": small, "bigger-unsolvable": bigger}[name], 50.0)
+    assert ctx.search_bound() is full_next
+    assert ctx.search_timeouts == (1 if full_next else 0)
+
+
 class SearchBoundClocked(SearchBound):
     """SearchBound on a clock: every call takes its seconds (the full task uses all its limit and times out)."""
 

@@ -135,6 +135,10 @@ class Budget:
     #: there is nearly always unsolvable, with more states than a call can search), on MazeNamo
     #: train_10x10 2-27-1
     search_bound_run: int = 1
+    #: ours: a pruned set smaller than the last one that timed out in search and proven to have
+    #: no plan does not end the run of search time-outs (it says nothing about the larger set's
+    #: search), so Grow still turns to the full task after Step 3's small sets fail
+    search_bound_carry: bool = False
     #: ours: ``search_bound_full`` plans the full task only when this many times the time kept for
     #: it (its predicted seconds with a margin) fits in the time left: above 1, the full task's
     #: translation must leave room for its search, else Grow goes on with pruned sets.  At 3 it
@@ -185,7 +189,8 @@ class Budget:
             raise ConfigError(f"search_bound_share must be in (0, 1], got {self.search_bound_share}")
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
-        for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full"):
+        for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
+                     "search_bound_carry"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
@@ -237,6 +242,8 @@ class Context:
     stop: Callable[[], bool] | None = None
     #: pruned sets in a row whose call timed out in search (see ``Budget.search_bound_full``)
     search_timeouts: int = 0
+    #: objects of the last pruned set that timed out in search (``Budget.search_bound_carry``)
+    search_timeout_size: int = 0
     #: True once the full task had its share after search time-outs (``Budget.search_bound_share``)
     #: and timed out: no time is kept for it from then on
     full_share_spent: bool = False
@@ -459,7 +466,10 @@ class Context:
             self.tried[kept] = float("inf")
         if not full:
             self.last, self.last_outcome = kept, out
-            self.search_timeouts = self.search_timeouts + 1 if timed_out_in_search(out) else 0
+            if timed_out_in_search(out):
+                self.search_timeouts, self.search_timeout_size = self.search_timeouts + 1, len(kept)
+            elif not (self.budget.search_bound_carry and out.proven and len(kept) < self.search_timeout_size):
+                self.search_timeouts = 0
         if out.status == Status.SOLVED and self.accept(stage, out.plan):
             return out, out.plan
         if out.proven and full:

@@ -78,7 +78,8 @@ def add_parser(sub) -> None:
                     help="FD seconds bounding easy/medium/hard (default: per domain and size, "
                          "e.g. MazeNamo 10x10 1.5,4,10; they depend on the machine)")
     ap.add_argument("--max-attempts", type=int,
-                    help="candidates to draw at most (default 20*count+20 with --difficulty, else 5*count+20)")
+                    help="candidates to draw at most (default 20*count+20 with --difficulty or --loop-hard, "
+                         "else 5*count+20)")
     ap.add_argument("--max-seconds", type=float,
                     help="stop drawing candidates after this many seconds (looked at between candidates: "
                          "the last one may run up to --fd-time-limit longer)")

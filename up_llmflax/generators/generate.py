@@ -157,7 +157,7 @@ class _Settings:
             raise ProblemGenerationError(f"--difficulty expert needs --fd-time-limit above the hard threshold "
                                          f"({thresholds[2]:g} s), got {fd_time_limit:g}")
         if max_attempts is None:
-            max_attempts = 20 * count + 20 if difficulty else 5 * count + 20
+            max_attempts = 20 * count + 20 if difficulty or loop_hard else 5 * count + 20
         if max_seconds is not None and not (isinstance(max_seconds, (int, float)) and max_seconds > 0):
             raise ProblemGenerationError(f"max_seconds must be a positive number of seconds, got {max_seconds!r}")
         if loop_hard is not None and not (isinstance(loop_hard, (int, float)) and not isinstance(loop_hard, bool)
