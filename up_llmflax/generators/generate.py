@@ -97,25 +97,35 @@ class Result:
     seconds: float
 
 
-def _loop_check(domain_file: Path, problem_text: str, timeout: float) -> tuple[str | None, float]:
-    """Run the default planner on the problem: (the stage of its plan or None, seconds)."""
-    from ..planner import LLMFlaxPlanner  # floor 3, loaded only by a run that filters by it
-
+def _parse(domain_file: Path, problem_text: str):
+    """The task of a problem given as text."""
     with tempfile.TemporaryDirectory(prefix="llmflax-gen-") as tmp:
         p = Path(tmp) / "problem.pddl"
         p.write_text(problem_text)
-        task = task_from_pddl(domain_file, p)
-    t0 = time.monotonic()
-    result = LLMFlaxPlanner().solve_task(task, timeout=timeout)
-    return (result.stage if result.plan is not None else None), time.monotonic() - t0
+        return task_from_pddl(domain_file, p)
+
+
+class _LoopCheck:
+    """The default planner on a candidate (``loop_hard``): the stage of its plan (None: no plan)
+    and its seconds.  The planner is made once, on first use."""
+
+    def __init__(self):
+        self.planner = None
+
+    def __call__(self, domain_file: Path, problem_text: str, timeout: float) -> tuple[str | None, float]:
+        if self.planner is None:
+            from ..planner import LLMFlaxPlanner  # floor 3, loaded only by a run that filters by it
+
+            self.planner = LLMFlaxPlanner()
+        task = _parse(domain_file, problem_text)
+        t0 = time.monotonic()
+        result = self.planner.solve_task(task, timeout=timeout)
+        return (result.stage if result.plan is not None else None), time.monotonic() - t0
 
 
 def _validate(domain_file: Path, problem_text: str, plan) -> str:
     """'' when the plan is valid on the full task, else the reason."""
-    with tempfile.TemporaryDirectory(prefix="llmflax-gen-") as tmp:
-        p = Path(tmp) / "problem.pddl"
-        p.write_text(problem_text)
-        check = check_plan(task_from_pddl(domain_file, p), plan)
+    check = check_plan(_parse(domain_file, problem_text), plan)
     return "" if check.valid else check.message
 
 
@@ -309,6 +319,7 @@ def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed
     if stale:
         log.warning("%s already holds %d problem files; problem_N.pddl files are overwritten", out, len(stale))
     run = _Run(family, settings, out)
+    loop_check = loop_check or _LoopCheck()
     start = time.monotonic()
     while len(run.kept) < count and run.attempts < settings.max_attempts:
         if settings.max_seconds is not None and time.monotonic() - start >= settings.max_seconds:
@@ -316,7 +327,7 @@ def generate_family(family: ProblemFamily, out_dir: str | Path, count: int, seed
             break
         run.attempts += 1
         run.candidate(run.attempts - 1, planner, domain_text, domain_file, validate or _validate,
-                      loop_check or _loop_check)
+                      loop_check)
     bound_hit = len(run.kept) < count
     message = run.message()
     if bound_hit:
