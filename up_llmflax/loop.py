@@ -135,9 +135,13 @@ class Budget:
     #: there is nearly always unsolvable, with more states than a call can search), on MazeNamo
     #: train_10x10 2-27-1
     search_bound_run: int = 1
-    #: ours: a pruned set smaller than the last one that timed out in search and proven to have
-    #: no plan does not end the run of search time-outs (it says nothing about the larger set's
-    #: search), so Grow still turns to the full task after Step 3's small sets fail
+    #: ours, off: a pruned set smaller than the last one that timed out in search and proven to
+    #: have no plan does not end the run of search time-outs (it says nothing about the larger
+    #: set's search), so Grow still turns to the full task after Step 3's small sets fail.  On
+    #: generated problems our default does not solve in Step 1 (``gen-problems --loop-hard``) it
+    #: won one MazeNamo 10x10 problem (2.3 s against 3.9 s, in three runs of three) and lost one
+    #: 12x12 (14.4 s against 10.0 s); on SokomindPlus soko15h/soko18b it lost two by 8 and 29 s
+    #: (the full task took the time a mid-size set needed) and won one by 2 s: 15x15 MazeNamo 0-8-0
     search_bound_carry: bool = False
     #: ours: ``search_bound_full`` plans the full task only when this many times the time kept for
     #: it (its predicted seconds with a margin) fits in the time left: above 1, the full task's
