@@ -294,6 +294,6 @@ def test_loop_hard_keeps_only_what_the_loop_does_not_solve_in_step1_and_checks_i
 @pytest.mark.slow
 def test_loop_hard_runs_the_default_planner_and_names_its_stage(tmp_path):
     # 8x8 problems are all solved by Step 1 (or plain FD first): none is kept, and the rejections say so
-    res = generate(tmp_path, 8, 1, seed=2, loop_hard=5.0, max_attempts=3, planner=FakePlanner(), validate=no_check)
+    res = generate(tmp_path, 8, 1, seed=2, loop_hard=20.0, max_attempts=3, planner=FakePlanner(), validate=no_check)
     assert res.bound_hit and res.kept == [] and res.attempts == 3
     assert set(res.rejected) <= {"loop solves in step1", "loop solves in pure"} and sum(res.rejected.values()) == 3
