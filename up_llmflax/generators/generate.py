@@ -54,8 +54,8 @@ candidate is kept only when the default :class:`~up_llmflax.planner.LLMFlaxPlann
 timeout of T seconds, does not solve it in its first stages (plain FD on a task predicted cheap,
 Step 1's threshold decay: :data:`EASY_STAGES`).  It runs before FD, so the many candidates Step 1
 solves in a second are rejected without FD's call.  Generated MazeNamo problems of the dev suites'
-make-up are nearly all solved by Step 1, where a third of the dev 15x15 hard ones are not: the
-filter selects by what separates configurations of the loop.  Like FD's time, the loop's stage can
+make-up are nearly all solved by Step 1 (85 of 93 15x15 ones), where six of the ten dev 15x15
+hard ones are not: the filter selects by what separates configurations of the loop.  Like FD's time, the loop's stage can
 depend on the machine's speed and load.
 """
 
