@@ -55,8 +55,8 @@ timeout of T seconds, does not solve it in its first stages (plain FD on a task 
 Step 1's threshold decay: :data:`EASY_STAGES`).  It runs before FD, so the many candidates Step 1
 solves in a second are rejected without FD's call.  Generated MazeNamo problems of the dev suites'
 make-up are nearly all solved by Step 1 (85 of 93 15x15 ones), where six of the ten dev 15x15
-hard ones are not: the filter selects by what separates configurations of the loop.  Like FD's time, the loop's stage can
-depend on the machine's speed and load.
+hard ones are not: the filter selects by what separates configurations of the loop.  Like FD's
+time, the loop's stage can depend on the machine's speed and load.
 """
 
 from __future__ import annotations
@@ -213,7 +213,7 @@ class _Run:
         self.rejected[why] += 1
         log.log(level, "candidate %d: %s", k, detail or why)
 
-    def candidate(self, k: int, planner, domain_text: str, domain_file: Path, validate, loop_check=None) -> None:
+    def candidate(self, k: int, planner, domain_text: str, domain_file: Path, validate, loop_check) -> None:
         """Draw, filter, plan, label and validate candidate ``k``; keep it or count why not."""
         family, s = self.family, self.settings
         cand_seed = derive_seed(s.seed, k, family.name)

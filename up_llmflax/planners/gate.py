@@ -33,6 +33,7 @@ from .scope import ThreadScoped
 
 log = logging.getLogger(__name__)
 
+
 class Gate:
     """Open: the registered process groups run; closed: they are stopped (SIGSTOP)."""
 
