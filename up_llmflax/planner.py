@@ -26,7 +26,7 @@ from .llm import BACKENDS, DEFAULT_BACKEND, make_backend
 from .loop import CONFIGS, Budget, configuration, run_loop
 from .parallel import STAGE, FullTaskRun, StoppableSubtasks, check_parallel
 from .planners import PLANNERS, make_planner
-from .planners.fast_downward import FastDownward
+from .planners.fast_downward import COMPANION_MEMORY_MIB, COMPANION_SEARCH, FastDownward
 from .recovery import RECOVERY, RecoveryPolicy, make_recovery
 from .results import Attempt, PlanningResult, Status
 from .rules import EMPTY_RULES, RuleSet, load_rules
@@ -58,6 +58,10 @@ DEFAULTS: dict[str, Any] = {
     "fd_translate_options": (),
     "fd_fork_translator": True,  # FD's translator in a fork of this process (False: a fresh Python each call)
     "fd_grounder": "direct",  # who grounds a sub-task for FD's search: "direct" (ours, as FD's input) or "translator"
+    # a second FD search raced against fd_alias/fd_search on the same grounding, the first to settle
+    # the task (a plan, or a proof there is none) wins; None: none
+    "fd_companion": COMPANION_SEARCH,
+    "fd_companion_memory": COMPANION_MEMORY_MIB,  # MiB the companion may take (it ends there, out of memory)
     "seed": 0,              # the LLM's sampling seed unless llm gives one
     "margin": 0.3,          # seconds kept back from the timeout to build the result
     # 2: plain Fast Downward on the full task beside the loop (a second core), the first answer wins
@@ -258,7 +262,8 @@ class LLMFlaxPlanner:
         if name == "fast-downward":
             return PLANNERS.create(name, alias=None if p["fd_search"] else p["fd_alias"], search=p["fd_search"],
                                    translate_options=tuple(p["fd_translate_options"] or ()),
-                                   fork_translator=p["fd_fork_translator"], grounder=p["fd_grounder"])
+                                   fork_translator=p["fd_fork_translator"], grounder=p["fd_grounder"],
+                                   companion=p["fd_companion"], companion_memory=p["fd_companion_memory"])
         return make_planner(name)
 
     @staticmethod

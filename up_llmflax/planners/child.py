@@ -65,32 +65,51 @@ def wait_pid(pid: int, deadline: float, stop: threading.Event | Callable[[], boo
     every ``tick`` seconds.  Woken by the exit itself (a pidfd) where the kernel has them, not by
     polling: a translator and a search that each take 0.1 s would otherwise pay a polling delay
     twice.  The child is not reaped."""
+    return bool(wait_pids([pid], deadline, stop, tick))
+
+
+def _ended(pid: int) -> bool:
+    try:
+        return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
+    except ChildProcessError:  # reaped already
+        return True
+
+
+def wait_pids(pids: list[int], deadline: float, stop: threading.Event | Callable[[], bool] | None = None,
+              tick: float = STOP_TICK) -> list[int]:
+    """Wait until at least one of the children ``pids`` has ended: those that have (none when the
+    deadline passed or ``stop`` said so first); as :func:`wait_pid`, the children are not reaped."""
     should_stop = _stop_check(stop)
+    fds: dict[int, int] = {}
     try:
-        fd = os.pidfd_open(pid)
-    except (AttributeError, OSError):
-        fd = None
-    try:
+        for pid in pids:
+            try:
+                fds[os.pidfd_open(pid)] = pid
+            except (AttributeError, OSError):
+                break
         poller = None
-        if fd is not None:
+        if len(fds) == len(pids):
             poller = select.poll()
-            poller.register(fd, select.POLLIN)
+            for fd in fds:
+                poller.register(fd, select.POLLIN)
         while True:
             if should_stop is not None and should_stop():
-                return False
+                return []
             left = deadline - time.monotonic()
             if left <= 0:
-                return False
+                return []
             step = min(left, tick) if should_stop is not None or poller is None else left
             if poller is not None:
-                if poller.poll(max(1, int(step * 1000))):
-                    return True
+                ready = poller.poll(max(1, int(step * 1000)))
+                if ready:
+                    return [fds[fd] for fd, _ in ready]
             else:  # no pidfd: look every few milliseconds
-                if os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None:
-                    return True
+                done = [pid for pid in pids if _ended(pid)]
+                if done:
+                    return done
                 time.sleep(min(step, 0.005))
     finally:
-        if fd is not None:
+        for fd in fds:
             os.close(fd)
 
 

@@ -40,7 +40,7 @@ from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
 from . import cpu_cap, gate, scope
-from .child import kill_group, run_forked, wait_pid
+from .child import kill_group, run_forked, wait_pid, wait_pids
 from .cost import DIRECT_PRIORS
 from .sas import integer_costs
 from .reaper import REAPER, watched_dir
@@ -99,6 +99,16 @@ def fd_aliases() -> tuple[dict[str, list[str]], frozenset[str]]:
     return aliases, frozenset(portfolios)
 
 
+#: the loop's companion search by default (``fd_companion``): greedy on the number of unmet goals,
+#: a search that costs next to nothing a state; where a sub-task's state space is small (MazeNamo)
+#: it finds the plan or exhausts the space in a fraction of lama's time
+COMPANION_SEARCH = "lazy_greedy([goalcount()])"
+#: the companion search's memory limit (MiB): a search of a large state space ends there, out of
+#: memory, and leaves the core to the main search
+COMPANION_MEMORY_MIB = 2048
+#: the companion's plan and log files in a call's folder, and the line its result gets in the call's log
+COMPANION_PLAN, COMPANION_LOG, COMPANION_LINE = "companion_plan", "companion.log", "Companion search"
+
 #: a one-variable task for checking a search configuration when the planner is built
 _TINY_SAS = """begin_version
 3
@@ -141,11 +151,9 @@ def _kill_leftovers() -> None:  # pragma: no cover - only at interpreter exit
             kill_group(pgid)
 
 
-def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
-         tick: Callable[[], bool] | None = None) -> tuple[int | None, bool]:
-    """Run ``cmd`` in its own process group until ``deadline``; (exit code, timed out).  ``tick``,
-    if given, is called about ten times a second while it runs; when it returns True the run is
-    stopped (and counts as timed out)."""
+def _start(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> subprocess.Popen:
+    """Start ``cmd`` in a process group of its own, registered everywhere a group must be (the
+    kill list, the watchdog, the call's scopes); end it with :func:`_end`."""
     try:
         proc = subprocess.Popen(cmd, cwd=cwd, stdout=log_file, stderr=subprocess.STDOUT,
                                 stdin=stdin if stdin is not None else subprocess.DEVNULL,
@@ -157,17 +165,82 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
         _LIVE_GROUPS.add(proc.pid)
     REAPER.add_group(proc.pid)  # killed even if this process is
     _cpu_limit(proc.pid, deadline)
+    scope.started(proc.pid)  # paused call: it waits stopped (.gate); capped: it ends at its CPU seconds
+    return proc
+
+
+def _end(proc: subprocess.Popen) -> int | None:
+    """Kill what is left of ``proc``'s group and reap it; its exit code (None when it was killed)."""
+    ended = _wait_until(proc, time.monotonic())
+    scope.ending(proc.pid)
+    kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
+    proc.wait()
+    with _LIVE_LOCK:
+        _LIVE_GROUPS.discard(proc.pid)
+    REAPER.drop_group(proc.pid)
+    return proc.returncode if ended else None
+
+
+def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
+         tick: Callable[[], bool] | None = None) -> tuple[int | None, bool]:
+    """Run ``cmd`` in its own process group until ``deadline``; (exit code, timed out).  ``tick``,
+    if given, is called about ten times a second while it runs; when it returns True the run is
+    stopped (and counts as timed out)."""
+    proc = _start(cmd, cwd, log_file, deadline, stdin)
+    timed_out = True
     try:
-        scope.started(proc.pid)  # paused call: it waits stopped (.gate); capped: it ends at its CPU seconds
         timed_out = not _wait_until(proc, deadline, cpu_cap.watch(tick))
     finally:
-        scope.ending(proc.pid)
-        kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
-        proc.wait()
-        with _LIVE_LOCK:
-            _LIVE_GROUPS.discard(proc.pid)
-        REAPER.drop_group(proc.pid)
-    return (None if timed_out else proc.returncode), timed_out
+        code = _end(proc)
+    return (None if timed_out else code), timed_out
+
+
+#: the search's exit codes that settle a task: a plan (0-3) or a proof that there is none (10, 11)
+_CONCLUSIVE = frozenset({0, 1, 2, 3, 10, 11})
+
+
+def _race(runs: list[tuple[list[str], object, int | None]], cwd: str, deadline: float, sas_path: str,
+          tick: Callable[[], bool] | None = None) -> tuple[int, int | None, bool]:
+    """Run searches side by side on the input at ``sas_path``, each (command, log file, memory
+    limit in MiB or None) in a group of its own, until one settles the task (:data:`_CONCLUSIVE`)
+    or all have ended; the rest are killed then.  (index of the run whose exit code counts, that
+    code, timed out): the one that settled it, else the first (the main search) when it ended."""
+    procs: list[subprocess.Popen] = []
+    codes: dict[int, int | None] = {}
+    try:
+        for cmd, log_file, memory in runs:
+            with open(sas_path, "rb") as sas:
+                proc = _start(cmd, cwd, log_file, deadline, stdin=sas)
+            procs.append(proc)
+            if memory is not None:
+                _memory_limit(proc.pid, memory)
+        watch = cpu_cap.watch(tick)
+        live = {p.pid: i for i, p in enumerate(procs)}
+        while live:
+            ended = wait_pids(list(live), deadline, watch, TICK_SECONDS)
+            if not ended:
+                break
+            for pid in ended:
+                i = live.pop(pid)
+                codes[i] = _end(procs[i])
+                if codes[i] in _CONCLUSIVE:
+                    return i, codes[i], False
+    finally:
+        for p in procs:
+            if p.returncode is None:
+                _end(p)
+    if 0 in codes:
+        return 0, codes[0], False
+    return 0, None, True
+
+
+def _memory_limit(pid: int, mib: int) -> None:
+    """An address-space limit for a started process (a search that runs out of it exits as FD does
+    when out of memory)."""
+    try:
+        resource.prlimit(pid, resource.RLIMIT_AS, (mib << 20, mib << 20))
+    except (OSError, ValueError, AttributeError):  # ended already, or no prlimit here
+        pass
 
 
 def _wait_until(proc: subprocess.Popen, deadline: float, tick: Callable[[], bool] | None = None) -> bool:
@@ -201,7 +274,8 @@ class FastDownward(SubtaskPlanner):
 
     def __init__(self, alias: str | None = "lama-first", search: str | None = None,
                  translate_options: tuple[str, ...] = (), python: str | None = None, fork_translator: bool = True,
-                 grounder: str = "translator"):
+                 grounder: str = "translator", companion: str | None = None,
+                 companion_memory: int | None = COMPANION_MEMORY_MIB):
         if alias and search:
             raise ConfigError("fd_alias / fd_search: give either a Fast Downward alias or a search "
                               "configuration, not both")
@@ -222,20 +296,30 @@ class FastDownward(SubtaskPlanner):
         self.driver = self.downward / "fast-downward.py"
         self.search_binary = self.downward / "builds" / "release" / "bin" / "downward"
         self.search_args = self._search_args()
+        if companion is not None and (not isinstance(companion, str) or not companion.strip()):
+            raise ConfigError(f"fd_companion: expected a Fast Downward search configuration or none, got {companion!r}")
+        if companion_memory is not None and (isinstance(companion_memory, bool) or not isinstance(companion_memory, int)
+                                             or companion_memory < 64):
+            raise ConfigError(f"fd_companion_memory: expected whole MiB of at least 64, got {companion_memory!r}")
+        #: a second search raced against the main one on the same grounding (see :func:`_race`)
+        self.companion = companion.strip() if companion else None
+        self.companion_memory = companion_memory
         if self.search:
-            self._check_search()
+            self._check_search(self.search, "fd_search")
+        if self.companion:
+            self._check_search(self.companion, "fd_companion")
 
-    def _check_search(self) -> None:
-        """Run the search configuration on a one-variable task: a typo fails here, not in every stage."""
+    def _check_search(self, search: str, option: str) -> None:
+        """Run a search configuration on a one-variable task: a typo fails here, not in every stage."""
         try:
             with tempfile.TemporaryDirectory(prefix="llmflax-fd-check-") as tmp:  # the search writes sas_plan here
-                out = subprocess.run([str(self.search_binary), *self.search_args], input=_TINY_SAS,
+                out = subprocess.run([str(self.search_binary), "--search", search], input=_TINY_SAS,
                                      capture_output=True, text=True, timeout=30, cwd=tmp)
         except (OSError, subprocess.TimeoutExpired) as exc:
             raise PlannerError(f"cannot run Fast Downward's search ({self.search_binary}): {exc}") from exc
         if out.returncode not in (0, 1, 2, 3, 11, 12):
             lines = [ln for ln in out.stdout.splitlines() if ln.strip() and not ln.startswith("[t=")]
-            raise ConfigError(f"fd_search: Fast Downward refuses {self.search!r}: " + " ".join(lines[:4]))
+            raise ConfigError(f"{option}: Fast Downward refuses {search!r}: " + " ".join(lines[:4]))
 
     def _search_args(self) -> list[str] | None:
         """The search binary's arguments when it can be run directly, else None (use the driver)."""
@@ -397,12 +481,28 @@ class FastDownward(SubtaskPlanner):
 
     def _search(self, tmp: str, plan: str, log_file, deadline: float, search: list[str],
                 tick: Callable[[], bool] | None) -> tuple[int | None, bool, float]:
-        """FD's search on ``tmp/output.sas``; (exit code, timed out, seconds)."""
+        """FD's search on ``tmp/output.sas``, raced by the companion search when there is one;
+        (exit code, timed out, seconds)."""
         phase = _PhaseClock()
-        with open(os.path.join(tmp, "output.sas"), "rb") as sas:
-            code, timed_out = _run([str(self.search_binary), *search, "--internal-plan-file", plan],
-                                   tmp, log_file, deadline, stdin=sas, tick=tick)
-        return code, timed_out, phase.seconds()
+        sas_path = os.path.join(tmp, "output.sas")
+        main = [str(self.search_binary), *search, "--internal-plan-file", plan]
+        if not self.companion:
+            with open(sas_path, "rb") as sas:
+                code, timed_out = _run(main, tmp, log_file, deadline, stdin=sas, tick=tick)
+            return code, timed_out, phase.seconds()
+        other_plan = os.path.join(tmp, COMPANION_PLAN)
+        other = [str(self.search_binary), "--search", self.companion, "--internal-plan-file", other_plan]
+        log_file.flush()
+        with open(os.path.join(tmp, COMPANION_LOG), "wb") as other_log:
+            winner, code, timed_out = _race([(main, log_file, None), (other, other_log, self.companion_memory)],
+                                            tmp, deadline, sas_path, tick)
+        searched = phase.seconds()
+        if winner == 1 and os.path.exists(other_plan):
+            os.replace(other_plan, plan)
+        log_file.write((f"\n{COMPANION_LINE} ({self.companion}): "
+                        + ("settled the task first" if winner == 1 else "did not settle the task first")
+                        + f" [{searched:.3f}s]\n").encode())
+        return code, timed_out, searched
 
     def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str],
                 tick: Callable[[], bool] | None = None):

@@ -1,0 +1,145 @@
+"""A companion search raced against the main one on the same grounding (``fd_companion``)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import psutil
+import pytest
+
+from conftest import DATA, MAZE_DOMAIN, fd_processes, fd_temp_dirs, shared_path, up_problem, up_validate
+from up_llmflax.errors import ConfigError
+from up_llmflax.planner import DEFAULTS, LLMFlaxPlanner
+from up_llmflax.planners import fast_downward as fd
+from up_llmflax.results import Status
+from up_llmflax.task.from_pddl import task_from_pddl
+from up_llmflax.task.validate import check_plan
+
+DOORS = (DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
+
+
+def _up_valid(plan) -> bool:
+    """The plan checked by UP's own validator, on the PDDL files as UP reads them."""
+    from unified_planning.io import PDDLReader
+
+    problem = up_problem(*DOORS)
+    text = "\n".join(f"({' '.join(step)})" for step in plan)
+    return up_validate(problem, PDDLReader().parse_plan_string(problem, text))
+
+
+def _sh(script: str) -> list[str]:
+    return [sys.executable, "-c", script]
+
+
+def _race(tmp_path, main: str, other: str, seconds: float = 20.0):
+    sas = tmp_path / "input"
+    sas.write_text("")
+    logs = [open(tmp_path / f"log{i}", "wb") for i in (0, 1)]
+    try:
+        t0 = time.monotonic()
+        result = fd._race([(_sh(main), logs[0], None), (_sh(other), logs[1], 256)], str(tmp_path),
+                          time.monotonic() + seconds, str(sas))
+        return (*result, time.monotonic() - t0)
+    finally:
+        for f in logs:
+            f.close()
+
+
+def _no_python_children():
+    """The race's own children still alive (not the watchdog, which is a Python too)."""
+    return [p for p in psutil.Process().children(recursive=True) if p.is_running()
+            and p.status() != psutil.STATUS_ZOMBIE and "time.sleep" in " ".join(p.cmdline())]
+
+
+@pytest.mark.parametrize("main, other, expected", [
+    # the companion settles first (a proof, a plan): the main search is killed at once
+    ("import time; time.sleep(30)", "raise SystemExit(11)", (1, 11, False)),
+    ("import time; time.sleep(30)", "raise SystemExit(0)", (1, 0, False)),
+    # the main search settles first
+    ("raise SystemExit(0)", "import time; time.sleep(30)", (0, 0, False)),
+    # the companion gives up (out of memory, incomplete): the main search goes on alone and counts
+    ("import time; time.sleep(0.5); raise SystemExit(0)", "raise SystemExit(22)", (0, 0, False)),
+    ("import time; time.sleep(0.3); raise SystemExit(11)", "raise SystemExit(12)", (0, 11, False)),
+    # the main search gives up: the companion may still settle it
+    ("raise SystemExit(12)", "import time; time.sleep(0.3); raise SystemExit(0)", (1, 0, False)),
+    # neither settles it: the main search's code counts
+    ("import time; time.sleep(0.3); raise SystemExit(12)", "raise SystemExit(22)", (0, 12, False)),
+])
+def test_the_first_search_to_settle_the_task_wins(tmp_path, main, other, expected):
+    winner, code, timed_out, seconds = _race(tmp_path, main, other)
+    assert (winner, code, timed_out) == expected
+    assert seconds < 10  # nobody waited for the 30-second sleeper
+    assert _no_python_children() == []
+
+
+def test_at_the_deadline_both_are_killed(tmp_path):
+    winner, code, timed_out, seconds = _race(tmp_path, "import time; time.sleep(30)",
+                                             "import time; time.sleep(30)", seconds=0.5)
+    assert (winner, code, timed_out) == (0, None, True)
+    assert 0.4 < seconds < 5
+    assert _no_python_children() == []
+
+
+@pytest.mark.parametrize("grounder", fd.GROUNDERS)
+def test_a_companion_that_settles_what_the_main_search_cannot(grounder):
+    # a cost bound of 1 keeps the main search at the initial state: it ends at once, "unsolvable
+    # within the bound" (exit code 13, which settles nothing; the planner refuses such a search as
+    # fd_search, so it is set here by hand); the companion's plan is the call's, validated by UP
+    task = task_from_pddl(*DOORS)
+
+    def bounded(**companion):
+        planner = fd.FastDownward(alias=None, search="astar(blind())", grounder=grounder, **companion)
+        planner.search_args = ["--search", "eager_greedy([ff()],bound=1)"]
+        return planner.solve(task, 20)
+
+    alone = bounded()
+    assert alone.status == Status.ERROR and alone.exit_code == 13
+    out = bounded(companion="astar(blind())")
+    assert out.status == Status.SOLVED, out.log[-800:]
+    assert check_plan(task, out.plan).valid and _up_valid(out.plan)
+    assert f"{fd.COMPANION_LINE} (astar(blind())): settled the task first" in out.log
+    assert out.ground_operators is not None and out.search_seconds is not None
+    assert fd_processes() == [] and fd_temp_dirs() == []
+
+
+def test_a_companion_proves_unsolvability_and_a_failing_companion_changes_nothing():
+    task = task_from_pddl(DATA / "unsolvable" / "domain.pddl", DATA / "unsolvable" / "problem.pddl")
+    out = fd.FastDownward(grounder="direct", companion=fd.COMPANION_SEARCH).solve(task, 20)
+    assert out.status == Status.UNSOLVABLE_PROVEN
+    # a companion that cannot even start in its memory limit: the main search's plan stands
+    doors = task_from_pddl(*DOORS)
+    out = fd.FastDownward(grounder="direct", companion="astar(blind())", companion_memory=64).solve(doors, 20)
+    assert out.status == Status.SOLVED and check_plan(doors, out.plan).valid
+    assert fd_processes() == [] and fd_temp_dirs() == []
+
+
+def test_a_timed_out_race_leaves_no_process_and_no_folder():
+    task = task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "dev_12x12_expert", "problem_7.pddl"))
+    t0 = time.monotonic()
+    out = fd.FastDownward(grounder="direct", alias="lama-first-typed", companion=fd.COMPANION_SEARCH).solve(task, 1.5)
+    assert time.monotonic() - t0 < 6
+    assert out.status in (Status.TIMEOUT, Status.SOLVED)
+    if out.status == Status.SOLVED:
+        assert check_plan(task, out.plan).valid
+    assert fd_processes() == [] and fd_temp_dirs() == []
+
+
+def test_the_planner_races_the_default_companion_and_none_turns_it_off():
+    assert DEFAULTS["fd_companion"] == fd.COMPANION_SEARCH
+    assert LLMFlaxPlanner().subtask_planner.companion == fd.COMPANION_SEARCH
+    assert LLMFlaxPlanner(fd_companion=None).subtask_planner.companion is None
+    res = LLMFlaxPlanner(fd_companion=None).solve_task(task_from_pddl(*DOORS), timeout=20)
+    assert res.status == Status.SOLVED
+
+
+@pytest.mark.parametrize("params, message", [
+    ({"fd_companion": "astar(blnd())"}, "fd_companion: Fast Downward refuses 'astar\\(blnd\\(\\)\\)'"),
+    ({"fd_companion": 3}, "fd_companion: expected a Fast Downward search configuration or none, got 3"),
+    ({"fd_companion": "  "}, "fd_companion: expected"),
+    ({"fd_companion_memory": 10}, "fd_companion_memory: expected whole MiB of at least 64, got 10"),
+    ({"fd_companion_memory": 1.5e3}, "fd_companion_memory: expected whole MiB"),
+])
+def test_a_bad_companion_is_refused_by_name(params, message):
+    with pytest.raises(ConfigError, match=message):
+        LLMFlaxPlanner(**params)
