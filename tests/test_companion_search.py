@@ -10,8 +10,11 @@ import pytest
 
 from conftest import DATA, MAZE_DOMAIN, fd_processes, fd_temp_dirs, shared_path, up_problem, up_validate
 from up_llmflax.errors import ConfigError
+from up_llmflax.loop import Budget, Context
 from up_llmflax.planner import DEFAULTS, LLMFlaxPlanner
+from up_llmflax.planners import PlanOutcome, SubtaskPlanner
 from up_llmflax.planners import fast_downward as fd
+from up_llmflax.rules import EMPTY_RULES
 from up_llmflax.results import Status
 from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.task.validate import check_plan
@@ -143,3 +146,73 @@ def test_the_planner_races_the_default_companion_and_none_turns_it_off():
 def test_a_bad_companion_is_refused_by_name(params, message):
     with pytest.raises(ConfigError, match=message):
         LLMFlaxPlanner(**params)
+
+
+# ---------------------------------------------------------------- the loop's choice of searches
+
+
+class RacingPlanner(SubtaskPlanner):
+    """Answers each call from a script of (settled_by, status, search seconds); records what ran."""
+
+    name = "racing"
+    races = True
+
+    def __init__(self, script):
+        self.script, self.asked = list(script), []
+
+    def solve(self, task, time_limit, searches=fd.RACE):
+        self.asked.append((len(task.objects), searches))
+        by, status, searched = self.script.pop(0)
+        return PlanOutcome(status, None, 0.1, None, "", ground_operators=100, translate_seconds=0.01,
+                           search_seconds=searched, settled_by=by)
+
+
+class PlainPlanner(SubtaskPlanner):
+    name = "plain"
+
+    def solve(self, task, time_limit):  # takes no ``searches``: the loop must not pass one
+        return PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 0.1, 11, "")
+
+
+def _context(planner):
+    task = task_from_pddl(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
+    return Context(task=task, given_scores={}, rules=EMPTY_RULES, planner=planner, budget=Budget(),
+                   start=time.monotonic(), timeout=60.0), task
+
+
+PROOF, PLAN, OUT = Status.UNSOLVABLE_PROVEN, Status.SOLVED, Status.TIMEOUT
+
+
+@pytest.mark.parametrize("script, expected", [
+    # the companion settles two races: it runs alone on pruned sets, the full task keeps the race
+    ([("companion", PROOF, 0.3), ("companion", PROOF, 0.2), ("companion", PROOF, 0.2), ("main", PLAN, 0.5)],
+     ["race", "race", "companion", "full:race"]),
+    # alone, it timed out in search: the race comes back
+    ([("companion", PROOF, 0.3), ("companion", PLAN, 0.2), ("companion", OUT, 1.0), ("main", PROOF, 0.2)],
+     ["race", "race", "companion", "race"]),
+    # the main search settles two: it runs alone, on the full task too
+    ([("main", PLAN, 0.3), ("main", PROOF, 0.2), (None, PROOF, 0.2), (None, OUT, 1.0)],
+     ["race", "race", "main", "full:main"]),
+    # races settled at once say nothing; mixed wins keep the race
+    ([("companion", PROOF, 0.02), ("companion", PROOF, 0.05), ("main", PLAN, 0.3), ("companion", PROOF, 0.3),
+      ("main", PROOF, 0.2)],
+     ["race", "race", "race", "race", "race"]),
+    # a race neither search settled (a time-out) counts for nobody
+    ([("main", OUT, 1.0), ("main", OUT, 1.0), ("companion", PROOF, 0.3)], ["race", "race", "race"]),
+])
+def test_the_loop_races_until_one_search_has_won_then_runs_it_alone(script, expected):
+    planner = RacingPlanner(script)
+    ctx, task = _context(planner)
+    pruned = task.restrict(frozenset(sorted(task.objects)[:3]) | task.protected_objects)
+    for step in expected:
+        ctx.plan_on("step1", task if step.startswith("full:") else pruned, ctx.deadline)
+    assert [("full:" if n == len(task.objects) else "") + s for n, s in planner.asked] == expected
+    assert all(a.status in (PROOF, PLAN, OUT) for a in ctx.attempts)
+    if "companion" in expected:
+        assert "the companion search alone" in ctx.attempts[expected.index("companion")].detail
+
+
+def test_a_planner_without_a_companion_is_called_as_before():
+    ctx, task = _context(PlainPlanner())
+    assert ctx.searches(full=False) is None
+    assert ctx.plan_on("step1", task, ctx.deadline).status == Status.UNSOLVABLE_PROVEN

@@ -34,6 +34,9 @@ class PlanOutcome:
     search_seconds: float | None = None
     #: the goal is unreachable even in the delete relaxation (a proof the task is unsolvable)
     relaxed_unsolvable: bool = False
+    #: whose result this is when the planner ran more than one search ("main", "companion"; see
+    #: ``FastDownward``'s ``fd_companion``), else None
+    settled_by: str | None = None
 
     @property
     def proven(self) -> bool:

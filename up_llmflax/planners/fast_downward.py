@@ -103,6 +103,9 @@ def fd_aliases() -> tuple[dict[str, list[str]], frozenset[str]]:
 #: a search that costs next to nothing a state; where a sub-task's state space is small (MazeNamo)
 #: it finds the plan or exhausts the space in a fraction of lama's time
 COMPANION_SEARCH = "lazy_greedy([goalcount()])"
+#: which searches a call runs (``FastDownward.solve``'s ``searches``): both raced, the main one, the companion
+RACE, MAIN, COMPANION = "race", "main", "companion"
+SEARCHES = (RACE, MAIN, COMPANION)
 #: the companion search's memory limit (MiB): a search of a large state space ends there, out of
 #: memory, and leaves the core to the main search
 COMPANION_MEMORY_MIB = 2048
@@ -366,13 +369,24 @@ class FastDownward(SubtaskPlanner):
     def cost_priors(self, task: Task) -> dict[str, float]:
         return dict(DIRECT_PRIORS) if self.direct_grounding(task) else {}
 
-    def solve(self, task: Task, time_limit: float, stop: threading.Event | None = None) -> PlanOutcome:
-        """Plan for ``task``; a set ``stop`` ends the call at once (it then counts as timed out)."""
+    @property
+    def races(self) -> bool:
+        """True when a companion search is configured: a call then takes ``searches``."""
+        return self.companion is not None
+
+    def solve(self, task: Task, time_limit: float, stop: threading.Event | None = None,
+              searches: str = RACE) -> PlanOutcome:
+        """Plan for ``task``; a set ``stop`` ends the call at once (it then counts as timed out).
+        ``searches`` (one of :data:`SEARCHES`) says which searches run when there is a companion:
+        both, raced (the default), or only the main one or only the companion."""
+        if searches not in SEARCHES:
+            raise ValueError(f"searches: expected one of {', '.join(SEARCHES)}, got {searches!r}")
         if self.direct_grounding(task):
-            outcome = self._solve_grounded(task, time_limit, stop)
+            outcome = self._solve_grounded(task, time_limit, stop, searches)
             if outcome is not None:
                 return outcome
-        return self.plan(domain_pddl(task), problem_pddl(task), time_limit, action_costs=task.has_costs, stop=stop)
+        return self.plan(domain_pddl(task), problem_pddl(task), time_limit, action_costs=task.has_costs, stop=stop,
+                         searches=searches)
 
     def improve(self, task: Task, time_limit: float, on_plan: Callable[[tuple], None],
                 stop: threading.Event | None = None) -> PlanOutcome:
@@ -414,7 +428,7 @@ class FastDownward(SubtaskPlanner):
         return [a.replace("cost_type=one", "cost_type=plusone") for a in self.search_args]
 
     def plan(self, domain_text: str, problem_text: str, time_limit: float, action_costs: bool = False,
-             stop: threading.Event | None = None) -> PlanOutcome:
+             stop: threading.Event | None = None, searches: str = RACE) -> PlanOutcome:
         """Plan on the given PDDL text within ``time_limit`` wall-clock seconds (``action_costs``:
         the task has action costs, which the search then takes into account).  A set ``stop`` ends
         the call within :data:`TICK_SECONDS` (it then counts as timed out)."""
@@ -424,26 +438,30 @@ class FastDownward(SubtaskPlanner):
         deadline = start + time_limit
         with watched_dir("llmflax-fd-") as tmp:
             return self._plan_in(tmp, domain_text, problem_text, start, deadline, action_costs,
-                                 None if stop is None else stop.is_set)
+                                 None if stop is None else stop.is_set, searches)
 
     def _plan_in(self, tmp: str, domain_text: str, problem_text: str, start: float, deadline: float,
-                 action_costs: bool = False, tick: Callable[[], bool] | None = None) -> PlanOutcome:
+                 action_costs: bool = False, tick: Callable[[], bool] | None = None,
+                 searches: str = RACE) -> PlanOutcome:
         d, p, plan = (os.path.join(tmp, n) for n in ("domain.pddl", "problem.pddl", "sas_plan"))
         Path(d).write_text(domain_text)
         Path(p).write_text(problem_text)
         log_path = os.path.join(tmp, "fd.log")
+        settled_by = None
         with open(log_path, "wb") as log_file:
             if self.search_args is None:
                 code, timed_out = _run(self.command(d, p, plan), tmp, log_file, deadline, tick=tick)
                 phases = None
             else:
                 search = self.cost_search_args() if action_costs else self.search_args
-                code, timed_out, phases = self._direct(d, p, plan, tmp, log_file, deadline, search, tick)
+                code, timed_out, phases, settled_by = self._direct(d, p, plan, tmp, log_file, deadline, search, tick,
+                                                                   searches)
         text = Path(log_path).read_text(errors="replace")
         return _outcome(code, timed_out, _read_plan(tmp, plan, complete_only=timed_out), time.monotonic() - start,
-                        text, phases)
+                        text, phases, settled_by)
 
-    def _solve_grounded(self, task: Task, time_limit: float, stop: threading.Event | None) -> PlanOutcome | None:
+    def _solve_grounded(self, task: Task, time_limit: float, stop: threading.Event | None,
+                        searches: str = RACE) -> PlanOutcome | None:
         """The call with our own grounding (:mod:`.sas`) in a forked child, then FD's search; None
         when the task turns out to be beyond what that grounding writes (costs FD cannot take).
         A paused call's phase seconds leave out its pauses (:mod:`.gate`); a CPU-capped call's are
@@ -453,6 +471,7 @@ class FastDownward(SubtaskPlanner):
             return _NOT_STARTED
         deadline = start + time_limit
         tick = None if stop is None else stop.is_set
+        settled_by = None
         with watched_dir("llmflax-fd-") as tmp:
             plan = os.path.join(tmp, "sas_plan")
             log_path = os.path.join(tmp, "fd.log")
@@ -473,40 +492,44 @@ class FastDownward(SubtaskPlanner):
                     code, timed_out, phases = 10, False, (translate, 0.0)
                 else:
                     search = self.cost_search_args() if task.has_costs else self.search_args
-                    code, timed_out, searched = self._search(tmp, plan, log_file, deadline, search, tick)
+                    code, timed_out, searched, settled_by = self._search(tmp, plan, log_file, deadline, search, tick,
+                                                                         searches)
                     phases = (translate, searched)
             text = Path(log_path).read_text(errors="replace")
             return _outcome(code, timed_out, _read_plan(tmp, plan, complete_only=timed_out),
-                            time.monotonic() - start, text, phases)
+                            time.monotonic() - start, text, phases, settled_by)
 
     def _search(self, tmp: str, plan: str, log_file, deadline: float, search: list[str],
-                tick: Callable[[], bool] | None) -> tuple[int | None, bool, float]:
-        """FD's search on ``tmp/output.sas``, raced by the companion search when there is one;
-        (exit code, timed out, seconds)."""
+                tick: Callable[[], bool] | None, searches: str = RACE) -> tuple[int | None, bool, float, str | None]:
+        """FD's search on ``tmp/output.sas``: the main one, the companion (:attr:`companion`) or
+        both raced, as ``searches`` says; (exit code, timed out, seconds, whose result it is:
+        MAIN or COMPANION after a race or a companion's call, None for the main search alone)."""
         phase = _PhaseClock()
         sas_path = os.path.join(tmp, "output.sas")
         main = [str(self.search_binary), *search, "--internal-plan-file", plan]
-        if not self.companion:
+        if not self.companion or searches == MAIN:
             with open(sas_path, "rb") as sas:
                 code, timed_out = _run(main, tmp, log_file, deadline, stdin=sas, tick=tick)
-            return code, timed_out, phase.seconds()
+            return code, timed_out, phase.seconds(), None
         other_plan = os.path.join(tmp, COMPANION_PLAN)
         other = [str(self.search_binary), "--search", self.companion, "--internal-plan-file", other_plan]
+        runs = [(main, log_file, None)] if searches == RACE else []
         log_file.flush()
         with open(os.path.join(tmp, COMPANION_LOG), "wb") as other_log:
-            winner, code, timed_out = _race([(main, log_file, None), (other, other_log, self.companion_memory)],
-                                            tmp, deadline, sas_path, tick)
+            runs.append((other, other_log, self.companion_memory))
+            winner, code, timed_out = _race(runs, tmp, deadline, sas_path, tick)
         searched = phase.seconds()
-        if winner == 1 and os.path.exists(other_plan):
+        by = COMPANION if runs[winner][0] is other else MAIN
+        if by == COMPANION and os.path.exists(other_plan):
             os.replace(other_plan, plan)
-        log_file.write((f"\n{COMPANION_LINE} ({self.companion}): "
-                        + ("settled the task first" if winner == 1 else "did not settle the task first")
-                        + f" [{searched:.3f}s]\n").encode())
-        return code, timed_out, searched
+        what = ("alone" if searches == COMPANION else
+                "settled the task first" if by == COMPANION else "did not settle the task first")
+        log_file.write(f"\n{COMPANION_LINE} ({self.companion}): {what} [{searched:.3f}s]\n".encode())
+        return code, timed_out, searched, by
 
     def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str],
-                tick: Callable[[], bool] | None = None):
-        """Translator, then search; (exit code, timed out, phase seconds)."""
+                tick: Callable[[], bool] | None = None, searches: str = RACE):
+        """Translator, then search; (exit code, timed out, phase seconds, whose result: see :meth:`_search`)."""
         phase = _PhaseClock()
         args = [d, p, "--sas-file", "output.sas", *self.translate_options]
         if self.fork_translator:
@@ -516,14 +539,14 @@ class FastDownward(SubtaskPlanner):
                                    tick=tick)
         translate = phase.seconds()
         if timed_out:
-            return None, True, (translate, None)
+            return None, True, (translate, None), None
         if code != 0:
-            return code, False, (translate, None)
+            return code, False, (translate, None), None
         log_file.flush()
         if _RELAXED_UNSOLVABLE.search(Path(log_file.name).read_text(errors="replace")):
-            return 10, False, (translate, 0.0)  # FD's "translate unsolvable": no search needed
-        code, timed_out, searched = self._search(tmp, plan, log_file, deadline, search, tick)
-        return code, timed_out, (translate, searched)
+            return 10, False, (translate, 0.0), None  # FD's "translate unsolvable": no search needed
+        code, timed_out, searched, by = self._search(tmp, plan, log_file, deadline, search, tick, searches)
+        return code, timed_out, (translate, searched), by
 
 
 class _PhaseClock:
@@ -726,8 +749,9 @@ def costs(text: str, phases: tuple[float | None, float | None] | None = None) ->
     return out
 
 
-def _outcome(code, timed_out, steps, seconds, text, phases=None) -> PlanOutcome:
-    extra = {**costs(text, phases), "relaxed_unsolvable": bool(_RELAXED_UNSOLVABLE.search(text))}
+def _outcome(code, timed_out, steps, seconds, text, phases=None, settled_by=None) -> PlanOutcome:
+    extra = {**costs(text, phases), "relaxed_unsolvable": bool(_RELAXED_UNSOLVABLE.search(text)),
+             "settled_by": settled_by}
     if timed_out:
         if steps is not None:  # an anytime search cut off while looking for a better plan: keep the one found
             return PlanOutcome(Status.SOLVED, steps, seconds, None, text, **extra)

@@ -125,7 +125,7 @@ class PausableCall:
 
     def __init__(self, planner: SubtaskPlanner, task: Task, time_limit: float,
                  clock: Callable[[], float] = time.monotonic,
-                 on_end: Callable[[PlanOutcome], None] | None = None):
+                 on_end: Callable[[PlanOutcome], None] | None = None, options: dict | None = None):
         if not planner.stoppable:
             raise ValueError(f"{planner.name} cannot be paused: its calls take no stop event")
         self.planner = planner
@@ -133,6 +133,8 @@ class PausableCall:
         self.time_limit = time_limit
         self.clock = clock
         self.on_end = on_end
+        #: keyword arguments of the planner's ``solve`` besides ``stop`` (such as Fast Downward's ``searches``)
+        self.options = dict(options or {})
         self.gate = Gate(is_open=False)
         self._stop = threading.Event()
         self._done = threading.Event()
@@ -155,7 +157,7 @@ class PausableCall:
         t0 = self.clock()
         with gated(self.gate):
             try:
-                out = self.planner.solve(self.task, self.time_limit, stop=self._stop)
+                out = self.planner.solve(self.task, self.time_limit, stop=self._stop, **self.options)
             except Exception as exc:  # the caller gets an ERROR outcome, not a dead thread
                 log.warning("%s on the full task %s failed: %s", self.planner.name, self.task.name, exc)
                 out = PlanOutcome(Status.ERROR, None, self.clock() - t0, None, str(exc))
