@@ -41,7 +41,7 @@ def _race(tmp_path, main: str, other: str, seconds: float = 20.0):
     logs = [open(tmp_path / f"log{i}", "wb") for i in (0, 1)]
     try:
         t0 = time.monotonic()
-        result = fd._race([(_sh(main), logs[0], None), (_sh(other), logs[1], 256)], str(tmp_path),
+        result = fd._race([(_sh(main), logs[0], None, 0), (_sh(other), logs[1], 256, fd.COMPANION_NICE)], str(tmp_path),
                           time.monotonic() + seconds, str(sas))
         return (*result, time.monotonic() - t0)
     finally:
@@ -216,3 +216,15 @@ def test_a_planner_without_a_companion_is_called_as_before():
     ctx, task = _context(PlainPlanner())
     assert ctx.searches(full=False) is None
     assert ctx.plan_on("step1", task, ctx.deadline).status == Status.UNSOLVABLE_PROVEN
+
+
+def test_in_a_race_the_companion_runs_nicer(tmp_path):
+    # the companion settles the race only if it finds itself COMPANION_NICE steps nicer than the main search
+    import os
+
+    base = os.getpriority(os.PRIO_PROCESS, 0)
+    want = min(19, base + fd.COMPANION_NICE)
+    winner, code, timed_out, _ = _race(
+        tmp_path, "import time; time.sleep(2); raise SystemExit(0)",
+        f"import os, time; time.sleep(0.2); raise SystemExit(0 if os.getpriority(os.PRIO_PROCESS, 0) == {want} else 70)")
+    assert (winner, code, timed_out) == (1, 0, False)

@@ -106,6 +106,10 @@ COMPANION_SEARCH = "lazy_greedy([goalcount()])"
 #: which searches a call runs (``FastDownward.solve``'s ``searches``): both raced, the main one, the companion
 RACE, MAIN, COMPANION = "race", "main", "companion"
 SEARCHES = (RACE, MAIN, COMPANION)
+#: in a race the companion runs this much nicer than the main search: on one core it gets about a
+#: quarter of it (the kernel's weights: 335 against 1024), so the main search keeps most of its
+#: speed, and a companion that settles a race first is at least about three times faster there
+COMPANION_NICE = 5
 #: the companion search's memory limit (MiB): a search of a large state space ends there, out of
 #: memory, and leaves the core to the main search
 COMPANION_MEMORY_MIB = 2048
@@ -202,21 +206,24 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
 _CONCLUSIVE = frozenset({0, 1, 2, 3, 10, 11})
 
 
-def _race(runs: list[tuple[list[str], object, int | None]], cwd: str, deadline: float, sas_path: str,
+def _race(runs: list[tuple[list[str], object, int | None, int]], cwd: str, deadline: float, sas_path: str,
           tick: Callable[[], bool] | None = None) -> tuple[int, int | None, bool]:
     """Run searches side by side on the input at ``sas_path``, each (command, log file, memory
-    limit in MiB or None) in a group of its own, until one settles the task (:data:`_CONCLUSIVE`)
-    or all have ended; the rest are killed then.  (index of the run whose exit code counts, that
-    code, timed out): the one that settled it, else the first (the main search) when it ended."""
+    limit in MiB or None, niceness) in a group of its own, until one settles the task
+    (:data:`_CONCLUSIVE`) or all have ended; the rest are killed then.  (index of the run whose
+    exit code counts, that code, timed out): the one that settled it, else the first (the main
+    search) when it ended."""
     procs: list[subprocess.Popen] = []
     codes: dict[int, int | None] = {}
     try:
-        for cmd, log_file, memory in runs:
+        for cmd, log_file, memory, nice in runs:
             with open(sas_path, "rb") as sas:
                 proc = _start(cmd, cwd, log_file, deadline, stdin=sas)
             procs.append(proc)
             if memory is not None:
                 _memory_limit(proc.pid, memory)
+            if nice:
+                _lower_priority(proc.pid, nice)
         watch = cpu_cap.watch(tick)
         live = {p.pid: i for i, p in enumerate(procs)}
         while live:
@@ -235,6 +242,14 @@ def _race(runs: list[tuple[list[str], object, int | None]], cwd: str, deadline: 
     if 0 in codes:
         return 0, codes[0], False
     return 0, None, True
+
+
+def _lower_priority(pid: int, nice: int) -> None:
+    """Make a started process ``nice`` steps nicer: on a core it shares, it gets that much less of it."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, min(19, os.getpriority(os.PRIO_PROCESS, pid) + nice))
+    except (OSError, AttributeError):  # ended already, or no priorities here
+        pass
 
 
 def _memory_limit(pid: int, mib: int) -> None:
@@ -513,10 +528,10 @@ class FastDownward(SubtaskPlanner):
             return code, timed_out, phase.seconds(), None
         other_plan = os.path.join(tmp, COMPANION_PLAN)
         other = [str(self.search_binary), "--search", self.companion, "--internal-plan-file", other_plan]
-        runs = [(main, log_file, None)] if searches == RACE else []
+        runs = [(main, log_file, None, 0)] if searches == RACE else []
         log_file.flush()
         with open(os.path.join(tmp, COMPANION_LOG), "wb") as other_log:
-            runs.append((other, other_log, self.companion_memory))
+            runs.append((other, other_log, self.companion_memory, COMPANION_NICE if runs else 0))
             winner, code, timed_out = _race(runs, tmp, deadline, sas_path, tick)
         searched = phase.seconds()
         by = COMPANION if runs[winner][0] is other else MAIN
