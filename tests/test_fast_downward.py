@@ -95,7 +95,7 @@ def test_our_named_search_configurations_run_like_fd_aliases(name):
     # the translator's and on our grounding's input, and it is listed beside FD's own aliases
     planner = fd.FastDownward(alias=name)
     assert planner.search_args == ["--search", fd.SEARCH_ALIASES[name]]
-    planner._check_search()
+    planner._check_search(fd.SEARCH_ALIASES[name], "fd_alias")
     task = task_from_pddl(DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl")
     for grounder in fd.GROUNDERS:
         out = fd.FastDownward(alias=name, grounder=grounder).solve(task, 20)

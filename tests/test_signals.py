@@ -141,7 +141,8 @@ def test_a_killed_process_leaves_no_paused_fast_downward_behind(tmp_path, sig):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
     groups = [int(g) for g in proc.stdout.readline().split()]
     assert groups, proc.stderr.read() if proc.poll() is not None else "no process group was paused"
-    assert all(psutil.Process(g).status() == psutil.STATUS_STOPPED for g in groups)
+    # SIGSTOP takes effect asynchronously: on a busy machine the status can lag the pause a little
+    assert _wait_for(lambda: all(psutil.Process(g).status() == psutil.STATUS_STOPPED for g in groups), 5)
     proc.send_signal(sig)
     proc.wait(timeout=10)
     assert _wait_for(lambda: not any(_alive(g) for g in groups), 10)

@@ -110,10 +110,11 @@ class StoppableSubtasks(SubtaskPlanner):
         self.stop = stop
         self.name = inner.name
 
-    def solve(self, task: Task, time_limit: float) -> PlanOutcome:
+    def solve(self, task: Task, time_limit: float, **options) -> PlanOutcome:
+        """``options`` (such as Fast Downward's ``searches``) go to the wrapped planner's ``solve``."""
         if self.inner.stoppable:
-            return self.inner.solve(task, time_limit, stop=self.stop)
-        return self.inner.solve(task, time_limit)
+            return self.inner.solve(task, time_limit, stop=self.stop, **options)
+        return self.inner.solve(task, time_limit, **options)
 
     def prepare(self) -> None:
         self.inner.prepare()
