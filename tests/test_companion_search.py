@@ -128,12 +128,13 @@ def test_a_timed_out_race_leaves_no_process_and_no_folder():
     assert fd_processes() == [] and fd_temp_dirs() == []
 
 
-def test_the_planner_races_the_default_companion_and_none_turns_it_off():
-    assert DEFAULTS["fd_companion"] == fd.COMPANION_SEARCH
-    assert LLMFlaxPlanner().subtask_planner.companion == fd.COMPANION_SEARCH
-    assert LLMFlaxPlanner(fd_companion=None).subtask_planner.companion is None
-    res = LLMFlaxPlanner(fd_companion=None).solve_task(task_from_pddl(*DOORS), timeout=20)
-    assert res.status == Status.SOLVED
+def test_the_planner_races_a_companion_when_given_one():
+    assert DEFAULTS["fd_companion"] is None and LLMFlaxPlanner().subtask_planner.companion is None
+    planner = LLMFlaxPlanner(fd_companion=fd.COMPANION_SEARCH, fd_companion_memory=512)
+    assert (planner.subtask_planner.companion, planner.subtask_planner.companion_memory) == (fd.COMPANION_SEARCH, 512)
+    task = task_from_pddl(*DOORS)
+    res = planner.solve_task(task, timeout=20)
+    assert res.status == Status.SOLVED and check_plan(task, res.plan).valid
 
 
 @pytest.mark.parametrize("params, message", [

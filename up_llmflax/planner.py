@@ -26,7 +26,7 @@ from .llm import BACKENDS, DEFAULT_BACKEND, make_backend
 from .loop import CONFIGS, Budget, configuration, run_loop
 from .parallel import STAGE, FullTaskRun, StoppableSubtasks, check_parallel
 from .planners import PLANNERS, make_planner
-from .planners.fast_downward import COMPANION_MEMORY_MIB, COMPANION_SEARCH, FastDownward
+from .planners.fast_downward import COMPANION_MEMORY_MIB, FastDownward
 from .recovery import RECOVERY, RecoveryPolicy, make_recovery
 from .results import Attempt, PlanningResult, Status
 from .rules import EMPTY_RULES, RuleSet, load_rules
@@ -59,8 +59,10 @@ DEFAULTS: dict[str, Any] = {
     "fd_fork_translator": True,  # FD's translator in a fork of this process (False: a fresh Python each call)
     "fd_grounder": "direct",  # who grounds a sub-task for FD's search: "direct" (ours, as FD's input) or "translator"
     # a second FD search raced against fd_alias/fd_search on the same grounding, the first to settle
-    # the task (a plan, or a proof there is none) wins; None: none
-    "fd_companion": COMPANION_SEARCH,
+    # the task (a plan, or a proof there is none) wins (e.g. planners.fast_downward.COMPANION_SEARCH);
+    # off: on 10 generated SokomindPlus problems the race lost time on 5 and one problem, on 27
+    # generated MazeNamo ones it won 1 and lost 1 (docs/BENCHMARKS.md, "companion search")
+    "fd_companion": None,
     "fd_companion_memory": COMPANION_MEMORY_MIB,  # MiB the companion may take (it ends there, out of memory)
     "seed": 0,              # the LLM's sampling seed unless llm gives one
     "margin": 0.3,          # seconds kept back from the timeout to build the result

@@ -99,7 +99,7 @@ def fd_aliases() -> tuple[dict[str, list[str]], frozenset[str]]:
     return aliases, frozenset(portfolios)
 
 
-#: the loop's companion search by default (``fd_companion``): greedy on the number of unmet goals,
+#: a companion search to race (``fd_companion``, off by default): greedy on the number of unmet goals,
 #: a search that costs next to nothing a state; where a sub-task's state space is small (MazeNamo)
 #: it finds the plan or exhausts the space in a fraction of lama's time
 COMPANION_SEARCH = "lazy_greedy([goalcount()])"
