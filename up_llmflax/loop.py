@@ -81,8 +81,9 @@ log = logging.getLogger(__name__)
 
 #: a pruned call is not made when its predicted seconds exceed the time it would get this many times
 SKIP_FACTOR = 1.5
-#: a pruned call gets at most this many times its predicted seconds (and at least CAP_MIN seconds)
-CAP_FACTOR, CAP_MIN = 3.0, 1.5
+#: a pruned call gets at most this many times its predicted seconds (and at least
+#: ``Budget.cap_min`` seconds)
+CAP_FACTOR = 3.0
 #: with ``Budget.cpu_caps``, a pruned call whose cap is c CPU seconds may take at most this many
 #: times c wall-clock seconds (plus CAP_WALL_SLACK): a call on a machine busy enough to give it
 #: under half a core ends at that bound as before
@@ -169,7 +170,10 @@ class Budget:
     #: is followed by a turn of the full task in that proportion.  Needs a planner whose calls can
     #: be stopped (Fast Downward); with another, or with ``parallel=2``, it has no effect
     full_task_resume: bool = True
-    #: ours: a pruned call's cap (CAP_FACTOR times its predicted seconds, at least CAP_MIN)
+    #: ours: a pruned call's cap is CAP_FACTOR times its predicted seconds, and at least this many
+    #: seconds (the predictions are the translator's: a small set whose search stalls is cut here)
+    cap_min: float = 1.5
+    #: ours: a pruned call's cap (CAP_FACTOR times its predicted seconds, at least ``cap_min``)
     #: counts the CPU seconds of its own processes, not wall-clock seconds
     #: (:mod:`~.planners.cpu_cap`), and the cost model learns CPU seconds from such calls, so what
     #: a neighbour on the machine takes does not decide which sets "time out"; the call's
@@ -196,6 +200,8 @@ class Budget:
             raise ConfigError(f"full_instead_share must be positive, got {self.full_instead_share}")
         if not 0 < self.search_bound_share <= 1:
             raise ConfigError(f"search_bound_share must be in (0, 1], got {self.search_bound_share}")
+        if not (isinstance(self.cap_min, (int, float)) and not isinstance(self.cap_min, bool) and self.cap_min > 0):
+            raise ConfigError(f"cap_min must be a positive number of seconds, got {self.cap_min!r}")
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
@@ -493,7 +499,7 @@ class Context:
                 self.tried[kept] = available
                 return _SKIPPED, None
             if not full:
-                cap = max(CAP_MIN, CAP_FACTOR * predicted)
+                cap = max(self.budget.cap_min, CAP_FACTOR * predicted)
                 if self.budget.cpu_caps and cpu_cap.available():
                     cpu = cap
                     until = min(until, self.clock() + CAP_WALL_FACTOR * cap + CAP_WALL_SLACK)
@@ -583,7 +589,7 @@ class FullTask(Step):
             predicted = ctx.cost.predict(ctx.everything, pessimistic=True)
             if predicted > min(ctx.budget.full_first_seconds, FIRST_SHARE * ctx.timeout):
                 return None
-            until = min(until, ctx.clock() + max(CAP_MIN, CAP_FACTOR * predicted))  # a first try, not the last
+            until = min(until, ctx.clock() + max(ctx.budget.cap_min, CAP_FACTOR * predicted))  # a first try, not the last
         out, plan = ctx.subtask_attempt(self.name, ctx.everything, until)
         return plan
 
