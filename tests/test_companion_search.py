@@ -184,33 +184,17 @@ def _context(planner):
 PROOF, PLAN, OUT = Status.UNSOLVABLE_PROVEN, Status.SOLVED, Status.TIMEOUT
 
 
-@pytest.mark.parametrize("script, expected", [
-    # the companion settles two races: it runs alone on pruned sets, the full task keeps the race
-    ([("companion", PROOF, 0.3), ("companion", PROOF, 0.2), ("companion", PROOF, 0.2), ("main", PLAN, 0.5)],
-     ["race", "race", "companion", "full:race"]),
-    # alone, it timed out in search: the race comes back
-    ([("companion", PROOF, 0.3), ("companion", PLAN, 0.2), ("companion", OUT, 1.0), ("main", PROOF, 0.2)],
-     ["race", "race", "companion", "race"]),
-    # the main search settles two: it runs alone, on the full task too
-    ([("main", PLAN, 0.3), ("main", PROOF, 0.2), (None, PROOF, 0.2), (None, OUT, 1.0)],
-     ["race", "race", "main", "full:main"]),
-    # races settled at once say nothing; mixed wins keep the race
-    ([("companion", PROOF, 0.02), ("companion", PROOF, 0.05), ("main", PLAN, 0.3), ("companion", PROOF, 0.3),
-      ("main", PROOF, 0.2)],
-     ["race", "race", "race", "race", "race"]),
-    # a race neither search settled (a time-out) counts for nobody
-    ([("main", OUT, 1.0), ("main", OUT, 1.0), ("companion", PROOF, 0.3)], ["race", "race", "race"]),
-])
-def test_the_loop_races_until_one_search_has_won_then_runs_it_alone(script, expected):
-    planner = RacingPlanner(script)
+def test_the_loop_races_on_pruned_sets_and_plans_the_full_task_with_the_main_search():
+    planner = RacingPlanner([("companion", PROOF, 0.3), ("main", OUT, 1.0), ("main", PLAN, 0.5), ("main", PLAN, 0.2)])
     ctx, task = _context(planner)
     pruned = task.restrict(frozenset(sorted(task.objects)[:3]) | task.protected_objects)
-    for step in expected:
-        ctx.plan_on("step1", task if step.startswith("full:") else pruned, ctx.deadline)
-    assert [("full:" if n == len(task.objects) else "") + s for n, s in planner.asked] == expected
-    assert all(a.status in (PROOF, PLAN, OUT) for a in ctx.attempts)
-    if "companion" in expected:
-        assert "the companion search alone" in ctx.attempts[expected.index("companion")].detail
+    for t in (pruned, pruned, pruned, task):
+        ctx.plan_on("step1", t, ctx.deadline)
+    assert [s for _, s in planner.asked] == ["race", "race", "race", "main"]
+    assert planner.asked[-1][0] == len(task.objects)
+    # the trace says when the companion's result is the call's
+    assert "settled by the companion search" in ctx.attempts[0].detail
+    assert not any("companion" in a.detail for a in ctx.attempts[1:])
 
 
 def test_a_planner_without_a_companion_is_called_as_before():

@@ -96,11 +96,6 @@ FIRST_SHARE = 0.1
 GROWTH = 2.0
 #: Grow also proposes these shares of the ring (the neighbours of the last set), best-scored first
 RING_PARTS = (("quarter ring", 0.25), ("half ring", 0.5))
-#: with a companion search (Fast Downward's ``fd_companion``), a call races both searches until one
-#: of them has settled this many races of the problem and the other none: then it runs alone
-#: (the companion only on pruned sets: the full task keeps the race).  A race counts only when
-#: its search took at least RACE_MIN_SECONDS (below, either search settles it at once)
-RACE_EVIDENCE, RACE_MIN_SECONDS = 2, 0.1
 #: ``Budget.full_instead_share`` weighs sets only when the full task's predicted seconds past the
 #: start-up are at least this many (below, every choice costs about the same)
 FULL_INSTEAD_MIN_SECONDS = 0.5
@@ -269,9 +264,6 @@ class Context:
     paused: bool = False
     #: the attempt of the full task's last turn that ended paused (it gets the call's costs at the end)
     paused_turn: int | None = None
-    #: races of this problem the companion search and the main search settled (see RACE_EVIDENCE)
-    companion_wins: int = 0
-    main_wins: int = 0
     _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -375,26 +367,12 @@ class Context:
 
     def searches(self, full: bool) -> str | None:
         """Which searches a call of a planner with a companion search runs (None: the planner has
-        none): both raced, until one has settled RACE_EVIDENCE races of this problem and the other
-        none; then that one alone (the companion only on pruned sets)."""
+        none): on a pruned set both, raced (a small set the main search cannot settle in its cap
+        is often one whose state space the companion exhausts at once); on the full task the main
+        search alone (where the companion would slow the search that has to solve the problem)."""
         if not getattr(self.planner, "races", False):
             return None
-        if self.main_wins >= RACE_EVIDENCE and not self.companion_wins:
-            return MAIN
-        if self.companion_wins >= RACE_EVIDENCE and not self.main_wins and not full:
-            return COMPANION
-        return RACE
-
-    def learn_race(self, searches: str | None, out: PlanOutcome) -> None:
-        """Count who settled a race; a search that ran alone and timed out in search brings the race back."""
-        if searches == RACE and out.settled_by and out.status in (Status.SOLVED, Status.UNSOLVABLE_PROVEN) \
-                and (out.search_seconds or 0.0) >= RACE_MIN_SECONDS:
-            if out.settled_by == COMPANION:
-                self.companion_wins += 1
-            else:
-                self.main_wins += 1
-        elif searches in (MAIN, COMPANION) and timed_out_in_search(out):
-            self.companion_wins = self.main_wins = 0
+        return MAIN if full else RACE
 
     def plan_on(self, stage: str, task: Task, until: float, detail: str = "",
                 cpu: float | None = None) -> PlanOutcome:
@@ -426,14 +404,8 @@ class Context:
                 out = self.planner.solve(task, limit, **options)
             if cap is not None and cap.reached and out.status == Status.TIMEOUT:
                 detail = (f"{detail}; " if detail else "") + f"its CPU cap of {cpu:.1f}s reached"
-        if searches == COMPANION or (searches == RACE and out.settled_by == COMPANION
-                                     and out.status in (Status.SOLVED, Status.UNSOLVABLE_PROVEN)):
-            detail = (f"{detail}; " if detail else "") + (
-                "the companion search alone" if searches == COMPANION else "settled by the companion search")
-        elif searches == MAIN:
-            detail = (f"{detail}; " if detail else "") + "the main search alone"
-        if not self.paused:
-            self.learn_race(searches, out)
+        if searches == RACE and out.settled_by == COMPANION and out.status in (Status.SOLVED, Status.UNSOLVABLE_PROVEN):
+            detail = (f"{detail}; " if detail else "") + "settled by the companion search"
         self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects),
                     outcome=out)
         if self.paused:
