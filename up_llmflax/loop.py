@@ -166,8 +166,14 @@ class Budget:
     #: be stopped (Fast Downward); with another, or with ``parallel=2``, it has no effect
     full_task_resume: bool = True
     #: ours: a pruned call's cap is CAP_FACTOR times its predicted seconds, and at least this many
-    #: seconds (the predictions are the translator's: a small set whose search stalls is cut here)
-    cap_min: float = 1.5
+    #: seconds: the predictions are the translator's, so a small set whose search stalls (lama
+    #: cannot prove a 500-operator MazeNamo set unsolvable in seconds) is cut here.  0.75 rather
+    #: than 1.5, in one interleaved run on generated problems (our seeds; medians): MazeNamo 15x15
+    #: loop-hard 2.87 s against 3.59 s (2 faster, 3 ties, 1 slower: 26.8 s against 7.3 s), 10x10 and
+    #: 12x12 loop-hard 1.93 s against 3.02 s (7 of 7 faster), SokomindPlus 15x15 8.48 s against
+    #: 10.18 s (8 faster, 4 ties), train_10x10 30/30 both (2 faster); 0.5 was about as good, with
+    #: one SokomindPlus problem slower
+    cap_min: float = 0.75
     #: ours: a pruned call's cap (CAP_FACTOR times its predicted seconds, at least ``cap_min``)
     #: counts the CPU seconds of its own processes, not wall-clock seconds
     #: (:mod:`~.planners.cpu_cap`), and the cost model learns CPU seconds from such calls, so what

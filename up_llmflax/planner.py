@@ -58,10 +58,10 @@ DEFAULTS: dict[str, Any] = {
     "fd_translate_options": (),
     "fd_fork_translator": True,  # FD's translator in a fork of this process (False: a fresh Python each call)
     "fd_grounder": "direct",  # who grounds a sub-task for FD's search: "direct" (ours, as FD's input) or "translator"
-    # a second FD search raced against fd_alias/fd_search on the same grounding, the first to settle
-    # the task (a plan, or a proof there is none) wins (e.g. planners.fast_downward.COMPANION_SEARCH);
-    # off: on 10 generated SokomindPlus problems the race lost time on 5 and one problem, on 27
-    # generated MazeNamo ones it won 1 and lost 1 (docs/BENCHMARKS.md, "companion search")
+    # a second FD search raced against fd_alias/fd_search on the same grounding of a pruned set, the
+    # first to settle it (a plan, or a proof there is none) wins (e.g. fast_downward.COMPANION_SEARCH);
+    # off: on generated problems it changed little (SokomindPlus 0-12-0, MazeNamo 15x15 1-4-1;
+    # docs/BENCHMARKS.md, "companion search")
     "fd_companion": None,
     "fd_companion_memory": COMPANION_MEMORY_MIB,  # MiB the companion may take (it ends there, out of memory)
     "seed": 0,              # the LLM's sampling seed unless llm gives one
