@@ -213,3 +213,16 @@ def test_in_a_race_the_companion_runs_nicer(tmp_path):
         tmp_path, "import time; time.sleep(2); raise SystemExit(0)",
         f"import os, time; time.sleep(0.2); raise SystemExit(0 if os.getpriority(os.PRIO_PROCESS, 0) == {want} else 70)")
     assert (winner, code, timed_out) == (1, 0, False)
+
+
+def test_a_call_may_run_either_search_alone_and_names_a_bad_choice():
+    task = task_from_pddl(*DOORS)
+    planner = fd.FastDownward(grounder="direct", companion="astar(blind())")
+    alone = planner.solve(task, 20, searches=fd.COMPANION)
+    assert alone.status == Status.SOLVED and alone.settled_by == fd.COMPANION and check_plan(task, alone.plan).valid
+    assert f"{fd.COMPANION_LINE} (astar(blind())): alone" in alone.log
+    main = planner.solve(task, 20, searches=fd.MAIN)
+    assert main.status == Status.SOLVED and main.settled_by is None and fd.COMPANION_LINE not in main.log
+    with pytest.raises(ValueError, match="searches: expected one of race, main, companion, got 'both'"):
+        planner.solve(task, 20, searches="both")
+    assert fd_processes() == [] and fd_temp_dirs() == []
