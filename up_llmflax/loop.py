@@ -136,6 +136,10 @@ class Budget:
     #: there is nearly always unsolvable, with more states than a call can search), on MazeNamo
     #: train_10x10 2-27-1
     search_bound_run: int = 1
+    #: ours: a pruned call's time-out counts towards ``search_bound_run`` only when its search had
+    #: at least this many seconds: a set cut at a small cap (``cap_min``) after half a second of
+    #: search says little about whether larger sets are search-bound
+    search_bound_min: float = 1.0
     #: ours, off: a pruned set smaller than the last one that timed out in search and proven to
     #: have no plan does not end the run of search time-outs (it says nothing about the larger
     #: set's search), so Grow still turns to the full task after Step 3's small sets fail.  On
@@ -203,6 +207,9 @@ class Budget:
             raise ConfigError(f"search_bound_share must be in (0, 1], got {self.search_bound_share}")
         if not (isinstance(self.cap_min, (int, float)) and not isinstance(self.cap_min, bool) and self.cap_min > 0):
             raise ConfigError(f"cap_min must be a positive number of seconds, got {self.cap_min!r}")
+        if not (isinstance(self.search_bound_min, (int, float)) and not isinstance(self.search_bound_min, bool)
+                and self.search_bound_min >= 0):
+            raise ConfigError(f"search_bound_min must be a number of seconds of at least 0, got {self.search_bound_min!r}")
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
@@ -499,7 +506,8 @@ class Context:
         if not full:
             self.last, self.last_outcome = kept, out
             if timed_out_in_search(out):
-                self.search_timeouts, self.search_timeout_size = self.search_timeouts + 1, len(kept)
+                if (out.search_seconds or 0.0) >= self.budget.search_bound_min:
+                    self.search_timeouts, self.search_timeout_size = self.search_timeouts + 1, len(kept)
             elif not (self.budget.search_bound_carry and out.proven and len(kept) < self.search_timeout_size):
                 self.search_timeouts = 0
         if out.status == Status.SOLVED and self.accept(stage, out.plan):
