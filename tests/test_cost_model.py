@@ -278,8 +278,9 @@ class SearchBound:
     (Budget(), 0.2, 1.5, 5.0, 100.0, None),                          # it had as much time as is left
     (Budget(search_bound_full=False), 0.2, 1.5, 5.0, None, None),    # off: Grow keeps growing
     (Budget(), 1.5, 0.2, 5.0, None, None),                           # time-outs in translation are no sign
-    (Budget(), 0.05, 0.6, 5.0, None, None),                          # nor a search cut after 0.6 s (< 1 s)
-    (Budget(search_bound_min=0.0), 0.05, 0.6, 5.0, None, 1),          # unless every search time-out counts
+    (Budget(), 0.05, 0.6, 5.0, None, 1),                             # a search cut after 0.6 s counts by default
+    (Budget(search_bound_min=1.0), 0.05, 0.6, 5.0, None, None),       # not with search_bound_min 1 s
+    (Budget(search_bound_min=1.0), 0.05, 1.2, 5.0, None, 1),          # while a longer one still does
     (Budget(), 0.2, 1.5, 500.0, None, None),                         # the full task does not fit in the time left
     (Budget(search_bound_room=20), 0.2, 1.5, 5.0, None, None),       # it fits, but leaves too little room to search
     (Budget(search_bound_room=20), 0.2, 1.5, 5.0 / 1.3, None, 1),    # it leaves room enough

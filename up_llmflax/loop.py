@@ -137,9 +137,13 @@ class Budget:
     #: train_10x10 2-27-1
     search_bound_run: int = 1
     #: ours: a pruned call's time-out counts towards ``search_bound_run`` only when its search had
-    #: at least this many seconds: a set cut at a small cap (``cap_min``) after half a second of
-    #: search says little about whether larger sets are search-bound
-    search_bound_min: float = 1.0
+    #: at least this many seconds (a set cut at a small cap, ``cap_min``, after half a second of
+    #: search says less about larger sets).  0, every one counts: at 1, in one interleaved run on
+    #: generated problems (our seeds; medians), MazeNamo 15x15 loop-hard 2.48 s against 2.49 s
+    #: (one problem 3.1 s against 13.3 s) and 10x10/12x12 1.74 s against 1.95 s (2-3-2), but
+    #: SokomindPlus 15x15 12.06 s against 7.46 s (1-3-8): there a small set's search time-out is
+    #: the right sign that the full task's search is what solves
+    search_bound_min: float = 0.0
     #: ours, off: a pruned set smaller than the last one that timed out in search and proven to
     #: have no plan does not end the run of search time-outs (it says nothing about the larger
     #: set's search), so Grow still turns to the full task after Step 3's small sets fail.  On
