@@ -180,7 +180,8 @@ class Budget:
     #: loop-hard 2.87 s against 3.59 s (2 faster, 3 ties, 1 slower: 26.8 s against 7.3 s), 10x10 and
     #: 12x12 loop-hard 1.93 s against 3.02 s (7 of 7 faster), SokomindPlus 15x15 8.48 s against
     #: 10.18 s (8 faster, 4 ties), train_10x10 30/30 both (2 faster); 0.5 was about as good, with
-    #: one SokomindPlus problem slower
+    #: one SokomindPlus problem slower.  On the dev sets (not tuned on) it won more problems than it
+    #: lost, but lost four by 5-30 s (a set that needs 0.75-1.5 s of search is cut): docs/BENCHMARKS.md
     cap_min: float = 0.75
     #: ours: a pruned call's cap (CAP_FACTOR times its predicted seconds, at least ``cap_min``)
     #: counts the CPU seconds of its own processes, not wall-clock seconds
