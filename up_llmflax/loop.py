@@ -409,7 +409,6 @@ class Context:
                 self.full_run = self.pausable(self.planner, task, self.time_left(), clock=self.clock,
                                               **({"options": options} if options else {}))
             run = self.full_run
-            searches = getattr(run, "options", {}).get("searches", searches)
             out = run.run_for(limit)
             self.paused = not run.done
             if self.paused:

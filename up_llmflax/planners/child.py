@@ -68,7 +68,8 @@ def wait_pid(pid: int, deadline: float, stop: threading.Event | Callable[[], boo
     return bool(wait_pids([pid], deadline, stop, tick))
 
 
-def _ended(pid: int) -> bool:
+def has_ended(pid: int) -> bool:
+    """True when the child ``pid`` has ended (or was reaped already); it is not reaped here."""
     try:
         return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
     except ChildProcessError:  # reaped already
@@ -104,7 +105,7 @@ def wait_pids(pids: list[int], deadline: float, stop: threading.Event | Callable
                 if ready:
                     return [fds[fd] for fd, _ in ready]
             else:  # no pidfd: look every few milliseconds
-                done = [pid for pid in pids if _ended(pid)]
+                done = [pid for pid in pids if has_ended(pid)]
                 if done:
                     return done
                 time.sleep(min(step, 0.005))

@@ -40,7 +40,7 @@ from ..task.model import Task
 from ..task.to_pddl import domain_pddl, problem_pddl
 from .base import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner
 from . import cpu_cap, gate, scope
-from .child import kill_group, run_forked, wait_pid, wait_pids
+from .child import has_ended, kill_group, run_forked, wait_pid, wait_pids
 from .cost import DIRECT_PRIORS
 from .sas import integer_costs
 from .reaper import REAPER, watched_dir
@@ -178,7 +178,7 @@ def _start(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> s
 
 def _end(proc: subprocess.Popen) -> int | None:
     """Kill what is left of ``proc``'s group and reap it; its exit code (None when it was killed)."""
-    ended = _wait_until(proc, time.monotonic())
+    ended = has_ended(proc.pid)
     scope.ending(proc.pid)
     kill_group(proc.pid)  # the driver starts translate and search as children: kill the whole group
     proc.wait()
@@ -265,12 +265,7 @@ def _wait_until(proc: subprocess.Popen, deadline: float, tick: Callable[[], bool
     """Wait for ``proc`` to end, at most until ``deadline`` (or until ``tick()``, called about every
     :data:`TICK_SECONDS`, says stop); True if it ended (see :func:`.child.wait_pid`).  It is not
     reaped: until the caller reaps it, its CPU seconds can still be read (:mod:`.cpu_cap`)."""
-    if wait_pid(proc.pid, deadline, tick, TICK_SECONDS):
-        return True
-    try:
-        return os.waitid(os.P_PID, proc.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
-    except ChildProcessError:  # reaped already
-        return True
+    return wait_pid(proc.pid, deadline, tick, TICK_SECONDS) or has_ended(proc.pid)
 
 
 def _cpu_limit(pid: int, deadline: float) -> None:
