@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import pytest
@@ -292,6 +293,7 @@ def test_sets_that_time_out_in_search_hand_over_to_the_full_task(maze10, budget,
 
     planner = SearchBound(maze10, translate, search)
     now = SimpleNamespace(t=0.0)
+    budget = dataclasses.replace(budget, cut_retries=0)  # what a cut set's next try changes: tested below
     ctx = Context(task=maze10, given_scores=dict.fromkeys(maze10.objects, 0.5), rules=EMPTY_RULES, planner=planner,
                   budget=budget, start=0.0, timeout=100.0, clock=lambda: now.t, cost=Table(maze10, 1.0, full_seconds))
     ctx.last = growing_sets(maze10, 8)[0]
@@ -372,7 +374,7 @@ def test_the_full_task_after_a_search_time_out_gets_its_share_and_pruned_sets_th
     now = SimpleNamespace(t=0.0)
     planner = SearchBoundClocked(maze10, now)
     ctx = Context(task=maze10, given_scores=dict.fromkeys(maze10.objects, 0.5), rules=EMPTY_RULES, planner=planner,
-                  budget=Budget(search_bound_share=share), start=0.0, timeout=100.0, clock=lambda: now.t,
+                  budget=Budget(search_bound_share=share, cut_retries=0), start=0.0, timeout=100.0, clock=lambda: now.t,
                   cost=Table(maze10, 1.0, 5.0))
     ctx.last = growing_sets(maze10, 8)[0]
     Grow().run(ctx)
@@ -390,3 +392,99 @@ def test_the_full_task_after_a_search_time_out_gets_its_share_and_pruned_sets_th
         assert ctx.full_reserve() == 0.0
     with pytest.raises(ConfigError, match="search_bound_share"):
         Budget(search_bound_share=0)
+
+
+class CutThenSettled(SearchBound):
+    """Pruned calls time out in search unless they get ``needs`` seconds: then the set is proven to
+    have no plan; the full task finds none.  Records (size, time limit) of every call."""
+
+    def __init__(self, task, needs):
+        super().__init__(task, translate=0.05, search=0.7)
+        self.needs, self.calls = needs, []
+
+    def solve(self, task, time_limit):
+        self.calls.append((len(task.objects), time_limit))
+        if len(task.objects) < self.n and time_limit >= self.needs:
+            self.sizes.append(len(task.objects))
+            return PlanOutcome(Status.UNSOLVABLE_PROVEN, None, self.needs, 12, "", 500, 0.05, self.needs - 0.05)
+        return super().solve(task, time_limit)
+
+
+def _cut_ctx(task, planner, budget):
+    from up_llmflax.loop import Context
+    from up_llmflax.rules import EMPTY_RULES
+
+    return Context(task=task, given_scores=dict.fromkeys(task.objects, 0.5), rules=EMPTY_RULES, planner=planner,
+                   budget=dataclasses.replace(budget, cpu_caps=False), start=0.0, timeout=100.0,
+                   clock=lambda: 0.0, cost=Table(task, 0.1, 5.0))
+
+
+@pytest.mark.parametrize("needs, retries, first_after", [
+    (1.2, 1, "retry, proven"),      # a set cut at cap_min gets a second try first: it settles, Grow goes on
+    (9.0, 1, "retry, full"),        # the try is cut too: the run of search time-outs goes on, the full task next
+    (1.2, 0, "full"),               # off: the full task next, as before
+])
+def test_a_set_cut_in_search_gets_another_try_before_a_larger_call(maze10, needs, retries, first_after):
+    from up_llmflax.loop import RETRY_GROWTH
+
+    small = growing_sets(maze10, 8)[0]
+    planner = CutThenSettled(maze10, needs)
+    ctx = _cut_ctx(maze10, planner, Budget(cut_retries=retries))
+    ctx.subtask_attempt("step3", small, 50.0)
+    assert planner.calls == [(len(small), Budget().cap_min)]   # cut at the least cap
+    assert small in ctx.cut and ctx.search_timeouts == 1
+    ctx.last = small
+    planner.calls.clear()
+    Grow().run(ctx)
+    n = len(maze10.objects)
+    sizes = [size for size, _ in planner.calls]
+    if first_after == "full":
+        assert sizes[0] == n
+        assert not any("a set cut after" in a.detail for a in ctx.attempts)
+        return
+    assert planner.calls[0] == (len(small), pytest.approx(RETRY_GROWTH * Budget().cap_min))
+    retry = ctx.attempts[1]
+    assert retry.objects == len(small) and "try 2 of a set cut after 0.8s, 1.5s now" in retry.detail
+    if first_after == "retry, proven":
+        assert small not in ctx.cut
+        assert sizes[1] < n  # no search time-out left to send the full task its share: Grow grows
+        assert len(small) not in sizes[1:]  # and the settled set is not tried again
+    else:
+        assert sizes[1] == n and "timed out in search" in ctx.attempts[2].detail
+        assert ctx.cut[small].retries == 1  # one try more, no further one
+    assert sizes.count(len(small)) == 1  # one more try of it, and no other
+
+
+def test_a_cut_set_gets_as_many_tries_as_the_budget_says_each_with_more_time(maze10):
+    from up_llmflax.loop import RETRY_GROWTH
+
+    small = growing_sets(maze10, 8)[0]
+    planner = CutThenSettled(maze10, needs=99.0)
+    ctx = _cut_ctx(maze10, planner, Budget(cut_retries=2, search_bound_full=False))
+    ctx.subtask_attempt("step3", small, 50.0)
+    ctx.last = small
+    Grow().run(ctx)
+    limits = [limit for size, limit in planner.calls if size == len(small)]
+    cap = Budget().cap_min
+    assert limits == pytest.approx([cap, RETRY_GROWTH * cap, RETRY_GROWTH ** 2 * cap])
+
+
+def test_a_try_that_would_get_more_than_the_next_call_waits(maze10):
+    """The next try of a set cut after 30 s would get 60 s: more than half the time left."""
+    small = growing_sets(maze10, 8)[0]
+    planner = CutThenSettled(maze10, needs=99.0)
+    ctx = _cut_ctx(maze10, planner, Budget())
+    ctx.subtask_attempt("step3", small, 50.0, cap_seconds=30.0)
+    assert ctx.cut[small].limit == 30.0
+    assert ctx.retry_due(move=100.0) is None          # 60 s > half the 100 s left
+    assert ctx.retry_due(move=1.0) is None            # and more than a 1 s call would get
+    ctx.cut[small].limit = 0.5
+    assert ctx.retry_due(move=1.0) is None            # 2 x cap_min = 1.5 s > 1 s
+    assert ctx.retry_due(move=2.0) == small
+    assert ctx.retry_due(move=2.0, exclude=small) is None  # the set Grow is about to plan anyway
+
+
+@pytest.mark.parametrize("value", [-1, 1.5, True, "1"])
+def test_cut_retries_must_be_a_whole_number(value):
+    with pytest.raises(ConfigError, match="cut_retries"):
+        Budget(cut_retries=value)

@@ -152,7 +152,7 @@ def test_a_resumed_full_task_keeps_its_share_of_the_time_after_its_first_turn(tr
     planner = StoppableClocked(maze, now)
     ClockedPausable.made = []
     ctx = Context(task=maze, given_scores=dict.fromkeys(maze.objects, 0.5), rules=EMPTY_RULES, planner=planner,
-                  budget=Budget(search_bound_share=share, full_task_resume=True), start=0.0, timeout=100.0,
+                  budget=Budget(search_bound_share=share, full_task_resume=True, cut_retries=0), start=0.0, timeout=100.0,
                   clock=lambda: now.t, cost=Table(maze, 1.0, 5.0), pausable=ClockedPausable)
     ctx.last = growing_sets(maze, 8)[0]
     Grow().run(ctx)

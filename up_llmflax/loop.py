@@ -42,6 +42,10 @@ this problem's earlier calls), and
   Grow alternates pruned calls with turns of the full task in that proportion, a hedge for the
   tasks a mid-size set solves and the full search does not (``search_bound_room`` is another,
   off by default, see :class:`Budget`);
+* a pruned set cut in its search (its cap or its step's time ran out after the translator) gets
+  another try with twice the time before Grow's next call, when that call would get at least as
+  much (``Budget.cut_retries``): a small set cut at the least cap may need only a little more
+  search, and a try that proves it unsolvable ends the run of search time-outs above;
 * the full task is one call, paused when its time is up (its processes stopped,
   :class:`~up_llmflax.planners.gate.PausableCall`) and resumed by every later full-task attempt
   (``Budget.full_task_resume``), so a short first try or a turn is never thrown away;
@@ -96,6 +100,9 @@ FIRST_SHARE = 0.1
 GROWTH = 2.0
 #: Grow also proposes these shares of the ring (the neighbours of the last set), best-scored first
 RING_PARTS = (("quarter ring", 0.25), ("half ring", 0.5))
+#: a cut set's next try (``Budget.cut_retries``) gets this many times the time it had (at least
+#: ``Budget.cap_min``)
+RETRY_GROWTH = 2.0
 #: ``Budget.full_instead_share`` weighs sets only when the full task's predicted seconds past the
 #: start-up are at least this many (below, every choice costs about the same)
 FULL_INSTEAD_MIN_SECONDS = 0.5
@@ -192,6 +199,14 @@ class Budget:
     #: 20 and 19 of them in two runs (wall-clock caps: 16 and 18); on the quiet machine the times
     #: tie (0-20-0)
     cpu_caps: bool = True
+    #: ours: a pruned set whose call was cut in its search (the translator finished; the call's cap
+    #: or its step's time ran out) gets up to this many more tries, each with RETRY_GROWTH times the
+    #: time it had: Grow makes one before its next call when that call would be given at least as
+    #: much (a larger set, or the full task), the largest such set first.  A set cut at a small cap
+    #: (``cap_min``) may need only a little more search, and a next try that proves it unsolvable
+    #: ends the run of search time-outs that would send the full task its share
+    #: (``search_bound_full``).  0: a cut set is tried again only when Grow proposes it
+    cut_retries: int = 1
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -224,10 +239,22 @@ class Budget:
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
                 or self.search_bound_run < 1:
             raise ConfigError(f"search_bound_run must be a whole number of at least 1, got {self.search_bound_run!r}")
+        if isinstance(self.cut_retries, bool) or not isinstance(self.cut_retries, int) or self.cut_retries < 0:
+            raise ConfigError(f"cut_retries must be a whole number of at least 0, got {self.cut_retries!r}")
 
 
 #: the outcome of a call that was not made because it was predicted not to finish
 _SKIPPED = PlanOutcome(Status.SKIPPED, None, 0.0, None, "")
+
+
+@dataclass
+class Cut:
+    """A pruned set whose call was cut in its search (``Budget.cut_retries``)."""
+
+    #: the seconds its last call had (CPU seconds when it was CPU-capped)
+    limit: float
+    #: the further tries it has had
+    retries: int = 0
 
 
 @dataclass
@@ -282,6 +309,8 @@ class Context:
     paused: bool = False
     #: the attempt of the full task's last turn that ended paused (it gets the call's costs at the end)
     paused_turn: int | None = None
+    #: pruned sets whose last call was cut in its search, and what it had (``Budget.cut_retries``)
+    cut: dict[frozenset[str], Cut] = field(default_factory=dict)
     _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -458,9 +487,12 @@ class Context:
             log.error("%s: plan rejected on the full task: %s", stage, check.message)
         return check.valid
 
-    def subtask_attempt(self, stage: str, keep: frozenset[str], until: float, detail: str = ""):
+    def subtask_attempt(self, stage: str, keep: frozenset[str], until: float, detail: str = "",
+                        cap_seconds: float | None = None, retry: bool = False):
         """Plan on the sub-task over ``keep``; returns (outcome, plan): the outcome is None when the
-        set was already tried with as much time, ``SKIPPED`` when it is predicted not to finish."""
+        set was already tried with as much time, ``SKIPPED`` when it is predicted not to finish.
+        ``cap_seconds`` replaces a pruned call's cap; a ``retry`` (:meth:`retry_cut`) is not the
+        loop's last set (Grow grows from the set before it)."""
         sub = self.task.restrict(keep, name_suffix="_pruned")
         kept = frozenset(sub.objects)
         full = len(kept) == len(self.task.objects)
@@ -488,7 +520,7 @@ class Context:
                 self.tried[kept] = available
                 return _SKIPPED, None
             if not full:
-                cap = max(self.budget.cap_min, CAP_FACTOR * predicted)
+                cap = max(self.budget.cap_min, CAP_FACTOR * predicted) if cap_seconds is None else cap_seconds
                 if self.budget.cpu_caps and cpu_cap.available():
                     cpu = cap
                     until = min(until, self.clock() + CAP_WALL_FACTOR * cap + CAP_WALL_SLACK)
@@ -508,7 +540,12 @@ class Context:
         if out.status != Status.TIMEOUT:
             self.tried[kept] = float("inf")
         if not full:
-            self.last, self.last_outcome = kept, out
+            if not retry:
+                self.last, self.last_outcome = kept, out
+            if self.aware and timed_out_in_search(out):
+                self.cut[kept] = Cut(limit, self.cut[kept].retries if kept in self.cut else 0)
+            else:
+                self.cut.pop(kept, None)
             if timed_out_in_search(out):
                 if (out.search_seconds or 0.0) >= self.budget.search_bound_min:
                     self.search_timeouts, self.search_timeout_size = self.search_timeouts + 1, len(kept)
@@ -519,6 +556,32 @@ class Context:
         if out.proven and full:
             self.proven_unsolvable = True
         return out, None
+
+
+    # ------------------------------------------------------------------ cut sets
+    def retry_seconds(self, keep: frozenset[str]) -> float:
+        """What the next try of the cut set ``keep`` gets (``Budget.cut_retries``)."""
+        return RETRY_GROWTH * max(self.cut[keep].limit, self.budget.cap_min)
+
+    def retry_due(self, move: float, exclude: frozenset[str] = frozenset()) -> frozenset[str] | None:
+        """The cut set to try again before a call that would be given ``move`` seconds: the largest
+        one with tries left whose next try gets no more than that and than half the time left for
+        pruned sets; None when there is none (``Budget.cut_retries``)."""
+        if not self.aware or self.budget.cut_retries <= 0 or not self.cut:
+            return None
+        room = self.time_left(self.pruned_until(self.deadline)) / 2
+        due = [s for s, c in self.cut.items()
+               if s != exclude and c.retries < self.budget.cut_retries and self.retry_seconds(s) <= min(move, room)]
+        return max(due, key=len) if due else None
+
+    def retry_cut(self, stage: str, keep: frozenset[str]):
+        """The next try of the cut set ``keep``, with RETRY_GROWTH times the time its last call had."""
+        cut = self.cut[keep]
+        seconds = self.retry_seconds(keep)
+        cut.retries += 1
+        return self.subtask_attempt(stage, keep, self.deadline,
+                                    f"try {cut.retries + 1} of a set cut after {cut.limit:.1f}s, {seconds:.1f}s now",
+                                    cap_seconds=seconds, retry=True)
 
 
 class Step:
@@ -747,6 +810,12 @@ class Grow(Step):
                 keep = self._choose(ctx, current, proposals)
                 why = "" if keep == everything else self._why(keep, proposals)
             full = keep == everything
+            retry = ctx.retry_due(self._given(ctx, keep, until), exclude=keep)
+            if retry is not None:  # a cut set's next try costs no more than this call: it goes first
+                _, plan = ctx.retry_cut(self.name, retry)
+                if plan is not None:
+                    return plan
+                continue
             # a pruned set stops at the full task's reserve and at a few times its predicted cost
             out, plan = ctx.subtask_attempt(self.name, keep, until, why)
             if plan is not None:
@@ -761,6 +830,15 @@ class Grow(Step):
                 return plan
             current, q = keep, q * ctx.budget.gamma
         return None
+
+    @staticmethod
+    def _given(ctx: Context, keep: frozenset[str], until: float) -> float:
+        """The seconds a call on ``keep`` until ``until`` would have at most: the full task all of
+        them, a pruned set its cap."""
+        if keep == ctx.everything:
+            return ctx.time_left(until)
+        cap = max(ctx.budget.cap_min, CAP_FACTOR * ctx.cost.predict(keep))
+        return min(cap, ctx.time_left(ctx.pruned_until(until)))
 
     def _full_turn(self, ctx: Context, out: PlanOutcome | None):
         """After a pruned call, once the full task had its share and was paused: its turn, sized so
