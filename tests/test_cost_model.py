@@ -52,6 +52,26 @@ def test_observed_calls_calibrate_speed_and_overcount(maze10):
     assert model.predict(big) == pytest.approx(START_UP + model.speed() * ops, rel=0.01) != before
 
 
+@pytest.mark.parametrize("strict", [True, False])
+def test_calls_that_are_mostly_start_up_or_cut_off_teach_no_speed_and_no_search_share(maze10, strict):
+    model = CostModel(maze10, strict=strict)
+    big = growing_sets(maze10)[-1]
+    # 1 000 operators in less than the start-up (our grounding of a small MazeNamo set), then a
+    # search cut off after 0.6 s on a set whose translator took 0.1 s
+    model.observe(big, PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 0.15, 12, "", 1000, 0.9 * START_UP, 0.05), 5.0)
+    model.observe(growing_sets(maze10)[0], PlanOutcome(Status.TIMEOUT, None, 0.7, None, "", 1000, 0.1, 0.6), 0.75)
+    if strict:
+        assert model.speed() == model.seconds_per_operator  # the prior, untouched
+        assert model.predict(big) >= START_UP + model.seconds_per_operator * model.operators(big)
+        assert len(model._shares) == 1  # the proven set's share only
+    else:  # before: the operators look free, and the cut-off search's share counts
+        assert model.speed() == pytest.approx(1e-6)
+        assert len(model._shares) == 2
+    # a call whose translator took well over the start-up teaches the speed either way
+    model.observe(big, PlanOutcome(Status.SOLVED, None, 2.0, 0, "", 10_000, 1.2, 0.1), 30.0)
+    assert (1.2 - START_UP) / 10_000 in model._speeds
+
+
 def test_a_timed_out_set_is_predicted_to_cost_at_least_its_limit(maze10):
     model = CostModel(maze10)
     small = growing_sets(maze10)[0]

@@ -207,6 +207,10 @@ class Budget:
     #: ends the run of search time-outs that would send the full task its share
     #: (``search_bound_full``).  0: a cut set is tried again only when Grow proposes it
     cut_retries: int = 1
+    #: ours: the cost model learns the seconds per operator only from calls whose translator took
+    #: at least twice its start-up, and the search share only from calls that settled their task
+    #: (:attr:`~.planners.cost.CostModel.strict`); false: from every call of 500 operators or more
+    cost_strict: bool = True
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -233,7 +237,7 @@ class Budget:
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
-                     "search_bound_carry"):
+                     "search_bound_carry", "cost_strict"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
@@ -316,7 +320,7 @@ class Context:
     def __post_init__(self):
         if self.cost is None:
             priors = getattr(self.planner, "cost_priors", None)  # a planner of a test may lack the hook
-            self.cost = CostModel(self.task, **(priors(self.task) if priors else {}))
+            self.cost = CostModel(self.task, **(priors(self.task) if priors else {}), strict=self.budget.cost_strict)
 
     @property
     def deadline(self) -> float:

@@ -40,6 +40,11 @@ START_UP = 0.2
 SECONDS_PER_OPERATOR = 2.5e-4
 OVERCOUNT = 4.0
 SEARCH_SHARE = 0.15
+#: with ``CostModel.strict``, a call teaches the seconds per operator only when its translator
+#: took at least this many times the start-up
+STRICT_START_UPS = 2.0
+#: a call that ended with one of these settled its task: its search ran to its end
+_SETTLED = (Status.SOLVED, Status.UNSOLVABLE_PROVEN, Status.UNSOLVABLE_INCOMPLETE)
 #: the priors when Fast Downward's search gets our own grounding (``fd_grounder="direct"``):
 #: grounding, FD's invariant synthesis and writing took 0.34 s for 5 184 operators (SokomindPlus
 #: 15x15) and 0.78 s for 11 782 (MazeNamo 10x10), about 7e-5 s an operator, against 2.1 s and
@@ -57,6 +62,13 @@ class CostModel:
     seconds_per_operator: float = SECONDS_PER_OPERATOR
     overcount: float = OVERCOUNT
     search_share: float = SEARCH_SHARE
+    #: learn the seconds per operator only from calls whose translator took at least
+    #: STRICT_START_UPS times the start-up (below, the start-up is most of it and the quotient is
+    #: noise: our grounding of a 1 000-operator MazeNamo set takes less than the start-up, which
+    #: made the operators look free), and the search share only from calls that settled their task
+    #: (a search cut off on a small unsolvable set says nothing about the full task's search).
+    #: False: every call with 500 operators or more teaches both (the behaviour before)
+    strict: bool = True
     _estimates: dict[frozenset[str], int] = field(default_factory=dict, repr=False)
     _ratios: list[tuple[int, float]] = field(default_factory=list, repr=False)   # (estimate, overcount)
     _speeds: list[float] = field(default_factory=list, repr=False)               # seconds per operator
@@ -109,11 +121,13 @@ class CostModel:
         translate = outcome.translate_seconds
         if ops and translate is not None:
             self._ratios.append((est, est / ops))
-            if ops >= 500:  # below that, start-up dominates and the per-operator time is noise
+            # below 500 operators (or, strict, STRICT_START_UPS start-ups) the start-up dominates
+            # and the per-operator time is noise
+            if ops >= 500 and (not self.strict or translate >= STRICT_START_UPS * self.start_up):
                 self._speeds.append(max(1e-6, (translate - self.start_up) / ops))
-                if outcome.search_seconds is not None:
-                    # a search cut off by the limit took at least that long: a lower bound, kept as such
-                    self._shares.append(outcome.search_seconds / max(0.05, translate))
+            if ops >= 500 and outcome.search_seconds is not None and (not self.strict or outcome.status in _SETTLED):
+                # (not strict: a search cut off by the limit took at least that long, a lower bound)
+                self._shares.append(outcome.search_seconds / max(0.05, translate))
         if outcome.status == Status.TIMEOUT:
             self._floors[key] = max(self._floors.get(key, 0.0), time_limit)
             if ops is None and est > 2000:  # the translator did not finish: its speed is lower than hoped
