@@ -430,26 +430,27 @@ class CutThenSettled(SearchBound):
         return super().solve(task, time_limit)
 
 
-def _cut_ctx(task, planner, budget):
+def _cut_ctx(task, planner, budget, full_seconds=5.0):
     from up_llmflax.loop import Context
     from up_llmflax.rules import EMPTY_RULES
 
     return Context(task=task, given_scores=dict.fromkeys(task.objects, 0.5), rules=EMPTY_RULES, planner=planner,
                    budget=dataclasses.replace(budget, cpu_caps=False), start=0.0, timeout=100.0,
-                   clock=lambda: 0.0, cost=Table(task, 0.1, 5.0))
+                   clock=lambda: 0.0, cost=Table(task, 0.1, full_seconds))
 
 
-@pytest.mark.parametrize("needs, retries, first_after", [
-    (1.2, 1, "retry, proven"),      # a set cut at cap_min gets a second try first: it settles, Grow goes on
-    (9.0, 1, "retry, full"),        # the try is cut too: the run of search time-outs goes on, the full task next
-    (1.2, 0, "full"),               # off: the full task next, as before
+@pytest.mark.parametrize("needs, retries, full_seconds, first_after", [
+    (1.2, 1, 5.0, "retry, proven"),      # a set cut at cap_min gets a second try first: it settles, Grow goes on
+    (9.0, 1, 5.0, "retry, full"),        # the try is cut too: the run of search time-outs goes on, the full task next
+    (1.2, 0, 5.0, "full"),               # off: the full task next, as before
+    (1.2, 1, 1.0, "full"),               # the full task is predicted to cost less than the try: it goes first
 ])
-def test_a_set_cut_in_search_gets_another_try_before_a_larger_call(maze10, needs, retries, first_after):
+def test_a_set_cut_in_search_gets_another_try_before_a_larger_call(maze10, needs, retries, full_seconds, first_after):
     from up_llmflax.loop import RETRY_GROWTH
 
     small = growing_sets(maze10, 8)[0]
     planner = CutThenSettled(maze10, needs)
-    ctx = _cut_ctx(maze10, planner, Budget(cut_retries=retries))
+    ctx = _cut_ctx(maze10, planner, Budget(cut_retries=retries), full_seconds)
     ctx.subtask_attempt("step3", small, 50.0)
     assert planner.calls == [(len(small), Budget().cap_min)]   # cut at the least cap
     assert small in ctx.cut and ctx.search_timeouts == 1

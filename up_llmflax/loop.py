@@ -43,8 +43,8 @@ this problem's earlier calls), and
   tasks a mid-size set solves and the full search does not (``search_bound_room`` is another,
   off by default, see :class:`Budget`);
 * a pruned set cut in its search (its cap or its step's time ran out after the translator) gets
-  another try with twice the time before Grow's next call, when that call would get at least as
-  much (``Budget.cut_retries``): a small set cut at the least cap may need only a little more
+  another try with twice the time before Grow's next call, when that call is worth at least as
+  much (a larger set's cap, the full task's predicted cost; ``Budget.cut_retries``): a small set cut at the least cap may need only a little more
   search, and a try that proves it unsolvable ends the run of search time-outs above;
 * the full task is one call, paused when its time is up (its processes stopped,
   :class:`~up_llmflax.planners.gate.PausableCall`) and resumed by every later full-task attempt
@@ -201,8 +201,8 @@ class Budget:
     cpu_caps: bool = True
     #: ours: a pruned set whose call was cut in its search (the translator finished; the call's cap
     #: or its step's time ran out) gets up to this many more tries, each with RETRY_GROWTH times the
-    #: time it had: Grow makes one before its next call when that call would be given at least as
-    #: much (a larger set, or the full task), the largest such set first.  A set cut at a small cap
+    #: time it had: Grow makes one before its next call when that call is worth at least as much
+    #: (a larger set's cap, or the full task's predicted cost), the largest such set first.  A set cut at a small cap
     #: (``cap_min``) may need only a little more search, and a next try that proves it unsolvable
     #: ends the run of search time-outs that would send the full task its share
     #: (``search_bound_full``).  0: a cut set is tried again only when Grow proposes it
@@ -837,10 +837,10 @@ class Grow(Step):
 
     @staticmethod
     def _given(ctx: Context, keep: frozenset[str], until: float) -> float:
-        """The seconds a call on ``keep`` until ``until`` would have at most: the full task all of
-        them, a pruned set its cap."""
+        """What a call on ``keep`` until ``until`` is worth in seconds: the full task's predicted
+        cost (it solves what it finishes) within the time it gets, a pruned set's cap."""
         if keep == ctx.everything:
-            return ctx.time_left(until)
+            return min(ctx.time_left(until), ctx.cost.predict(keep))
         cap = max(ctx.budget.cap_min, CAP_FACTOR * ctx.cost.predict(keep))
         return min(cap, ctx.time_left(ctx.pruned_until(until)))
 
