@@ -440,10 +440,10 @@ def _cut_ctx(task, planner, budget, full_seconds=5.0):
 
 
 @pytest.mark.parametrize("needs, retries, full_seconds, first_after", [
-    (1.2, 1, 5.0, "retry, proven"),      # a set cut at cap_min gets a second try first: it settles, Grow goes on
-    (9.0, 1, 5.0, "retry, full"),        # the try is cut too: the run of search time-outs goes on, the full task next
-    (1.2, 0, 5.0, "full"),               # off: the full task next, as before
-    (1.2, 1, 1.0, "full"),               # the full task is predicted to cost less than the try: it goes first
+    (1.2, 1, 10.0, "retry, proven"),     # a set cut at cap_min gets a second try first: it settles, Grow goes on
+    (9.0, 1, 10.0, "retry, full"),       # the try is cut too: the run of search time-outs goes on, the full task next
+    (1.2, 0, 10.0, "full"),              # off: the full task next, as before
+    (1.2, 1, 5.0, "full"),               # the try would cost over a quarter of the full task's prediction
 ])
 def test_a_set_cut_in_search_gets_another_try_before_a_larger_call(maze10, needs, retries, full_seconds, first_after):
     from up_llmflax.loop import RETRY_GROWTH
@@ -481,7 +481,7 @@ def test_a_cut_set_gets_as_many_tries_as_the_budget_says_each_with_more_time(maz
 
     small = growing_sets(maze10, 8)[0]
     planner = CutThenSettled(maze10, needs=99.0)
-    ctx = _cut_ctx(maze10, planner, Budget(cut_retries=2, search_bound_full=False))
+    ctx = _cut_ctx(maze10, planner, Budget(cut_retries=2), full_seconds=60.0)
     ctx.subtask_attempt("step3", small, 50.0)
     ctx.last = small
     Grow().run(ctx)
@@ -490,19 +490,19 @@ def test_a_cut_set_gets_as_many_tries_as_the_budget_says_each_with_more_time(maz
     assert limits == pytest.approx([cap, RETRY_GROWTH * cap, RETRY_GROWTH ** 2 * cap])
 
 
-def test_a_try_that_would_get_more_than_the_next_call_waits(maze10):
-    """The next try of a set cut after 30 s would get 60 s: more than half the time left."""
+def test_a_try_that_would_cost_too_much_against_the_next_call_waits(maze10):
+    """A next try goes first only when it gets at most half the time left and a quarter of what the
+    next call is worth."""
     small = growing_sets(maze10, 8)[0]
     planner = CutThenSettled(maze10, needs=99.0)
     ctx = _cut_ctx(maze10, planner, Budget())
     ctx.subtask_attempt("step3", small, 50.0, cap_seconds=30.0)
     assert ctx.cut[small].limit == 30.0
-    assert ctx.retry_due(move=100.0) is None          # 60 s > half the 100 s left
-    assert ctx.retry_due(move=1.0) is None            # and more than a 1 s call would get
+    assert ctx.retry_due(move=1000.0) is None         # 60 s > half the 100 s left
     ctx.cut[small].limit = 0.5
-    assert ctx.retry_due(move=1.0) is None            # 2 x cap_min = 1.5 s > 1 s
-    assert ctx.retry_due(move=2.0) == small
-    assert ctx.retry_due(move=2.0, exclude=small) is None  # the set Grow is about to plan anyway
+    assert ctx.retry_due(move=5.0) is None            # 2 x cap_min = 1.5 s > a quarter of a 5 s call
+    assert ctx.retry_due(move=6.0) == small
+    assert ctx.retry_due(move=6.0, exclude=small) is None  # the set Grow is about to plan anyway
 
 
 @pytest.mark.parametrize("value", [-1, 1.5, True, "1"])

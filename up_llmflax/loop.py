@@ -43,8 +43,8 @@ this problem's earlier calls), and
   tasks a mid-size set solves and the full search does not (``search_bound_room`` is another,
   off by default, see :class:`Budget`);
 * a pruned set cut in its search (its cap or its step's time ran out after the translator) gets
-  another try with twice the time before Grow's next call, when that call is worth at least as
-  much (a larger set's cap, the full task's predicted cost; ``Budget.cut_retries``): a small set cut at the least cap may need only a little more
+  another try with twice the time before Grow's next call, when that call is worth at least four
+  times as much (a larger set's cap, the full task's predicted cost; ``Budget.cut_retries``): a small set cut at the least cap may need only a little more
   search, and a try that proves it unsolvable ends the run of search time-outs above;
 * the full task is one call, paused when its time is up (its processes stopped,
   :class:`~up_llmflax.planners.gate.PausableCall`) and resumed by every later full-task attempt
@@ -103,6 +103,10 @@ RING_PARTS = (("quarter ring", 0.25), ("half ring", 0.5))
 #: a cut set's next try (``Budget.cut_retries``) gets this many times the time it had (at least
 #: ``Budget.cap_min``)
 RETRY_GROWTH = 2.0
+#: ... and goes first when it costs at most this share of what Grow's next call is worth: on
+#: generated MazeNamo 10x10 problems (our seeds) the small sets lama cannot settle were unsolvable
+#: and the full task, predicted under 2 s, solved; at a share of 1 the tries only cost time there
+RETRY_SHARE = 0.25
 #: ``Budget.full_instead_share`` weighs sets only when the full task's predicted seconds past the
 #: start-up are at least this many (below, every choice costs about the same)
 FULL_INSTEAD_MIN_SECONDS = 0.5
@@ -201,8 +205,8 @@ class Budget:
     cpu_caps: bool = True
     #: ours: a pruned set whose call was cut in its search (the translator finished; the call's cap
     #: or its step's time ran out) gets up to this many more tries, each with RETRY_GROWTH times the
-    #: time it had: Grow makes one before its next call when that call is worth at least as much
-    #: (a larger set's cap, or the full task's predicted cost), the largest such set first.  A set cut at a small cap
+    #: time it had: Grow makes one before its next call when that call is worth at least four times
+    #: as much (a larger set's cap, or the full task's predicted cost), the largest such set first.  A set cut at a small cap
     #: (``cap_min``) may need only a little more search, and a next try that proves it unsolvable
     #: ends the run of search time-outs that would send the full task its share
     #: (``search_bound_full``).  0: a cut set is tried again only when Grow proposes it
@@ -568,14 +572,15 @@ class Context:
         return RETRY_GROWTH * max(self.cut[keep].limit, self.budget.cap_min)
 
     def retry_due(self, move: float, exclude: frozenset[str] = frozenset()) -> frozenset[str] | None:
-        """The cut set to try again before a call that would be given ``move`` seconds: the largest
-        one with tries left whose next try gets no more than that and than half the time left for
+        """The cut set to try again before a call worth ``move`` seconds: the largest one with
+        tries left whose next try gets no more than RETRY_SHARE of that and half the time left for
         pruned sets; None when there is none (``Budget.cut_retries``)."""
         if not self.aware or self.budget.cut_retries <= 0 or not self.cut:
             return None
         room = self.time_left(self.pruned_until(self.deadline)) / 2
         due = [s for s, c in self.cut.items()
-               if s != exclude and c.retries < self.budget.cut_retries and self.retry_seconds(s) <= min(move, room)]
+               if s != exclude and c.retries < self.budget.cut_retries
+               and self.retry_seconds(s) <= min(RETRY_SHARE * move, room)]
         return max(due, key=len) if due else None
 
     def retry_cut(self, stage: str, keep: frozenset[str]):
