@@ -495,7 +495,7 @@ def test_a_try_that_would_cost_too_much_against_the_next_call_waits(maze10):
     next call is worth."""
     small = growing_sets(maze10, 8)[0]
     planner = CutThenSettled(maze10, needs=99.0)
-    ctx = _cut_ctx(maze10, planner, Budget())
+    ctx = _cut_ctx(maze10, planner, Budget(cut_retries=1))
     ctx.subtask_attempt("step3", small, 50.0, cap_seconds=30.0)
     assert ctx.cut[small].limit == 30.0
     assert ctx.retry_due(move=1000.0) is None         # 60 s > half the 100 s left

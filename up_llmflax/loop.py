@@ -42,10 +42,11 @@ this problem's earlier calls), and
   Grow alternates pruned calls with turns of the full task in that proportion, a hedge for the
   tasks a mid-size set solves and the full search does not (``search_bound_room`` is another,
   off by default, see :class:`Budget`);
-* a pruned set cut in its search (its cap or its step's time ran out after the translator) gets
-  another try with twice the time before Grow's next call, when that call is worth at least four
-  times as much (a larger set's cap, the full task's predicted cost; ``Budget.cut_retries``): a small set cut at the least cap may need only a little more
-  search, and a try that proves it unsolvable ends the run of search time-outs above;
+* with ``Budget.cut_retries`` (off by default), a pruned set cut in its search (its cap or its
+  step's time ran out after the translator) gets another try with twice the time before Grow's
+  next call, when that call is worth at least four times as much (a larger set's cap, the full
+  task's predicted cost): a small set cut at the least cap may need only a little more search,
+  and a try that proves it unsolvable ends the run of search time-outs above;
 * the full task is one call, paused when its time is up (its processes stopped,
   :class:`~up_llmflax.planners.gate.PausableCall`) and resumed by every later full-task attempt
   (``Budget.full_task_resume``), so a short first try or a turn is never thrown away;
@@ -209,11 +210,20 @@ class Budget:
     #: as much (a larger set's cap, or the full task's predicted cost), the largest such set first.  A set cut at a small cap
     #: (``cap_min``) may need only a little more search, and a next try that proves it unsolvable
     #: ends the run of search time-outs that would send the full task its share
-    #: (``search_bound_full``).  0: a cut set is tried again only when Grow proposes it
-    cut_retries: int = 1
+    #: (``search_bound_full``).  0 (off), the behaviour before: in one interleaved run on generated
+    #: problems (our seeds) one try changed nothing (MazeNamo 10x10/12x12 32-0 and 5-0 ties, 15x15
+    #: 0-4-0); at a RETRY_SHARE of 1 it lost MazeNamo 10x10 problems, where the sets lama cannot
+    #: settle are unsolvable and the full task solves in a second
+    cut_retries: int = 0
     #: ours: the cost model learns the seconds per operator only from calls whose translator took
     #: at least twice its start-up, and the search share only from calls that settled their task
-    #: (:attr:`~.planners.cost.CostModel.strict`); false: from every call of 500 operators or more
+    #: (:attr:`~.planners.cost.CostModel.strict`); false: from every call of 500 operators or more,
+    #: the behaviour before, where our grounding of small sets (faster than the start-up) made
+    #: operators look free: a 293 046-operator MazeNamo 15x15 full task predicted at 0.8 s (it took
+    #: 22 s) and a 20 900-operator set at 0.2 s, cut in its translation at ``cap_min``.  On generated
+    #: problems (our seeds; one interleaved run): MazeNamo 15x15 1-3-0 (26.0 s against 2.0 s: that
+    #: set, now capped at 3 s, solves), 10x10 1-31-0, 12x12 0-4-1; SokomindPlus 15x15 0-10-2 (larger
+    #: caps on sets whose search is cut anyway, 2-3 s lost)
     cost_strict: bool = True
 
     def __post_init__(self):
