@@ -207,13 +207,14 @@ class Budget:
     #: ours: a pruned set whose call was cut in its search (the translator finished; the call's cap
     #: or its step's time ran out) gets up to this many more tries, each with RETRY_GROWTH times the
     #: time it had: Grow makes one before its next call when that call is worth at least four times
-    #: as much (a larger set's cap, or the full task's predicted cost), the largest such set first.  A set cut at a small cap
-    #: (``cap_min``) may need only a little more search, and a next try that proves it unsolvable
-    #: ends the run of search time-outs that would send the full task its share
-    #: (``search_bound_full``).  0 (off), the behaviour before: in one interleaved run on generated
-    #: problems (our seeds) one try changed nothing (MazeNamo 10x10/12x12 32-0 and 5-0 ties, 15x15
-    #: 0-4-0); at a RETRY_SHARE of 1 it lost MazeNamo 10x10 problems, where the sets lama cannot
-    #: settle are unsolvable and the full task solves in a second
+    #: as much (a larger set's cap, or the full task's predicted cost), the largest such set first.
+    #: A set cut at a small cap (``cap_min``) may need only a little more search, and a next try
+    #: that proves it unsolvable ends the run of search time-outs that would send the full task its
+    #: share (``search_bound_full``).  0 (off), the behaviour before: in interleaved runs on
+    #: generated problems (our seeds) one try changed nothing (MazeNamo 12x12 0-5-0, 15x15 0-4-0);
+    #: made before every larger call it lost MazeNamo 10x10 problems (6.7 s against 3.6 s, 8.2 s
+    #: against 3.0 s), where the sets lama cannot settle are unsolvable and the full task solves in
+    #: a second
     cut_retries: int = 0
     #: ours: the cost model learns the seconds per operator only from calls whose translator took
     #: at least twice its start-up, and the search share only from calls that settled their task
@@ -221,10 +222,13 @@ class Budget:
     #: the behaviour before, where our grounding of small sets (faster than the start-up) made
     #: operators look free: a 293 046-operator MazeNamo 15x15 full task predicted at 0.8 s (it took
     #: 22 s) and a 20 900-operator set at 0.2 s, cut in its translation at ``cap_min``.  On generated
-    #: problems (our seeds; one interleaved run): MazeNamo 15x15 1-3-0 (26.0 s against 2.0 s: that
-    #: set, now capped at 3 s, solves), 10x10 1-31-0, 12x12 0-4-1; SokomindPlus 15x15 0-10-2 (larger
-    #: caps on sets whose search is cut anyway, 2-3 s lost)
-    cost_strict: bool = True
+    #: problems (our seeds; one interleaved run): MazeNamo 15x15 1-3-0 (2.0 s against 26.0 s: that
+    #: set, now capped at 3 s, solves), 10x10 1-33-0, 12x12 0-4-1; SokomindPlus 15x15 0-10-2 (larger
+    #: caps on sets whose search is cut anyway, 2-3 s lost).  Off by default all the same: on the
+    #: MazeNamo dev sets (held out) it solved 71/80 against 73/80 (2-73-5), losing a 12x12 expert and
+    #: a 15x15 hard problem the predictions before solved; the loop's other choices (``cap_min``, the
+    #: time kept for the full task) were tuned on the predictions before and are not retuned yet
+    cost_strict: bool = False
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
