@@ -411,6 +411,11 @@ class Context:
         need = self.full_reserve()  # > 0: predicted to fit, and not planned elsewhere
         return need > 0 and self.budget.search_bound_room * need <= self.time_left()
 
+    def pruned_cap(self, keep: frozenset[str]) -> float:
+        """The cap of a pruned call on ``keep``: CAP_FACTOR times its predicted seconds, at least
+        ``Budget.cap_min``."""
+        return max(self.budget.cap_min, CAP_FACTOR * self.cost.predict(keep))
+
     def pruned_until(self, until: float) -> float:
         """``until`` for a pruned call: not into the time kept for the full task."""
         return min(until, self.deadline - self.full_reserve()) if self.aware else until
@@ -542,7 +547,7 @@ class Context:
                 self.tried[kept] = available
                 return _SKIPPED, None
             if not full:
-                cap = max(self.budget.cap_min, CAP_FACTOR * predicted) if cap_seconds is None else cap_seconds
+                cap = self.pruned_cap(kept) if cap_seconds is None else cap_seconds
                 if self.budget.cpu_caps and cpu_cap.available():
                     cpu = cap
                     until = min(until, self.clock() + CAP_WALL_FACTOR * cap + CAP_WALL_SLACK)
@@ -833,8 +838,8 @@ class Grow(Step):
                 keep = self._choose(ctx, current, proposals)
                 why = "" if keep == everything else self._why(keep, proposals)
             full = keep == everything
-            retry = ctx.retry_due(self._given(ctx, keep, until), exclude=keep)
-            if retry is not None:  # a cut set's next try costs no more than this call: it goes first
+            retry = ctx.retry_due(self._call_seconds(ctx, keep, until), exclude=keep)
+            if retry is not None:  # a cut set's next try costs a fraction of this call: it goes first
                 _, plan = ctx.retry_cut(self.name, retry)
                 if plan is not None:
                     return plan
@@ -855,13 +860,12 @@ class Grow(Step):
         return None
 
     @staticmethod
-    def _given(ctx: Context, keep: frozenset[str], until: float) -> float:
+    def _call_seconds(ctx: Context, keep: frozenset[str], until: float) -> float:
         """What a call on ``keep`` until ``until`` is worth in seconds: the full task's predicted
         cost (it solves what it finishes) within the time it gets, a pruned set's cap."""
         if keep == ctx.everything:
             return min(ctx.time_left(until), ctx.cost.predict(keep))
-        cap = max(ctx.budget.cap_min, CAP_FACTOR * ctx.cost.predict(keep))
-        return min(cap, ctx.time_left(ctx.pruned_until(until)))
+        return min(ctx.pruned_cap(keep), ctx.time_left(ctx.pruned_until(until)))
 
     def _full_turn(self, ctx: Context, out: PlanOutcome | None):
         """After a pruned call, once the full task had its share and was paused: its turn, sized so
