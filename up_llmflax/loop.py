@@ -838,7 +838,7 @@ class Grow(Step):
                 keep = self._choose(ctx, current, proposals)
                 why = "" if keep == everything else self._why(keep, proposals)
             full = keep == everything
-            retry = ctx.retry_due(self._call_seconds(ctx, keep, until), exclude=keep)
+            retry = ctx.retry_due(self._call_seconds(ctx, keep, until), exclude=keep) if ctx.budget.cut_retries else None
             if retry is not None:  # a cut set's next try costs a fraction of this call: it goes first
                 _, plan = ctx.retry_cut(self.name, retry)
                 if plan is not None:

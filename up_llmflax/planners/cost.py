@@ -43,8 +43,6 @@ SEARCH_SHARE = 0.15
 #: with ``CostModel.strict``, a call teaches the seconds per operator only when its translator
 #: took at least this many times the start-up
 STRICT_START_UPS = 2.0
-#: a call that ended with one of these settled its task: its search ran to its end
-_SETTLED = (Status.SOLVED, Status.UNSOLVABLE_PROVEN, Status.UNSOLVABLE_INCOMPLETE)
 #: the priors when Fast Downward's search gets our own grounding (``fd_grounder="direct"``):
 #: grounding, FD's invariant synthesis and writing took 0.34 s for 5 184 operators (SokomindPlus
 #: 15x15) and 0.78 s for 11 782 (MazeNamo 10x10), about 7e-5 s an operator, against 2.1 s and
@@ -126,7 +124,8 @@ class CostModel:
             # and the per-operator time is noise
             if ops >= 500 and (not self.strict or translate >= STRICT_START_UPS * self.start_up):
                 self._speeds.append(max(1e-6, (translate - self.start_up) / ops))
-            if ops >= 500 and outcome.search_seconds is not None and (not self.strict or outcome.status in _SETTLED):
+            settled = outcome.status == Status.SOLVED or outcome.status.unsolvable  # its search ran to its end
+            if ops >= 500 and outcome.search_seconds is not None and (not self.strict or settled):
                 # (not strict: a search cut off by the limit took at least that long, a lower bound)
                 self._shares.append(outcome.search_seconds / max(0.05, translate))
         if outcome.status == Status.TIMEOUT:
