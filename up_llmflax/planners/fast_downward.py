@@ -600,7 +600,10 @@ def _ground_work(task: Task, tmp: str, deadline: float) -> dict:
     from .mutexes import lifted_groups
     from .sas import sas_task
 
+    # this child builds millions of small tuples that live until it exits, and it makes no cycles
+    # worth collecting: the collector's passes over them were a third of a large task's time
     gc.freeze()
+    gc.disable()
     try:
         Path("/proc/self/comm").write_text(GROUNDER_NAME)
     except OSError:

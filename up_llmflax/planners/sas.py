@@ -26,7 +26,13 @@ a non-negative integer (a number, or a static function the task values); otherwi
 
 from __future__ import annotations
 
+from collections import Counter
+from collections.abc import Callable
+from operator import attrgetter
 from dataclasses import dataclass
+from types import SimpleNamespace
+
+from fast_downward.translate.variable_order import CausalGraph
 
 from ..errors import UnsupportedProblemError
 from ..task.instantiate import Grounding
@@ -77,28 +83,37 @@ def _cost(task: Task, schema, args: tuple[str, ...], has_costs: bool) -> int:
     return int(cost)
 
 
-def _compile(schema, static: frozenset[str]):
-    """A schema's fluent preconditions and effects as (predicate, value positions), the values being
-    its arguments followed by the constants it names."""
-    params = [p for p, _ in schema.parameters]
-    slots = {p: i for i, p in enumerate(params)}
-    consts: list[str] = []
+def _fact_maker(schema, static: frozenset[str]) -> Callable[[tuple[str, ...]], tuple[list, list, list, list]]:
+    """A function from a ground action's arguments to its fluent facts: (positive preconditions,
+    negative ones, adds, deletes), each a list of fact tuples.
 
-    def ref(fact):
-        idx = []
-        for a in fact[1:]:
-            if a not in slots:
-                slots[a] = len(params) + len(consts)
-                consts.append(a)
-            idx.append(slots[a])
-        return fact[0], tuple(idx)
+    It is generated per schema as one expression (argument ``k`` is ``a[k]``; a predicate or a
+    constant the schema names is a variable of the function's own namespace, never text of the
+    source), because building these tuples is most of what a large task's SAS+ text costs."""
+    slots = {p: i for i, (p, _) in enumerate(schema.parameters)}
+    names: dict[str, str] = {}  # predicate or constant -> its name in the namespace
+
+    def name(value: str) -> str:
+        return names.setdefault(value, f"_{len(names)}")
+
+    def term(t: str) -> str:
+        return f"a[{slots[t]}]" if t in slots else name(t)
+
+    def facts(rows) -> str:
+        return "[" + "".join(f"({', '.join([name(f[0]), *map(term, f[1:])])},), " for f in rows) + "]"
 
     fluent = [lit for lit in schema.preconditions if lit.fact[0] != EQUALITY and lit.fact[0] not in static]
-    pre = [ref(lit.fact) for lit in fluent if lit.positive]
-    neg = [ref(lit.fact) for lit in fluent if not lit.positive]
-    adds = [ref(f) for f in schema.add_effects]
-    dels = [ref(f) for f in schema.del_effects]
-    return schema, tuple(consts), pre, neg, adds, dels
+    body = ", ".join([facts(lit.fact for lit in fluent if lit.positive),
+                      facts(lit.fact for lit in fluent if not lit.positive),
+                      facts(schema.add_effects), facts(schema.del_effects)])
+    namespace = {n: value for value, n in names.items()}
+    exec(f"def make(a):\n    return ({body})\n", namespace)  # noqa: S102 - source built above, no task text
+    return namespace["make"]
+
+
+def _schema_cost(task: Task, schema, has_costs: bool) -> int | None:
+    """A schema's cost when it is the same for every ground action of it (None: it depends on them)."""
+    return None if isinstance(schema.cost, tuple) else _cost(task, schema, (), has_costs)
 
 
 def sas_task(task: Task, grounding: Grounding, lifted: list[list[tuple]] | None = None) -> SasTask:
@@ -106,24 +121,20 @@ def sas_task(task: Task, grounding: Grounding, lifted: list[list[tuple]] | None 
     mutex groups (:func:`.mutexes.lifted_groups`), which make multi-valued variables (None: every
     variable binary)."""
     static = grounding.static
-    compiled = [_compile(s, static) for s in task.actions]
-    ground = []  # (schema, args, pre, neg, adds, dels) with facts ground
+    makers = [_fact_maker(s, static) for s in task.actions]
+    ground = []  # (schema index, args, pre, neg, adds, dels) with facts ground
     added: set[tuple] = set()
     deleted: set[tuple] = set()
+    negative = {lit.fact for lit in task.goal if not lit.positive}
     for si, args in grounding.actions:
-        s, consts, pre_t, neg_t, add_t, del_t = compiled[si]
-        vals = args + consts
-        get = vals.__getitem__
-        pre = [(p, *map(get, idx)) for p, idx in pre_t]
-        neg = [(p, *map(get, idx)) for p, idx in neg_t]
-        adds = [(p, *map(get, idx)) for p, idx in add_t]
-        dels = [(p, *map(get, idx)) for p, idx in del_t]
+        pre, neg, adds, dels = facts = makers[si](args)
         added.update(adds)
         deleted.update(dels)
-        ground.append((s, args, pre, neg, adds, dels))
+        if neg:
+            negative.update(neg)
+        ground.append((si, args, *facts))
     init = task.init
     variable_facts = {f for f in added if f not in init} | {f for f in deleted if f in init}
-    negative = {f for *_, neg, _a, _d in ground for f in neg} | {lit.fact for lit in task.goal if not lit.positive}
     grounded = ground_groups(lifted, variable_facts) if lifted else []
     chosen = choose_groups([[f for f in g if f not in negative] for g in grounded])
     value: dict[tuple, tuple[int, int]] = {}   # fact -> (variable, value)
@@ -149,38 +160,27 @@ def sas_task(task: Task, grounding: Grounding, lifted: list[list[tuple]] | None 
         initial.append(true[0] if true else len(group))
     none = [len(d) - 1 for d in domains]  # a group's "none of those"; a binary variable's "false"
 
-    def condition(fact: tuple, positive: bool, into: dict) -> bool:
-        """Add the condition to ``into``; False if it can never hold."""
-        vv = value.get(fact)
-        if vv is None:  # a constant: true iff initially true
-            return (fact in init) == positive
-        v, x = vv
-        if not positive:  # only binary variables hold negated facts
-            x = 1
-        if into.get(v, x) != x:
-            return False
-        into[v] = x
-        return True
-
     goal: dict[int, int] = {}
     for lit in task.goal:
         if lit.fact[0] == EQUALITY:
             if (lit.fact[1] == lit.fact[2]) != lit.positive:
                 return SasTask(None, len(domains), 0, unsolvable=True)
             continue
-        if not condition(lit.fact, lit.positive, goal):
+        if _conditions(((lit.fact, lit.positive),), value, init, goal) is None:
             return SasTask(None, len(domains), 0, unsolvable=True)
 
     has_costs = task.has_costs
+    costs = [_schema_cost(task, s, has_costs) for s in task.actions]
     ops: list[_Operator] = []
-    for s, args, pre, neg, adds, dels in ground:
-        cond: dict[int, int] = {}
-        if not all(condition(f, True, cond) for f in pre) or not all(condition(f, False, cond) for f in neg):
+    find = value.get
+    for si, args, pre, neg, adds, dels in ground:
+        cond = _conditions(pre, value, init, {}, True)
+        if cond is None or (neg and _conditions(neg, value, init, cond, False) is None):
             continue
         eff: dict[int, int] = {}
         when: dict[int, int] = {}  # variable -> the value it is set to "none" from, if it has it
         for f in dels:
-            vv = value.get(f)
+            vv = find(f)
             if vv is None:
                 continue
             v, x = vv
@@ -191,48 +191,77 @@ def sas_task(task: Task, grounding: Grounding, lifted: list[list[tuple]] | None 
             elif v not in cond:
                 when[v] = x
         for f in adds:  # after the deletes: an add wins
-            vv = value.get(f)
+            vv = find(f)
             if vv is not None:
                 eff[vv[0]] = vv[1]
                 when.pop(vv[0], None)
         eff = {v: x for v, x in eff.items() if cond.get(v) != x}
         if eff or when:
-            ops.append(_Operator(f"{s.name} {' '.join(args)}".rstrip(), cond, eff, when,
-                                 _cost(task, s, args, has_costs)))
+            schema = task.actions[si]
+            cost = costs[si]
+            ops.append(_Operator(f"{schema.name} {' '.join(args)}".rstrip(), cond, eff, when,
+                                 _cost(task, schema, args, has_costs) if cost is None else cost))
     mutexes = [[value[f] for f in g] for g in grounded if len(g) > 1]
     order = _variable_order(len(domains), ops, goal)
     return _write(order, domains, initial, none, mutexes, goal, ops, has_costs)
 
 
+def _conditions(facts, value: dict, init, into: dict, positive: bool | None = None) -> dict | None:
+    """Add the conditions that ``facts`` hold (``positive``) or not to ``into`` (``positive=None``:
+    ``facts`` are (fact, positive) pairs); None if one can never hold.  A fact with no variable is a
+    constant, true iff initially true; only binary variables hold negated facts (value 1)."""
+    for f in facts:
+        pos = positive
+        if pos is None:
+            f, pos = f
+        vv = value.get(f)
+        if vv is None:
+            if (f in init) != pos:
+                return None
+            continue
+        v, x = vv if pos else (vv[0], 1)
+        if into.setdefault(v, x) != x:
+            return None
+    return into
+
+
 @dataclass
 class _Operator:
+    __slots__ = ("name", "cond", "eff", "when", "cost")
     name: str
     cond: dict[int, int]
     eff: dict[int, int]
     when: dict[int, int]
     cost: int
 
-    # what FD's causal graph reads (``variable_order.CausalGraph``)
-    @property
-    def prevail(self) -> list[tuple[int, int]]:
-        return [(v, x) for v, x in self.cond.items() if v not in self.eff]
 
-    @property
-    def pre_post(self) -> list[tuple[int, int, int, list]]:
-        return [(v, self.cond.get(v, -1), x, []) for v, x in self.eff.items()] + \
-            [(v, -1, -1, [(v, x)]) for v, x in self.when.items()]
+class _CausalGraph(CausalGraph):
+    """FD's translator's causal graph, weighted from our operators in one pass over their shapes.
+
+    FD weighs the edge source -> target by the operators with a condition on ``source`` (a prevail
+    condition or an effect's precondition) and an effect on ``target`` (an effect's condition on
+    ``target`` itself is the only one ours have, and FD skips an edge to itself).  Many operators
+    share their variables (one robot-position variable, say, and the cells it moves between), so
+    the edges are added once per shape, weighted by how many operators have it."""
+
+    def weight_graph_from_ops(self, operators: list[_Operator]) -> None:
+        shapes = Counter((tuple(op.cond), (*op.eff, *op.when)) for op in operators)
+        weights, predecessors = self.weighted_graph, self.predecessor_graph
+        for (sources, targets), count in shapes.items():
+            for target in targets:
+                preds = predecessors[target]
+                for source in sources:
+                    if source != target:
+                        weights[source][target] += count
+                        preds.add(source)
 
 
 def _variable_order(n: int, ops: list[_Operator], goal: dict[int, int]) -> list[int]:
     """The variables in FD's translator's order (its causal-graph ordering), those that cannot
     matter for the goal (no path to it in the causal graph) left out."""
-    from types import SimpleNamespace
-
-    from fast_downward.translate.variable_order import CausalGraph
-
     task = SimpleNamespace(operators=ops, axioms=[], variables=SimpleNamespace(ranges=[0] * n),
                            goal=SimpleNamespace(pairs=list(goal.items())))
-    graph = CausalGraph(task)
+    graph = _CausalGraph(task)
     necessary = graph.calculate_important_vars(task.goal)
     return [v for v in graph.get_ordering() if necessary[v]]
 
@@ -261,18 +290,18 @@ def _write(order, domains, initial, none, mutexes, goal, ops: list[_Operator], h
     # conditions and effects in the variables' order before ordering (FD's translator sorts them
     # then and keeps that order): which order the search reads them in changes its tie-breaking,
     # and with it its time, by up to 5x on SokomindPlus; FD's own is the reference we keep
-    for op in sorted(ops, key=lambda o: o.name):  # as FD's translator sorts them
-        effects = sorted([(v, op.cond.get(v, -1), x, "") for v, x in op.eff.items() if v in new] +
-                         [(v, -1, none[v], f"1 {new[v]} {x} ") for v, x in op.when.items() if v in new])
+    for op in sorted(ops, key=attrgetter("name")):  # as FD's translator sorts them
+        cond, eff = op.cond, op.eff
+        effects = [(v, cond.get(v, -1), x, "0 ") for v, x in eff.items() if v in new]
+        if op.when:
+            effects += [(v, -1, none[v], f"1 {new[v]} {x} ") for v, x in op.when.items() if v in new]
         if not effects:
             continue
-        prevail = [(new[v], x) for v, x in sorted(op.cond.items()) if v in new and v not in op.eff]
-        lines = ["begin_operator", op.name, str(len(prevail))]
-        lines += [f"{v} {x}" for v, x in prevail]
-        lines.append(str(len(effects)))
-        lines += [f"{cond or '0 '}{new[v]} {pre} {x}" for v, pre, x, cond in effects]
-        lines += [str(op.cost), "end_operator"]
-        written.append("\n".join(lines))
+        effects.sort()
+        prevail = [f"{new[v]} {x}\n" for v, x in sorted(cond.items()) if v not in eff and v in new]
+        written.append(f"begin_operator\n{op.name}\n{len(prevail)}\n{''.join(prevail)}{len(effects)}\n"
+                       + "".join([f"{c}{new[v]} {pre} {x}\n" for v, pre, x, c in effects])
+                       + f"{op.cost}\nend_operator")
     out.append(str(len(written)))
     out.extend(written)
     out.append("0")

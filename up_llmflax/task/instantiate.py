@@ -139,6 +139,102 @@ class _Compiled:
         return steps
 
 
+#: loops a generated join may nest (Python allows 20 statically nested blocks); a deeper plan
+#: runs in the interpreter (:func:`instantiate`'s ``join``)
+_MAX_LOOPS = 18
+
+
+class _Namespace(dict):
+    """The names a generated join reads: each object it needs once, under a name of its own."""
+
+    def __init__(self, **fixed):
+        super().__init__(fixed)
+        self._names: dict = {}
+
+    def name(self, obj, key=None) -> str:
+        key = id(obj) if key is None else key
+        if key not in self._names:
+            self._names[key] = f"_k{len(self._names)}"
+            self[self._names[key]] = obj
+        return self._names[key]
+
+    def text(self, value: str) -> str:
+        return self.name(value, ("text", value))
+
+
+def _join_source(c: _Compiled, terms: tuple[int, ...] | None, plan: list[tuple], ns: _Namespace,
+                 index: dict, static_facts: set) -> str | None:
+    """Python source of ``def run(f)``: unify the fact ``f`` (None: no trigger) with the trigger's
+    ``terms``, follow ``plan`` as nested loops, and record each ground action found (and its new
+    facts) as the interpreter's ``join`` and ``emit`` do.  None when the plan nests too deep.
+
+    Every object the source needs (a predicate, a constant, an index, a type's objects) is a name
+    in ``ns``: no text of the task is ever part of the source."""
+    if sum(step[0] in (_JOIN, _ENUM) for step in plan) > _MAX_LOOPS:
+        return None
+    lines = ["def run(f):"]
+    depth = 1
+    bound: set[int] = set()
+
+    def line(text: str) -> None:
+        lines.append("    " * depth + text)
+
+    def slot(s: int) -> str:
+        return f"s{s}" if s < c.arity else ns.text(c.initial[s])
+
+    def tup(values) -> str:
+        return "(" + "".join(f"{v}, " for v in values) + ")"
+
+    def bind(s: int, value: str, miss: str) -> None:
+        """Bind slot ``s`` to ``value`` (a parameter's type checked); ``miss`` if it does not fit."""
+        if s >= c.arity or s in bound:
+            line(f"if {value} != {slot(s)}: {miss}")
+            return
+        bound.add(s)
+        line(f"s{s} = {value}")
+        if c.allowed[s] is not None:
+            line(f"if s{s} not in {ns.name(c.allowed[s])}: {miss}")
+
+    for pos, s in enumerate(terms or ()):
+        bind(s, f"f[{pos + 1}]", "return")
+    for k, step in enumerate(plan):
+        kind = step[0]
+        if kind == _JOIN:
+            _, pred, positions, key_slots, free, same = step
+            line(f"rows{k} = {ns.name(index[(pred, positions)])}.get({tup(map(slot, key_slots))})")
+            line(f"if rows{k}:")
+            depth += 1
+            line(f"for r{k} in rows{k}:")
+            depth += 1
+            for i, j in same:
+                line(f"if r{k}[{i}] != r{k}[{j}]: continue")
+            for i, s2, _allowed in free:
+                bind(s2, f"r{k}[{i}]", "continue")
+        elif kind == _ENUM:
+            bound.add(step[1])
+            line(f"for s{step[1]} in {ns.name(step[2])}:")
+            depth += 1
+        elif kind in (_EQ, _NEQ):
+            x, y = step[1]
+            line(f"if {slot(x)} {'==' if kind == _EQ else '!='} {slot(y)}:")
+            depth += 1
+        else:  # _NOT_STATIC
+            pred, fact_terms = step[1]
+            line(f"if {tup([ns.text(pred), *map(slot, fact_terms)])} not in {ns.name(static_facts)}:")
+            depth += 1
+    line(f"key = ({c.index}, {tup(slot(s) for s in range(c.arity))})")
+    line("if key not in seen:")
+    depth += 1
+    line("seen.add(key)")
+    line("actions.append(key)")
+    for pred, slots in c.adds:
+        line(f"fact = {tup([ns.text(pred), *map(slot, slots)])}")
+        line("if fact not in reached:")
+        line("    reached.add(fact)")
+        line("    queue.append(fact)")
+    return "\n".join(lines) + "\n"
+
+
 def relaxed_goal_reached(task: Task, grounding: Grounding) -> bool:
     """True when every positive goal fact is reached (or static and true) and no negative one is a
     static fact that holds: the goal is reachable in the delete relaxation."""
@@ -257,14 +353,41 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
                     queue.append(fact)
         found.clear()
 
+    def interpreted(c: _Compiled, terms: tuple[int, ...] | None, plan: list[tuple]):
+        """The trigger's join in the interpreter, for a plan too deep to generate."""
+        def run(fact: tuple | None) -> None:
+            b = list(c.initial)
+            for pos, s in enumerate(terms or ()):
+                v, cur = fact[pos + 1], b[s]
+                if cur is None:
+                    allowed = c.allowed[s] if s < c.arity else None
+                    if allowed is not None and v not in allowed:
+                        return
+                    b[s] = v
+                elif cur != v:
+                    return
+            join(plan, 0, b)
+            emit(c)
+        return run
+
+    ns = _Namespace(seen=seen, actions=actions, reached=reached, queue=queue)
+
+    def compiled_run(c: _Compiled, terms: tuple[int, ...] | None, plan: list[tuple]):
+        source = _join_source(c, terms, plan, ns, index, static_facts)
+        if source is None:
+            return interpreted(c, terms, plan)
+        exec(source, ns)  # noqa: S102 - generated above; every value it reads is a name in ns
+        return ns.pop("run")
+
+    runs: dict[str, list] = {pred: [compiled_run(c, terms, plan) for c, terms, plan in entries]
+                             for pred, entries in triggers.items()}
     for f in task.init:
         if f[0] not in static and f not in reached:
             reached.add(f)
             queue.append(f)
     for c in compiled:
         if c.start_plan is not None:
-            join(c.start_plan, 0, list(c.initial))
-            emit(c)
+            compiled_run(c, None, c.start_plan)(None)
     i = 0
     while i < len(queue):
         if deadline is not None and i % _CHECK_EVERY == 0 and time.monotonic() > deadline:
@@ -272,24 +395,6 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
         fact = queue[i]
         i += 1
         insert(fact)
-        args = fact[1:]
-        for c, terms, plan in triggers.get(fact[0], ()):
-            b = list(c.initial)
-            ok = True
-            for pos, s in enumerate(terms):
-                v = args[pos]
-                cur = b[s]
-                if cur is None:
-                    allowed = c.allowed[s] if s < c.arity else None
-                    if allowed is not None and v not in allowed:
-                        ok = False
-                        break
-                    b[s] = v
-                elif cur != v:
-                    ok = False
-                    break
-            if not ok:
-                continue
-            join(plan, 0, b)
-            emit(c)
+        for run in runs.get(fact[0], ()):
+            run(fact)
     return Grounding(actions, reached, static)
