@@ -49,18 +49,24 @@ digest = hashlib.sha256((sas.text or "unsolvable").encode()).hexdigest()[:16]
 del g, lifted, sas
 gc.enable()
 out = FastDownward(grounder="direct").solve(task, timeout)
-print(json.dumps({"instantiate": t1 - t0, "mutexes": t2 - t1, "sas": t3 - t2, "call": out.seconds, "translate": out.translate_seconds, "search": out.search_seconds,
+import up_llmflax
+print(json.dumps({"code": up_llmflax.__file__, "instantiate": t1 - t0, "mutexes": t2 - t1, "sas": t3 - t2,
+                  "call": out.seconds, "translate": out.translate_seconds, "search": out.search_seconds,
                   "status": str(out.status), "operators": out.ground_operators, "digest": digest}))
 """
 
 
 def measure(tree: Path, domain: Path, problem: Path, timeout: float) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree.resolve()))
-    run = subprocess.run([sys.executable, "-c", _MEASURE, str(domain), str(problem), str(timeout)],
-                         env=env, capture_output=True, text=True, timeout=timeout * 4 + 120)
+    # run in the tree: ``python -c`` puts its working folder first on the path, before PYTHONPATH
+    run = subprocess.run([sys.executable, "-c", _MEASURE, str(domain.resolve()), str(problem.resolve()), str(timeout)],
+                         env=env, cwd=tree, capture_output=True, text=True, timeout=timeout * 4 + 120)
     if run.returncode != 0:
         raise SystemExit(f"{tree}: measuring {problem} failed:\n{run.stderr[-2000:]}")
-    return json.loads(run.stdout.strip().splitlines()[-1])
+    row = json.loads(run.stdout.strip().splitlines()[-1])
+    if not Path(row["code"]).resolve().is_relative_to(tree.resolve()):
+        raise SystemExit(f"{tree}: the measurement imported {row['code']}, not this tree's code")
+    return row
 
 
 def _median(runs: list[dict], key: str) -> float:
