@@ -27,6 +27,7 @@ from up_llmflax.planners.mutexes import choose_groups, ground_groups, lifted_gro
 from up_llmflax.planners.sas import sas_task
 from up_llmflax.results import Status
 from up_llmflax.task.from_pddl import task_from_pddl
+from up_llmflax.task import instantiate as instantiate_module
 from up_llmflax.task.instantiate import GroundingTimeout, instantiate
 from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
 from up_llmflax.task.validate import check_plan
@@ -61,6 +62,47 @@ def test_the_grounding_is_every_relaxed_reachable_ground_action(case, rnd):
         assert len(got) == len(set(got))  # each ground action once
         assert set(got) == _reachable_ground_actions(dict(sub.objects), reached)
         assert g.reached == {f for f in reached if f[0] not in STATIC}
+
+
+@pytest.mark.parametrize("domain,problem", [
+    (MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "train_8x8", "problem_0.pddl")),
+    (SOKO_DOMAIN, shared_path("benchmarks", "sokomindplus", "train", "problem_0.pddl")),
+    (shared_path("benchmarks", "ipc", "freecell", "domain.pddl"), shared_path("benchmarks", "ipc", "freecell", "task01.pddl")),
+    (shared_path("benchmarks", "ipc", "elevators", "domain.pddl"), shared_path("benchmarks", "ipc", "elevators", "task01.pddl")),
+], ids=["mazenamo", "sokomindplus", "freecell", "elevators"])
+def test_the_generated_joins_find_what_the_interpreted_ones_find(domain, problem, monkeypatch):
+    """Every join plan runs as generated code unless it nests too deep for Python; then the
+    interpreter runs it.  Both find the same ground actions, and each once."""
+    task = task_from_pddl(domain, problem)
+    generated = instantiate(task)
+    monkeypatch.setattr(instantiate_module, "_MAX_LOOPS", -1)  # every plan interpreted
+    interpreted = instantiate(task)
+    assert len(generated.actions) == len(set(generated.actions)) > 0
+    assert sorted(generated.actions) == sorted(interpreted.actions)
+    assert generated.reached == interpreted.reached
+
+
+def test_generated_code_holds_no_text_of_the_task(monkeypatch):
+    """The joins and the SAS+ fact makers are generated Python; a predicate or a constant (the
+    domain here names ``depot``) is a name in the code's namespace, never a literal of its source,
+    so no name in a task can become code."""
+    sources = []
+    real_exec = exec
+
+    def spy(source, *namespaces):
+        if isinstance(source, str) and source.startswith(("def run(f):", "def make(a):")):
+            sources.append(source)
+        return real_exec(source, *namespaces)
+
+    monkeypatch.setattr("builtins.exec", spy)
+    task = parsed({"t1": "truck", "p1": "package", "l1": "place", "depot": "place"},
+                  {("at", "t1", "l1"), ("at", "p1", "l1"), ("road", "l1", "depot"), ("big", "t1")})
+    g = instantiate(task)
+    sas = sas_task(task, g, lifted_groups(task, g))
+    assert ("deliver", ("p1", "t1")) in {(task.actions[si].name, args) for si, args in g.actions}
+    assert sas.variables >= 0 and len(sources) > len(task.actions)  # the joins, then a maker per schema
+    for source in sources:
+        assert "'" not in source and '"' not in source and "depot" not in source, source
 
 
 def test_the_grounding_stops_at_its_deadline():
