@@ -664,8 +664,11 @@ def _translate_work(tmp: str, args: list[str]) -> dict:
     import signal as _signal
 
     # the garbage collector leaves what this child inherited alone: scanning the parent's objects on
-    # every collection would cost time and copy their pages (the translator allocates a lot)
+    # every collection would cost time and copy their pages (the translator allocates a lot); and it
+    # is off, as in the grounding child: its passes over the translator's objects cost a third of a
+    # MazeNamo 12x12 task's translation (9 s against 6 s), for the same peak memory
     gc.freeze()
+    gc.disable()
     main, set_options, parse_error = _translator()
     try:  # named so in ps and top (its command line is still this process's)
         Path("/proc/self/comm").write_text(TRANSLATOR_NAME)
