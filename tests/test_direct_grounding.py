@@ -24,10 +24,12 @@ from up_llmflax.errors import ConfigError
 from up_llmflax.planners.cost import DIRECT_PRIORS
 from up_llmflax.planners.fast_downward import FastDownward
 from up_llmflax.planners.mutexes import choose_groups, ground_groups, lifted_groups
+from up_llmflax.planners import sas as sas_module
 from up_llmflax.planners.sas import sas_task
 from up_llmflax.results import Status
 from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.task import instantiate as instantiate_module
+from up_llmflax.task.generated import define
 from up_llmflax.task.instantiate import GroundingTimeout, instantiate
 from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
 from up_llmflax.task.validate import check_plan
@@ -57,11 +59,16 @@ def test_the_grounding_is_every_relaxed_reachable_ground_action(case, rnd):
     for keep in (None, rnd.sample(sorted(objects), rnd.randint(0, len(objects)))):
         sub = task if keep is None else task.restrict(keep)
         reached = reference_h_add(dict(sub.objects), set(sub.init))
-        g = instantiate(sub)
-        got = [(sub.actions[si].name, args) for si, args in g.actions]
-        assert len(got) == len(set(got))  # each ground action once
-        assert set(got) == _reachable_ground_actions(dict(sub.objects), reached)
-        assert g.reached == {f for f in reached if f[0] not in STATIC}
+        for hot in (1, 10**9):  # every join generated; every join interpreted
+            default, instantiate_module._HOT_RUNS = instantiate_module._HOT_RUNS, hot
+            try:
+                g = instantiate(sub)
+            finally:
+                instantiate_module._HOT_RUNS = default
+            got = [(sub.actions[si].name, args) for si, args in g.actions]
+            assert len(got) == len(set(got))  # each ground action once
+            assert set(got) == _reachable_ground_actions(dict(sub.objects), reached)
+            assert g.reached == {f for f in reached if f[0] not in STATIC}
 
 
 @pytest.mark.parametrize("domain,problem", [
@@ -71,12 +78,17 @@ def test_the_grounding_is_every_relaxed_reachable_ground_action(case, rnd):
     (shared_path("benchmarks", "ipc", "elevators", "domain.pddl"), shared_path("benchmarks", "ipc", "elevators", "task01.pddl")),
 ], ids=["mazenamo", "sokomindplus", "freecell", "elevators"])
 def test_the_generated_joins_find_what_the_interpreted_ones_find(domain, problem, monkeypatch):
-    """Every join plan runs as generated code unless it nests too deep for Python; then the
-    interpreter runs it.  Both find the same ground actions, and each once."""
+    """A predicate's join plans run in the interpreter for its first facts, then as generated code
+    (unless a plan nests too deep for Python).  Every way finds the same ground actions, each once."""
     task = task_from_pddl(domain, problem)
+    monkeypatch.setattr(instantiate_module, "_HOT_RUNS", 1)  # every join generated at its first fact
     generated = instantiate(task)
     monkeypatch.setattr(instantiate_module, "_MAX_LOOPS", -1)  # every plan interpreted
     interpreted = instantiate(task)
+    monkeypatch.setattr(instantiate_module, "_MAX_LOOPS", 18)
+    monkeypatch.setattr(instantiate_module, "_HOT_RUNS", 8)  # generated after a few facts, as by default
+    mixed = instantiate(task)
+    assert sorted(mixed.actions) == sorted(generated.actions)
     assert len(generated.actions) == len(set(generated.actions)) > 0
     assert sorted(generated.actions) == sorted(interpreted.actions)
     assert generated.reached == interpreted.reached
@@ -87,14 +99,15 @@ def test_generated_code_holds_no_text_of_the_task(monkeypatch):
     domain here names ``depot``) is a name in the code's namespace, never a literal of its source,
     so no name in a task can become code."""
     sources = []
-    real_exec = exec
 
-    def spy(source, *namespaces):
-        if isinstance(source, str) and source.startswith(("def run(f):", "def make(a):")):
-            sources.append(source)
-        return real_exec(source, *namespaces)
+    def spy(source, namespace, name):
+        sources.append(source)
+        return define(source, namespace, name)
 
-    monkeypatch.setattr("builtins.exec", spy)
+    monkeypatch.setattr(instantiate_module, "define", spy)
+    monkeypatch.setattr(sas_module, "define", spy)
+    monkeypatch.setattr(instantiate_module, "_HOT_RUNS", 1)
+    sas_module._fact_maker.cache_clear()
     task = parsed({"t1": "truck", "p1": "package", "l1": "place", "depot": "place"},
                   {("at", "t1", "l1"), ("at", "p1", "l1"), ("road", "l1", "depot"), ("big", "t1")})
     g = instantiate(task)

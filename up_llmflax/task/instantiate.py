@@ -12,6 +12,15 @@ Negative preconditions over fluent predicates do not restrict reachability (the 
 relaxation); those over static predicates, equalities and parameter types are checked as soon as
 their terms are bound.
 
+Each (schema, trigger literal) plan runs as Python generated for it when the task is grounded
+(:func:`_join_source`): nested loops over the index rows, with every predicate, constant, index and
+type a name of the code's namespace (never text of its source).  This is three times faster than
+walking the plan's steps (1.0 s against 3.1 s for the 293 046 ground actions of a MazeNamo 15x15
+task); a plan nesting deeper than Python allows runs in the step-walking interpreter, which finds
+the same actions.  A predicate's joins are generated only once eight of its facts have run them
+interpreted (``_HOT_RUNS``): on a small sub-task most joins run a few times, and generating them
+would cost more than it saves.
+
 Unlike :mod:`.relaxed` (which completes only the ground actions that make a fact cheaper), this
 finds every reachable ground action: it is a grounder, the first half of
 :mod:`up_llmflax.planners.sas`.  Typed STRIPS only (negative preconditions and equality
@@ -24,6 +33,7 @@ import time
 from dataclasses import dataclass
 
 from ..errors import UnsupportedProblemError
+from .generated import define
 from .model import EQUALITY, ROOT_TYPE, Task, is_subtype
 
 # step kinds of a join plan
@@ -139,6 +149,8 @@ class _Compiled:
         return steps
 
 
+#: facts of a predicate whose joins run in the interpreter before they are generated
+_HOT_RUNS = 8
 #: loops a generated join may nest (Python allows 20 statically nested blocks); a deeper plan
 #: runs in the interpreter (:func:`instantiate`'s ``join``)
 _MAX_LOOPS = 18
@@ -376,11 +388,13 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
         source = _join_source(c, terms, plan, ns, index, static_facts)
         if source is None:
             return interpreted(c, terms, plan)
-        exec(source, ns)  # noqa: S102 - generated above; every value it reads is a name in ns
-        return ns.pop("run")
+        return define(source, ns, "run")
 
-    runs: dict[str, list] = {pred: [compiled_run(c, terms, plan) for c, terms, plan in entries]
+    # a predicate's joins start interpreted, and are generated once _HOT_RUNS of its facts have run
+    # them: a small sub-task's joins run a few times each, and generating them would cost more
+    runs: dict[str, list] = {pred: [interpreted(c, terms, plan) for c, terms, plan in entries]
                              for pred, entries in triggers.items()}
+    counts = dict.fromkeys(triggers, 0)  # facts of each predicate so far, until its joins are generated
     for f in task.init:
         if f[0] not in static and f not in reached:
             reached.add(f)
@@ -395,6 +409,12 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
         fact = queue[i]
         i += 1
         insert(fact)
-        for run in runs.get(fact[0], ()):
+        pred = fact[0]
+        for run in runs.get(pred, ()):
             run(fact)
+        if pred in counts:  # each fact of ``pred`` runs each of its joins once
+            counts[pred] += 1
+            if counts[pred] == _HOT_RUNS:
+                runs[pred] = [compiled_run(*entry) for entry in triggers[pred]]
+                del counts[pred]
     return Grounding(actions, reached, static)
