@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import random
 import re
 import subprocess
 import sys
@@ -22,14 +23,14 @@ from conftest import DATA, MAZE_DOMAIN, fd_processes, fd_temp_dirs, shared_path,
 from test_relaxed_exploration import ACTIONS, STATIC, ground_actions, parsed, reference_h_add, tasks
 from up_llmflax.errors import ConfigError
 from up_llmflax.planners.cost import DIRECT_PRIORS
-from up_llmflax.planners.fast_downward import FastDownward
+from up_llmflax.planners.fast_downward import FastDownward, _prepare_grounding
 from up_llmflax.planners.mutexes import choose_groups, ground_groups, lifted_groups
 from up_llmflax.planners import sas as sas_module
 from up_llmflax.planners.sas import sas_task
 from up_llmflax.results import Status
 from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.task import instantiate as instantiate_module
-from up_llmflax.task.generated import define
+from up_llmflax.task.generated import compile_source, define
 from up_llmflax.task.instantiate import GroundingTimeout, instantiate
 from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
 from up_llmflax.task.validate import check_plan
@@ -116,6 +117,26 @@ def test_generated_code_holds_no_text_of_the_task(monkeypatch):
     assert sas.variables >= 0 and len(sources) > len(task.actions)  # the joins, then a maker per schema
     for source in sources:
         assert "'" not in source and '"' not in source and "depot" not in source, source
+
+
+@pytest.mark.parametrize("domain,problem", [
+    (MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "train_10x10", "problem_300.pddl")),
+    (shared_path("benchmarks", "ipc", "freecell", "domain.pddl"), shared_path("benchmarks", "ipc", "freecell", "task01.pddl")),
+], ids=["mazenamo", "freecell"])
+def test_what_the_grounding_child_runs_is_compiled_before_it_forks(domain, problem, monkeypatch):
+    """The grounding runs in a forked child, whose compiled code dies with it: the planner
+    compiles the domain's code in its own process first, and grounding a sub-task then compiles
+    nothing new (a join's source depends on its plan alone, not on the sub-task)."""
+    task = task_from_pddl(domain, problem)
+    _prepare_grounding(task)
+    joins, makers = compile_source.cache_info().misses, sas_module._fact_maker.cache_info().misses
+    monkeypatch.setattr(instantiate_module, "_HOT_RUNS", 1)
+    rnd = random.Random(5)
+    for _ in range(3):
+        sub = task.restrict(rnd.sample(sorted(task.objects), len(task.objects) // 2))
+        sas_task(sub, instantiate(sub))
+    assert compile_source.cache_info().misses == joins
+    assert sas_module._fact_maker.cache_info().misses == makers
 
 
 def test_the_grounding_stops_at_its_deadline():

@@ -486,6 +486,7 @@ class FastDownward(SubtaskPlanner):
             plan = os.path.join(tmp, "sas_plan")
             log_path = os.path.join(tmp, "fd.log")
             with open(log_path, "wb") as log_file:
+                _prepare_grounding(task)
                 run = run_forked(functools.partial(_ground_work, task, tmp, deadline), tmp, deadline, stop=tick)
                 log_file.write(run.log.encode("utf-8", "replace"))
                 log_file.flush()
@@ -589,6 +590,18 @@ GROUNDERS = ("translator", "direct")
 DIRECT_OPERATORS = "Direct grounding operators"
 #: what it prints for a goal unreachable in the delete relaxation (read like the translator's line)
 _DIRECT_UNSOLVABLE = "No relaxed solution! Generating unsolvable task (direct grounding: the goal is unreachable)"
+
+
+def _prepare_grounding(task: Task) -> None:
+    """Compile, in this process and once per domain, the code the grounding child generates
+    (:func:`~up_llmflax.task.instantiate.prepare`): what the child compiles dies with it, and a
+    small sub-task's grounding took twice as long compiling it each time."""
+    from ..task.instantiate import prepare, static_predicates
+    from .sas import prepare as prepare_text
+
+    prepare(task)
+    if task.strips:
+        prepare_text(task, static_predicates(task))
 
 
 def _ground_work(task: Task, tmp: str, deadline: float) -> dict:

@@ -117,6 +117,13 @@ def _fact_maker(schema, static: frozenset[str]) -> Callable[[tuple[str, ...]], t
     return define(f"def make(a):\n    return ({body})\n", {n: value for value, n in names.items()}, "make")
 
 
+def prepare(task: Task, static: frozenset[str]) -> None:
+    """Build in this process every schema's fact maker (cached), so that a fork made after this
+    (the grounding child) finds them built."""
+    for schema in task.actions:
+        _fact_maker(schema, static)
+
+
 def _schema_cost(task: Task, schema, has_costs: bool) -> int | None:
     """A schema's cost when it is the same for every ground action of it (None: it depends on them)."""
     return None if isinstance(schema.cost, tuple) else _cost(task, schema, (), has_costs)

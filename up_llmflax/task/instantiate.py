@@ -33,7 +33,7 @@ import time
 from dataclasses import dataclass
 
 from ..errors import UnsupportedProblemError
-from .generated import define
+from .generated import compile_source, define
 from .model import EQUALITY, ROOT_TYPE, Task, is_subtype
 
 # step kinds of a join plan
@@ -263,16 +263,16 @@ def relaxed_goal_reached(task: Task, grounding: Grounding) -> bool:
     return True
 
 
-def instantiate(task: Task, deadline: float | None = None) -> Grounding:
-    """Every ground action reachable in the delete relaxation of ``task`` (see the module
-    docstring); raises :class:`GroundingTimeout` past ``deadline`` (a ``time.monotonic()`` value)
-    and :class:`UnsupportedProblemError` for a task beyond typed STRIPS."""
-    if not task.strips:
-        raise UnsupportedProblemError("the direct grounder handles typed STRIPS only "
-                                      "(no disjunctions, quantifiers or conditional effects)")
+def static_predicates(task: Task) -> frozenset[str]:
+    """The predicates no schema changes (with those only the initial state names)."""
     changed = {f[0] for a in task.actions for f in a.add_effects + a.del_effects}
-    static = frozenset(p for p in task.predicates if p not in changed) | \
+    return frozenset(p for p in task.predicates if p not in changed) | \
         frozenset(f[0] for f in task.init if f[0] not in changed)
+
+
+def _schemas(task: Task) -> tuple[frozenset[str], list[_Compiled]]:
+    """The static predicates, and every schema compiled against ``task``."""
+    static = static_predicates(task)
     type_cache: dict[str, frozenset[str]] = {}
 
     def by_type(t: str) -> frozenset[str]:
@@ -280,15 +280,60 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
             type_cache[t] = frozenset(o for o, ot in task.objects.items() if is_subtype(ot, t, task.types))
         return type_cache[t]
 
-    compiled = [_Compiled(i, a, static, by_type, task) for i, a in enumerate(task.actions)]
+    return static, [_Compiled(i, a, static, by_type, task) for i, a in enumerate(task.actions)]
+
+
+def _indexes(compiled: list[_Compiled]):
+    """Predicate -> the argument positions its joins look facts up by; and an empty index per
+    (predicate, positions): key values -> rows."""
     patterns: dict[str, list[tuple[int, ...]]] = {}
     for c in compiled:
         for pred, positions in c.patterns:
             if positions not in patterns.setdefault(pred, []):
                 patterns[pred].append(positions)
-    # indexes: (pred, positions) -> key values -> rows
     index: dict[tuple[str, tuple[int, ...]], dict[tuple, list[tuple]]] = {
         (pred, pos): {} for pred, plist in patterns.items() for pos in plist}
+    return patterns, index
+
+
+#: domains whose join code is compiled in this process (by their schemas and static predicates)
+_PREPARED: dict[tuple, bool] = {}
+
+
+def prepare(task: Task) -> None:
+    """Compile in this process the code every join of ``task``'s domain would run, so that a
+    process forked after this (the grounding child) finds it compiled: its own compiling would
+    die with it.  Once per domain; a task beyond typed STRIPS is left alone."""
+    if not task.strips:
+        return
+    static = static_predicates(task)
+    key = (task.actions, static)
+    if key in _PREPARED:
+        return
+    if len(_PREPARED) > 64:
+        _PREPARED.clear()
+    _, compiled = _schemas(task)
+    _, index = _indexes(compiled)
+    for c in compiled:
+        plans = [(terms, c.plans[k]) for k, (_, terms) in enumerate(c.fluent)]
+        if c.start_plan is not None:
+            plans.append((None, c.start_plan))
+        for terms, plan in plans:
+            source = _join_source(c, terms, plan, _Namespace(), index, set())
+            if source is not None:
+                compile_source(source)
+    _PREPARED[key] = True
+
+
+def instantiate(task: Task, deadline: float | None = None) -> Grounding:
+    """Every ground action reachable in the delete relaxation of ``task`` (see the module
+    docstring); raises :class:`GroundingTimeout` past ``deadline`` (a ``time.monotonic()`` value)
+    and :class:`UnsupportedProblemError` for a task beyond typed STRIPS."""
+    if not task.strips:
+        raise UnsupportedProblemError("the direct grounder handles typed STRIPS only "
+                                      "(no disjunctions, quantifiers or conditional effects)")
+    static, compiled = _schemas(task)
+    patterns, index = _indexes(compiled)
     static_facts = {f for f in task.init if f[0] in static}
 
     def insert(fact: tuple) -> None:
@@ -382,9 +427,10 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
             emit(c)
         return run
 
-    ns = _Namespace(seen=seen, actions=actions, reached=reached, queue=queue)
-
     def compiled_run(c: _Compiled, terms: tuple[int, ...] | None, plan: list[tuple]):
+        # a namespace per join: its source then depends on its plan alone, the same on every
+        # sub-task of the domain, and compiled once (see :func:`prepare`)
+        ns = _Namespace(seen=seen, actions=actions, reached=reached, queue=queue)
         source = _join_source(c, terms, plan, ns, index, static_facts)
         if source is None:
             return interpreted(c, terms, plan)
