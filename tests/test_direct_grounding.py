@@ -23,7 +23,7 @@ from conftest import DATA, MAZE_DOMAIN, fd_processes, fd_temp_dirs, shared_path,
 from test_relaxed_exploration import ACTIONS, STATIC, ground_actions, parsed, reference_h_add, tasks
 from up_llmflax.errors import ConfigError
 from up_llmflax.planners.cost import DIRECT_PRIORS
-from up_llmflax.planners.fast_downward import FastDownward, _prepare_grounding
+from up_llmflax.planners.fast_downward import FastDownward
 from up_llmflax.planners.mutexes import choose_groups, ground_groups, lifted_groups
 from up_llmflax.planners import sas as sas_module
 from up_llmflax.planners.sas import sas_task
@@ -60,12 +60,12 @@ def test_the_grounding_is_every_relaxed_reachable_ground_action(case, rnd):
     for keep in (None, rnd.sample(sorted(objects), rnd.randint(0, len(objects)))):
         sub = task if keep is None else task.restrict(keep)
         reached = reference_h_add(dict(sub.objects), set(sub.init))
-        for hot in (1, 10**9):  # every join generated; every join interpreted
-            default, instantiate_module._HOT_RUNS = instantiate_module._HOT_RUNS, hot
+        for after in (0, 10**9):  # every join generated; every join interpreted
+            default, instantiate_module._GENERATE_AFTER = instantiate_module._GENERATE_AFTER, after
             try:
                 g = instantiate(sub)
             finally:
-                instantiate_module._HOT_RUNS = default
+                instantiate_module._GENERATE_AFTER = default
             got = [(sub.actions[si].name, args) for si, args in g.actions]
             assert len(got) == len(set(got))  # each ground action once
             assert set(got) == _reachable_ground_actions(dict(sub.objects), reached)
@@ -79,15 +79,16 @@ def test_the_grounding_is_every_relaxed_reachable_ground_action(case, rnd):
     (shared_path("benchmarks", "ipc", "elevators", "domain.pddl"), shared_path("benchmarks", "ipc", "elevators", "task01.pddl")),
 ], ids=["mazenamo", "sokomindplus", "freecell", "elevators"])
 def test_the_generated_joins_find_what_the_interpreted_ones_find(domain, problem, monkeypatch):
-    """A predicate's join plans run in the interpreter for its first facts, then as generated code
-    (unless a plan nests too deep for Python).  Every way finds the same ground actions, each once."""
+    """The join plans run in the interpreter until the grounding has found enough actions, then as
+    generated code (unless a plan nests too deep for Python).  Every way finds the same ground
+    actions, each once."""
     task = task_from_pddl(domain, problem)
-    monkeypatch.setattr(instantiate_module, "_HOT_RUNS", 1)  # every join generated at its first fact
+    monkeypatch.setattr(instantiate_module, "_GENERATE_AFTER", 0)  # every join generated at its first fact
     generated = instantiate(task)
     monkeypatch.setattr(instantiate_module, "_MAX_LOOPS", -1)  # every plan interpreted
     interpreted = instantiate(task)
     monkeypatch.setattr(instantiate_module, "_MAX_LOOPS", 18)
-    monkeypatch.setattr(instantiate_module, "_HOT_RUNS", 8)  # generated after a few facts, as by default
+    monkeypatch.setattr(instantiate_module, "_GENERATE_AFTER", len(generated.actions) // 3)  # part interpreted
     mixed = instantiate(task)
     assert sorted(mixed.actions) == sorted(generated.actions)
     assert len(generated.actions) == len(set(generated.actions)) > 0
@@ -107,7 +108,7 @@ def test_generated_code_holds_no_text_of_the_task(monkeypatch):
 
     monkeypatch.setattr(instantiate_module, "define", spy)
     monkeypatch.setattr(sas_module, "define", spy)
-    monkeypatch.setattr(instantiate_module, "_HOT_RUNS", 1)
+    monkeypatch.setattr(instantiate_module, "_GENERATE_AFTER", 0)
     sas_module._fact_maker.cache_clear()
     task = parsed({"t1": "truck", "p1": "package", "l1": "place", "depot": "place"},
                   {("at", "t1", "l1"), ("at", "p1", "l1"), ("road", "l1", "depot"), ("big", "t1")})
@@ -123,14 +124,18 @@ def test_generated_code_holds_no_text_of_the_task(monkeypatch):
     (MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "train_10x10", "problem_300.pddl")),
     (shared_path("benchmarks", "ipc", "freecell", "domain.pddl"), shared_path("benchmarks", "ipc", "freecell", "task01.pddl")),
 ], ids=["mazenamo", "freecell"])
-def test_what_the_grounding_child_runs_is_compiled_before_it_forks(domain, problem, monkeypatch):
-    """The grounding runs in a forked child, whose compiled code dies with it: the planner
-    compiles the domain's code in its own process first, and grounding a sub-task then compiles
-    nothing new (a join's source depends on its plan alone, not on the sub-task)."""
+def test_what_a_grounding_child_compiles_is_kept_for_the_forks_after_it(domain, problem, monkeypatch, direct):
+    """The grounding runs in a forked child, whose compiled code dies with it: the child returns
+    the sources of the joins it generated, and the planner compiles them in its own process.  A
+    grounding after it then compiles nothing new (a join's source depends on its plan alone, not
+    on the sub-task), and the SAS+ writer's code is built before the first fork."""
     task = task_from_pddl(domain, problem)
-    _prepare_grounding(task)
+    monkeypatch.setattr(instantiate_module, "_GENERATE_AFTER", 0)  # the child's too: it is forked after this
+    before = compile_source.cache_info().currsize
+    out = direct.solve(task, 60)
+    assert out.status == Status.SOLVED
+    assert compile_source.cache_info().currsize > before  # the child's joins, compiled here
     joins, makers = compile_source.cache_info().misses, sas_module._fact_maker.cache_info().misses
-    monkeypatch.setattr(instantiate_module, "_HOT_RUNS", 1)
     rnd = random.Random(5)
     for _ in range(3):
         sub = task.restrict(rnd.sample(sorted(task.objects), len(task.objects) // 2))

@@ -492,6 +492,7 @@ class FastDownward(SubtaskPlanner):
                 log_file.flush()
                 translate = phase.seconds()
                 result = run.result or {}
+                _keep_compiled(result)
                 if result.get("unsupported"):
                     log.debug("direct grounding refused the task (%s); using the translator", result["unsupported"])
                     return None
@@ -593,15 +594,22 @@ _DIRECT_UNSOLVABLE = "No relaxed solution! Generating unsolvable task (direct gr
 
 
 def _prepare_grounding(task: Task) -> None:
-    """Compile, in this process and once per domain, the code the grounding child generates
-    (:func:`~up_llmflax.task.instantiate.prepare`): what the child compiles dies with it, and a
-    small sub-task's grounding took twice as long compiling it each time."""
-    from ..task.instantiate import prepare, static_predicates
-    from .sas import prepare as prepare_text
+    """Build, in this process and once per domain, the SAS+ writer's per-schema code
+    (:func:`.sas.prepare`), so that the forked grounding child finds it built: what a child
+    builds dies with it."""
+    from ..task.instantiate import static_predicates
+    from .sas import prepare
 
-    prepare(task)
     if task.strips:
-        prepare_text(task, static_predicates(task))
+        prepare(task, static_predicates(task))
+
+
+def _keep_compiled(result: dict) -> None:
+    """Compile here the joins a grounding child generated (see :mod:`up_llmflax.task.generated`)."""
+    from ..task.generated import compile_source
+
+    for source in result.get("sources", ()):
+        compile_source(source)
 
 
 def _ground_work(task: Task, tmp: str, deadline: float) -> dict:
@@ -629,7 +637,7 @@ def _ground_work(task: Task, tmp: str, deadline: float) -> dict:
         if not relaxed_goal_reached(task, grounding):
             print(f"Direct grounding: {len(grounding.actions)} ground actions [{t1 - t0:.3f}s wall-clock]")
             print(_DIRECT_UNSOLVABLE)
-            return {"unsolvable": True}
+            return {"unsolvable": True, "sources": grounding.sources}
         lifted = lifted_groups(task, grounding, tmp)
         t2 = time.monotonic()
         sas = sas_task(task, grounding, lifted)
@@ -643,12 +651,12 @@ def _ground_work(task: Task, tmp: str, deadline: float) -> dict:
     print(f"Mutex groups (FD's invariant finder): {len(lifted)} [{t2 - t1:.3f}s wall-clock]")
     if sas.unsolvable:
         print(_DIRECT_UNSOLVABLE)
-        return {"unsolvable": True}
+        return {"unsolvable": True, "sources": grounding.sources}
     Path(tmp, "output.sas").write_text(sas.text)
     print(f"Direct grounding variables: {sas.variables}")
     print(f"{DIRECT_OPERATORS}: {sas.operators}")
     print(f"Building and writing the output: [{time.monotonic() - t2:.3f}s wall-clock]")
-    return {"operators": sas.operators}
+    return {"operators": sas.operators, "sources": grounding.sources}
 
 
 #: the translator's exit codes (FD's driver/returncodes.py) for what its ``__main__`` catches

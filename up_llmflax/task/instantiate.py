@@ -17,9 +17,10 @@ Each (schema, trigger literal) plan runs as Python generated for it when the tas
 type a name of the code's namespace (never text of its source).  This is three times faster than
 walking the plan's steps (1.0 s against 3.1 s for the 293 046 ground actions of a MazeNamo 15x15
 task); a plan nesting deeper than Python allows runs in the step-walking interpreter, which finds
-the same actions.  A predicate's joins are generated only once eight of its facts have run them
-interpreted (``_HOT_RUNS``): on a small sub-task most joins run a few times, and generating them
-would cost more than it saves.
+the same actions.  The joins are generated only once the grounding has found 3 000 actions
+(``_GENERATE_AFTER``): below, compiling them would cost more than it saves.  Compiled code is
+kept per process (:mod:`.generated`); the forked grounding child returns the sources it
+generated, and the planner compiles them in its own process for the forks after it.
 
 Unlike :mod:`.relaxed` (which completes only the ground actions that make a fact cheaper), this
 finds every reachable ground action: it is a grounder, the first half of
@@ -33,7 +34,7 @@ import time
 from dataclasses import dataclass
 
 from ..errors import UnsupportedProblemError
-from .generated import compile_source, define
+from .generated import define
 from .model import EQUALITY, ROOT_TYPE, Task, is_subtype
 
 # step kinds of a join plan
@@ -56,6 +57,9 @@ class Grounding:
     actions: list[tuple[int, tuple[str, ...]]]
     reached: set[tuple]
     static: frozenset[str]
+    #: the sources of the joins this grounding generated: a forked grounding hands them to its
+    #: parent, which compiles them (:func:`~.generated.compile_source`) for the forks after it
+    sources: tuple[str, ...] = ()
 
 
 class _Compiled:
@@ -149,8 +153,9 @@ class _Compiled:
         return steps
 
 
-#: facts of a predicate whose joins run in the interpreter before they are generated
-_HOT_RUNS = 8
+#: ground actions found in the interpreter before the joins are generated: below, generating
+#: them costs more than it saves (about 0.5 ms to compile a join; a MazeNamo domain has 135)
+_GENERATE_AFTER = 3000
 #: loops a generated join may nest (Python allows 20 statically nested blocks); a deeper plan
 #: runs in the interpreter (:func:`instantiate`'s ``join``)
 _MAX_LOOPS = 18
@@ -296,35 +301,6 @@ def _indexes(compiled: list[_Compiled]):
     return patterns, index
 
 
-#: domains whose join code is compiled in this process (by their schemas and static predicates)
-_PREPARED: dict[tuple, bool] = {}
-
-
-def prepare(task: Task) -> None:
-    """Compile in this process the code every join of ``task``'s domain would run, so that a
-    process forked after this (the grounding child) finds it compiled: its own compiling would
-    die with it.  Once per domain; a task beyond typed STRIPS is left alone."""
-    if not task.strips:
-        return
-    static = static_predicates(task)
-    key = (task.actions, static)
-    if key in _PREPARED:
-        return
-    if len(_PREPARED) > 64:
-        _PREPARED.clear()
-    _, compiled = _schemas(task)
-    _, index = _indexes(compiled)
-    for c in compiled:
-        plans = [(terms, c.plans[k]) for k, (_, terms) in enumerate(c.fluent)]
-        if c.start_plan is not None:
-            plans.append((None, c.start_plan))
-        for terms, plan in plans:
-            source = _join_source(c, terms, plan, _Namespace(), index, set())
-            if source is not None:
-                compile_source(source)
-    _PREPARED[key] = True
-
-
 def instantiate(task: Task, deadline: float | None = None) -> Grounding:
     """Every ground action reachable in the delete relaxation of ``task`` (see the module
     docstring); raises :class:`GroundingTimeout` past ``deadline`` (a ``time.monotonic()`` value)
@@ -429,18 +405,20 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
 
     def compiled_run(c: _Compiled, terms: tuple[int, ...] | None, plan: list[tuple]):
         # a namespace per join: its source then depends on its plan alone, the same on every
-        # sub-task of the domain, and compiled once (see :func:`prepare`)
+        # sub-task of the domain, and compiled once per process
         ns = _Namespace(seen=seen, actions=actions, reached=reached, queue=queue)
         source = _join_source(c, terms, plan, ns, index, static_facts)
         if source is None:
             return interpreted(c, terms, plan)
+        sources.append(source)
         return define(source, ns, "run")
 
-    # a predicate's joins start interpreted, and are generated once _HOT_RUNS of its facts have run
-    # them: a small sub-task's joins run a few times each, and generating them would cost more
+    # the joins start interpreted; once the grounding has found _GENERATE_AFTER actions, each
+    # predicate's joins are generated when its next fact comes
     runs: dict[str, list] = {pred: [interpreted(c, terms, plan) for c, terms, plan in entries]
                              for pred, entries in triggers.items()}
-    counts = dict.fromkeys(triggers, 0)  # facts of each predicate so far, until its joins are generated
+    pending = set(triggers)  # predicates whose joins are not generated yet
+    sources: list[str] = []
     for f in task.init:
         if f[0] not in static and f not in reached:
             reached.add(f)
@@ -456,11 +434,9 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
         i += 1
         insert(fact)
         pred = fact[0]
+        if pred in pending and len(actions) >= _GENERATE_AFTER:
+            pending.discard(pred)
+            runs[pred] = [compiled_run(*entry) for entry in triggers[pred]]
         for run in runs.get(pred, ()):
             run(fact)
-        if pred in counts:  # each fact of ``pred`` runs each of its joins once
-            counts[pred] += 1
-            if counts[pred] == _HOT_RUNS:
-                runs[pred] = [compiled_run(*entry) for entry in triggers[pred]]
-                del counts[pred]
-    return Grounding(actions, reached, static)
+    return Grounding(actions, reached, static, tuple(sources))
