@@ -47,7 +47,10 @@ STRICT_START_UPS = 2.0
 #: grounding, FD's invariant synthesis and writing took 0.34 s for 5 184 operators (SokomindPlus
 #: 15x15) and 0.78 s for 11 782 (MazeNamo 10x10), about 7e-5 s an operator, against 2.1 s and
 #: 5.1 s for the translator; the search binary then reads the larger input itself (0.1 to 0.3 s
-#: of its time on those tasks before it searches), so the search share is higher
+#: of its time on those tasks before it searches), so the search share is higher.  Measured before
+#: the grounding was made faster (docs/BENCHMARKS.md, "2026-12-23 (evening)"): it now takes about
+#: 2e-5 s an operator on MazeNamo 12x12 and 15x15 tasks, and the search's share of a large call is
+#: about 1; these priors are kept (pessimistic) until the loop is retuned with new ones
 DIRECT_PRIORS = {"start_up": 0.15, "seconds_per_operator": 7e-5, "search_share": 0.4}
 
 
