@@ -131,10 +131,10 @@ def test_what_a_grounding_child_compiles_is_kept_for_the_forks_after_it(domain, 
     on the sub-task), and the SAS+ writer's code is built before the first fork."""
     task = task_from_pddl(domain, problem)
     monkeypatch.setattr(instantiate_module, "_GENERATE_AFTER", 0)  # the child's too: it is forked after this
-    before = compile_source.cache_info().currsize
+    compile_source.cache_clear()  # what earlier tests compiled in this process
     out = direct.solve(task, 60)
     assert out.status == Status.SOLVED
-    assert compile_source.cache_info().currsize > before  # the child's joins, compiled here
+    assert compile_source.cache_info().currsize > 0  # the child's joins, compiled here
     joins, makers = compile_source.cache_info().misses, sas_module._fact_maker.cache_info().misses
     rnd = random.Random(5)
     for _ in range(3):
