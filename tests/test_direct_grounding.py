@@ -113,9 +113,9 @@ def test_generated_code_holds_no_text_of_the_task(monkeypatch):
     task = parsed({"t1": "truck", "p1": "package", "l1": "place", "depot": "place"},
                   {("at", "t1", "l1"), ("at", "p1", "l1"), ("road", "l1", "depot"), ("big", "t1")})
     g = instantiate(task)
-    sas = sas_task(task, g, lifted_groups(task, g))
+    sas_task(task, g, lifted_groups(task, g))  # builds the fact makers
     assert ("deliver", ("p1", "t1")) in {(task.actions[si].name, args) for si, args in g.actions}
-    assert sas.variables >= 0 and len(sources) > len(task.actions)  # the joins, then a maker per schema
+    assert len(sources) > len(task.actions)  # the joins, then a maker per schema
     for source in sources:
         assert "'" not in source and '"' not in source and "depot" not in source, source
 

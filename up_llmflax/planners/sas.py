@@ -34,8 +34,8 @@ from __future__ import annotations
 import functools
 from collections import Counter
 from collections.abc import Callable
-from operator import attrgetter
 from dataclasses import dataclass
+from operator import attrgetter
 from types import SimpleNamespace
 
 from fast_downward.translate.variable_order import CausalGraph
@@ -179,7 +179,7 @@ def sas_task(task: Task, grounding: Grounding, lifted: list[list[tuple]] | None 
             if (lit.fact[1] == lit.fact[2]) != lit.positive:
                 return SasTask(None, len(domains), 0, unsolvable=True)
             continue
-        if _conditions(((lit.fact, lit.positive),), value, init, goal) is None:
+        if _conditions((lit.fact,), value, init, goal, lit.positive) is None:
             return SasTask(None, len(domains), 0, unsolvable=True)
 
     has_costs = task.has_costs
@@ -219,20 +219,17 @@ def sas_task(task: Task, grounding: Grounding, lifted: list[list[tuple]] | None 
     return _write(order, domains, initial, none, mutexes, goal, ops, has_costs)
 
 
-def _conditions(facts, value: dict, init, into: dict, positive: bool | None = None) -> dict | None:
-    """Add the conditions that ``facts`` hold (``positive``) or not to ``into`` (``positive=None``:
-    ``facts`` are (fact, positive) pairs); None if one can never hold.  A fact with no variable is a
-    constant, true iff initially true; only binary variables hold negated facts (value 1)."""
+def _conditions(facts, value: dict, init, into: dict, positive: bool) -> dict | None:
+    """Add the conditions that ``facts`` hold (``positive``) or not to ``into``; None if one can
+    never hold.  A fact with no variable is a constant, true iff initially true; only binary
+    variables hold negated facts (value 1)."""
     for f in facts:
-        pos = positive
-        if pos is None:
-            f, pos = f
         vv = value.get(f)
         if vv is None:
-            if (f in init) != pos:
+            if (f in init) != positive:
                 return None
             continue
-        v, x = vv if pos else (vv[0], 1)
+        v, x = vv if positive else (vv[0], 1)
         if into.setdefault(v, x) != x:
             return None
     return into

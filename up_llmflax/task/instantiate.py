@@ -275,8 +275,13 @@ def static_predicates(task: Task) -> frozenset[str]:
         frozenset(f[0] for f in task.init if f[0] not in changed)
 
 
-def _schemas(task: Task) -> tuple[frozenset[str], list[_Compiled]]:
-    """The static predicates, and every schema compiled against ``task``."""
+def instantiate(task: Task, deadline: float | None = None) -> Grounding:
+    """Every ground action reachable in the delete relaxation of ``task`` (see the module
+    docstring); raises :class:`GroundingTimeout` past ``deadline`` (a ``time.monotonic()`` value)
+    and :class:`UnsupportedProblemError` for a task beyond typed STRIPS."""
+    if not task.strips:
+        raise UnsupportedProblemError("the direct grounder handles typed STRIPS only "
+                                      "(no disjunctions, quantifiers or conditional effects)")
     static = static_predicates(task)
     type_cache: dict[str, frozenset[str]] = {}
 
@@ -285,31 +290,15 @@ def _schemas(task: Task) -> tuple[frozenset[str], list[_Compiled]]:
             type_cache[t] = frozenset(o for o, ot in task.objects.items() if is_subtype(ot, t, task.types))
         return type_cache[t]
 
-    return static, [_Compiled(i, a, static, by_type, task) for i, a in enumerate(task.actions)]
-
-
-def _indexes(compiled: list[_Compiled]):
-    """Predicate -> the argument positions its joins look facts up by; and an empty index per
-    (predicate, positions): key values -> rows."""
+    compiled = [_Compiled(i, a, static, by_type, task) for i, a in enumerate(task.actions)]
     patterns: dict[str, list[tuple[int, ...]]] = {}
     for c in compiled:
         for pred, positions in c.patterns:
             if positions not in patterns.setdefault(pred, []):
                 patterns[pred].append(positions)
+    # indexes: (pred, positions) -> key values -> rows
     index: dict[tuple[str, tuple[int, ...]], dict[tuple, list[tuple]]] = {
         (pred, pos): {} for pred, plist in patterns.items() for pos in plist}
-    return patterns, index
-
-
-def instantiate(task: Task, deadline: float | None = None) -> Grounding:
-    """Every ground action reachable in the delete relaxation of ``task`` (see the module
-    docstring); raises :class:`GroundingTimeout` past ``deadline`` (a ``time.monotonic()`` value)
-    and :class:`UnsupportedProblemError` for a task beyond typed STRIPS."""
-    if not task.strips:
-        raise UnsupportedProblemError("the direct grounder handles typed STRIPS only "
-                                      "(no disjunctions, quantifiers or conditional effects)")
-    static, compiled = _schemas(task)
-    patterns, index = _indexes(compiled)
     static_facts = {f for f in task.init if f[0] in static}
 
     def insert(fact: tuple) -> None:
@@ -387,7 +376,8 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
         found.clear()
 
     def interpreted(c: _Compiled, terms: tuple[int, ...] | None, plan: list[tuple]):
-        """The trigger's join in the interpreter, for a plan too deep to generate."""
+        """The trigger's join in the interpreter: before the joins are generated, and for a plan
+        too deep to generate."""
         def run(fact: tuple | None) -> None:
             b = list(c.initial)
             for pos, s in enumerate(terms or ()):
@@ -425,7 +415,7 @@ def instantiate(task: Task, deadline: float | None = None) -> Grounding:
             queue.append(f)
     for c in compiled:
         if c.start_plan is not None:
-            compiled_run(c, None, c.start_plan)(None)
+            interpreted(c, None, c.start_plan)(None)  # runs once: generating it would not pay
     i = 0
     while i < len(queue):
         if deadline is not None and i % _CHECK_EVERY == 0 and time.monotonic() > deadline:
