@@ -66,11 +66,12 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import statistics
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from .errors import ConfigError
+from .errors import ConfigError, UnsupportedProblemError
 from .planners import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner, cpu_cap
 from .planners.cost import CostModel
 from .planners.fast_downward import COMPANION, MAIN, RACE, FastDownward
@@ -79,6 +80,8 @@ from .results import Attempt, PlanningResult, Status
 from .rules import EMPTY_RULES, RuleSet
 from .rules.apply import apply_relaxation, complementary_expand
 from .task import Task
+from .task.explore import border_objects, explore
+from .task.instantiate import GroundingTimeout
 from .task.relaxed import missing_objects
 from .task.validate import check_plan
 
@@ -108,6 +111,9 @@ RETRY_GROWTH = 2.0
 #: generated MazeNamo 10x10 problems (our seeds) the small sets lama cannot settle were unsolvable
 #: and the full task, predicted under 2 s, solved; at a share of 1 the tries only cost time there
 RETRY_SHARE = 0.25
+#: a border walk's exploration of a set takes at most this many seconds and states (and half the
+#: time left to its step's end); a set it cannot enumerate in them goes to the planner
+WALK_SECONDS, WALK_STATES = 1.0, 20000
 #: ``Budget.full_instead_share`` weighs sets only when the full task's predicted seconds past the
 #: start-up are at least this many (below, every choice costs about the same)
 FULL_INSTEAD_MIN_SECONDS = 0.5
@@ -229,6 +235,13 @@ class Budget:
     #: a 15x15 hard problem the predictions before solved; the loop's other choices (``cap_min``, the
     #: time kept for the full task) were tuned on the predictions before and are not retuned yet
     cost_strict: bool = False
+    #: ours: after a pruned set is proven unsolvable although its relaxed goal is reachable, Step 1
+    #: and Step 3 each walk from it once (:meth:`Context.border_walk`): the set's states are
+    #: enumerated, the excluded objects of the actions applicable at the border of what it reaches
+    #: are named, the cheaper half of them is added, and so on until a set has a plan; a set too
+    #: large to enumerate goes to the planner, and the walk ends when that call does not prove it
+    #: unsolvable.  False: the behaviour before
+    border_walk: bool = True
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -255,7 +268,7 @@ class Budget:
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
-                     "search_bound_carry", "cost_strict"):
+                     "search_bound_carry", "cost_strict", "border_walk"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
@@ -333,6 +346,8 @@ class Context:
     paused_turn: int | None = None
     #: pruned sets whose last call was cut in its search, and what it had (``Budget.cut_retries``)
     cut: dict[frozenset[str], Cut] = field(default_factory=dict)
+    #: the steps that made their border walk (``Budget.border_walk``: one each)
+    walked: set[str] = field(default_factory=set)
     _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -585,6 +600,50 @@ class Context:
         return out, None
 
 
+    # ------------------------------------------------------------------ border walk
+    def border_walk(self, stage: str, keep: frozenset[str], until: float):
+        """From the pruned set ``keep`` (proven unsolvable), grow the set by what its own states
+        say it lacks (``Budget.border_walk``), until a set has a plan or ``until``; returns the plan
+        or None.  Each set's reachable states are enumerated (:func:`~.task.explore.explore`): a
+        plan found there is checked on the full task and returned; an exhausted search proves the
+        set unsolvable, and the cheaper half of its border objects
+        (:func:`~.task.explore.border_objects`) is added.  A set with more states than the
+        exploration's bound goes to the planner: a plan ends the walk, and so does a call that
+        does not prove the set unsolvable (its border is then read from the states explored)."""
+        if not (self.aware and self.budget.border_walk and self.task.strips) or stage in self.walked:
+            return None
+        self.walked.add(stage)
+        until = self.pruned_until(until)
+        current = frozenset(self.task.restrict(keep).objects)
+        while self.time_left(until) >= MIN_CALL_SECONDS:
+            sub = self.task.restrict(current, name_suffix="_pruned")
+            seconds = min(WALK_SECONDS, self.time_left(until) / 2)
+            try:
+                e = explore(sub, WALK_STATES, seconds)
+            except (UnsupportedProblemError, GroundingTimeout):
+                return None
+            how = f"border walk: {e.states} states explored" + ("" if e.exhausted or e.plan else ", not all")
+            if e.plan is not None:
+                self.record(stage, len(current), Status.SOLVED, e.seconds, how, kept=current)
+                self.tried[current] = float("inf")
+                return e.plan if self.accept(stage, e.plan) else None
+            if e.exhausted:
+                self.record(stage, len(current), Status.UNSOLVABLE_PROVEN, e.seconds, how, kept=current)
+                self.tried[current] = float("inf")
+            else:
+                self.record(stage, len(current), Status.TIMEOUT, e.seconds, how, kept=current)
+                out, plan = self.subtask_attempt(stage, current, until, "border walk")
+                if plan is not None:
+                    return plan
+                if out is None or not out.proven:
+                    return None
+            border = border_objects(self.task, current, e.reached)
+            if not border:
+                return None
+            median = statistics.median(border.values())
+            current = current | {o for o, added in border.items() if added <= median}
+        return None
+
     # ------------------------------------------------------------------ cut sets
     def retry_seconds(self, keep: frozenset[str]) -> float:
         """What the next try of the cut set ``keep`` gets (``Budget.cut_retries``)."""
@@ -716,6 +775,10 @@ class ThresholdDecay(Step):
                 plan = self._diagnosed(ctx, chosen, until)
                 if plan is not None:
                     return plan
+            elif out is not None and out.proven:
+                plan = ctx.border_walk(self.name, chosen, until)
+                if plan is not None:
+                    return plan
         return None
 
     def _diagnosed(self, ctx: Context, chosen: frozenset[str], until: float):
@@ -793,6 +856,10 @@ class Complementary(Step):
                 return plan
             if out is None:
                 ctx.record(self.name, len(keep), Status.SKIPPED, 0.0, "same object set already tried")
+            if out is not None and out.proven and not out.relaxed_unsolvable and len(keep) < len(ctx.task.objects):
+                plan = ctx.border_walk(self.name, keep, ctx.clock() + ctx.time_left() / 2)
+                if plan is not None:
+                    return plan
             if ctx.aware and out is not None and out.status != Status.SKIPPED:
                 return None  # the first failure hands over to Grow, which sizes the next step
         return None

@@ -1,0 +1,174 @@
+"""Breadth-first search of a small task's state space, and the objects at the border of what a
+pruned task can reach.
+
+A pruned task the planner proves unsolvable says only "no"; the delete relaxation cannot say why
+when the relaxed goal is reachable (MazeNamo: every cell the robot needs is there, but no room
+to push the box that stands on its way).  Its real state space can: on small pruned tasks it has
+hundreds to thousands of states, which :func:`explore` enumerates in well under a second.  The
+facts true in some reachable state tell where the task can get; :func:`border_objects` names the
+excluded objects of the full task's ground actions that are applicable at that border (every
+precondition over kept objects true in some reached state, every other one true initially), with
+what each would cost: the ground operators it adds to the set.  The loop adds the cheapest of them
+and explores again (:meth:`up_llmflax.loop.Context.border_walk`), so a set grows by the few cells
+and obstacles a plan needs next instead of a ring of every neighbour.
+
+The search is exact: it expands the ground actions of :func:`~.instantiate.instantiate` (every
+reachable one) with their delete effects, so an exhausted search without the goal proves the task
+unsolvable, and a plan it finds (shortest in steps) is a plan of the task.  Typed STRIPS only
+(negative preconditions and equality included); other tasks raise
+:class:`~up_llmflax.errors.UnsupportedProblemError`.  Pure Python: meant for tasks of a few
+thousand operators, bounded by ``max_states`` and ``max_seconds``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter, deque
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, replace
+
+from ..errors import UnsupportedProblemError
+from .grounding import estimate_ground_actions
+from .instantiate import instantiate, static_predicates
+from .model import EQUALITY, Fact, Task
+
+#: states between two looks at the clock
+_CHECK_EVERY = 256
+
+
+@dataclass(frozen=True)
+class Exploration:
+    """What :func:`explore` found."""
+
+    #: a shortest plan as (action, arg, ...) steps when the goal was reached, else None
+    plan: tuple[tuple[str, ...], ...] | None
+    #: every reachable state was expanded: with no plan, the task is proven unsolvable
+    exhausted: bool
+    states: int
+    #: the fluent facts true in some state seen (the initial ones included)
+    reached: frozenset[Fact]
+    operators: int
+    seconds: float
+
+
+@dataclass(frozen=True)
+class _Op:
+    step: tuple[str, ...]
+    pre: frozenset[Fact]
+    neg: frozenset[Fact]
+    add: frozenset[Fact]
+    dele: frozenset[Fact]
+
+
+def _ground(fact: Fact, binding: Mapping[str, str]) -> Fact:
+    return (fact[0], *(binding.get(a, a) for a in fact[1:]))
+
+
+def _operators(task: Task, actions, static: frozenset[str]) -> list[_Op]:
+    ops = []
+    for si, values in actions:
+        a = task.actions[si]
+        b = {p: v for (p, _), v in zip(a.parameters, values)}
+        fluent = [lit for lit in a.preconditions if lit.fact[0] != EQUALITY and lit.fact[0] not in static]
+        ops.append(_Op((a.name, *values),
+                       frozenset(_ground(lit.fact, b) for lit in fluent if lit.positive),
+                       frozenset(_ground(lit.fact, b) for lit in fluent if not lit.positive),
+                       frozenset(_ground(f, b) for f in a.add_effects),
+                       frozenset(_ground(f, b) for f in a.del_effects)))
+    return ops
+
+
+def _goal_test(task: Task, static: frozenset[str]):
+    pos, neg = [], []
+    for lit in task.goal:
+        f = lit.fact
+        if f[0] == EQUALITY:
+            if (f[1] == f[2]) != lit.positive:
+                return None  # never true
+        elif f[0] in static:
+            if (f in task.init) != lit.positive:
+                return None
+        else:
+            (pos if lit.positive else neg).append(f)
+    return lambda s: all(f in s for f in pos) and not any(f in s for f in neg)
+
+
+def explore(task: Task, max_states: int = 20000, max_seconds: float = 1.0) -> Exploration:
+    """Breadth-first search of ``task`` until the goal, ``max_states`` states or ``max_seconds``."""
+    if not task.strips:
+        raise UnsupportedProblemError("state-space exploration handles typed STRIPS only")
+    t0 = time.monotonic()
+    deadline = t0 + max_seconds
+    static = static_predicates(task)
+    ops = _operators(task, instantiate(task, deadline=deadline).actions, static)
+    init = frozenset(f for f in task.init if f[0] not in static)
+    reached = set(init)
+
+    def done(plan, exhausted, states):
+        return Exploration(plan, exhausted, states, frozenset(reached), len(ops), time.monotonic() - t0)
+
+    goal = _goal_test(task, static)
+    if goal is None:  # a static goal fact that does not hold: nothing to search
+        return done(None, True, 1)
+    # each operator is looked at only in states holding its rarest precondition
+    freq = Counter(f for op in ops for f in op.pre)
+    keyed: dict[Fact, list[_Op]] = {}
+    free: list[_Op] = []
+    for op in ops:
+        if op.pre:
+            keyed.setdefault(min(op.pre, key=lambda f: (freq[f], f)), []).append(op)
+        else:
+            free.append(op)
+    parent: dict[frozenset[Fact], tuple[frozenset[Fact], _Op] | None] = {init: None}
+    queue = deque([init])
+    expanded = 0
+    while queue:
+        s = queue.popleft()
+        if goal(s):
+            steps = []
+            while parent[s] is not None:
+                s, op = parent[s]
+                steps.append(op.step)
+            return done(tuple(reversed(steps)), False, len(parent))
+        expanded += 1
+        if expanded % _CHECK_EVERY == 0 and time.monotonic() > deadline:
+            return done(None, False, len(parent))
+        for op in [*free, *(op for f in s for op in keyed.get(f, ()))]:
+            if op.pre <= s and not (op.neg & s):
+                t = (s - op.dele) | op.add
+                if t not in parent:
+                    parent[t] = (s, op)
+                    queue.append(t)
+                    reached.update(op.add)
+        if len(parent) >= max_states:
+            return done(None, False, len(parent))
+    return done(None, True, len(parent))
+
+
+def border_objects(task: Task, keep: Iterable[str], reached: Iterable[Fact]) -> dict[str, int]:
+    """The excluded objects of ground actions of ``task`` that are applicable at the border of the
+    sub-task on ``keep``: they use a kept object, their preconditions over kept objects are all in
+    ``reached`` (the facts of some reachable state of the sub-task) and the others hold initially.
+    Each is mapped to the ground operators it would add to the set (:func:`estimate_ground_actions`,
+    cheapest first).  The actions are looked for among the set and its neighbours (objects sharing
+    an initial fact with it)."""
+    kept = frozenset(keep) | task.protected_objects
+    ring = task.restrict(kept | task.neighbours(kept))
+    static = static_predicates(task)
+    reached = frozenset(reached)
+    # the actions applicable in one "state" holding every reached fact of the set and the initial
+    init = frozenset(f for f in ring.init if f[0] in static or not kept.issuperset(f[1:])) | \
+        frozenset(f for f in reached if kept.issuperset(f[1:]))
+
+    # facts of the rest: a grounding of the ring with no effects (so nothing chains), whose fluent
+    # negative preconditions are dropped (each may hold in some state: a border errs on the large side)
+    def probe_schema(a):
+        pre = tuple(lit for lit in a.preconditions if lit.positive or lit.fact[0] in static or lit.fact[0] == EQUALITY)
+        return replace(a, preconditions=pre, add_effects=(), del_effects=())
+
+    probe = replace(ring, init=init, actions=tuple(probe_schema(a) for a in ring.actions), _memo={})
+    found = {v for _, values in instantiate(probe).actions
+             if any(v in kept for v in values) for v in values if v not in kept}
+    base = estimate_ground_actions(task, kept)
+    return dict(sorted(((o, estimate_ground_actions(task, kept | {o}) - base) for o in found),
+                       key=lambda item: (item[1], item[0])))
