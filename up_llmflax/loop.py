@@ -235,12 +235,12 @@ class Budget:
     #: a 15x15 hard problem the predictions before solved; the loop's other choices (``cap_min``, the
     #: time kept for the full task) were tuned on the predictions before and are not retuned yet
     cost_strict: bool = False
-    #: ours: after a pruned set is proven unsolvable although its relaxed goal is reachable, Step 1
-    #: and Step 3 each walk from it once (:meth:`Context.border_walk`): the set's states are
+    #: ours: the first pruned set proven unsolvable although its relaxed goal is reachable (in Step 1,
+    #: else in Step 3) starts a border walk (:meth:`Context.border_walk`): the set's states are
     #: enumerated, the excluded objects of the actions applicable at the border of what it reaches
-    #: are named, the cheaper half of them is added, and so on until a set has a plan; a set too
-    #: large to enumerate goes to the planner, and the walk ends when that call does not prove it
-    #: unsolvable.  False: the behaviour before
+    #: are named, the cheaper half of them is added, and so on until a set has a plan, within half
+    #: the time left to the step's end; a set too large to enumerate goes to the planner once, and
+    #: the walk ends there unless that call solves it.  False: the behaviour before
     border_walk: bool = True
 
     def __post_init__(self):
@@ -346,8 +346,8 @@ class Context:
     paused_turn: int | None = None
     #: pruned sets whose last call was cut in its search, and what it had (``Budget.cut_retries``)
     cut: dict[frozenset[str], Cut] = field(default_factory=dict)
-    #: the steps that made their border walk (``Budget.border_walk``: one each)
-    walked: set[str] = field(default_factory=set)
+    #: True once a border walk was made (``Budget.border_walk``: one per problem)
+    walked: bool = False
     _missing: dict[frozenset[str], frozenset[str]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -608,12 +608,14 @@ class Context:
         plan found there is checked on the full task and returned; an exhausted search proves the
         set unsolvable, and the cheaper half of its border objects
         (:func:`~.task.explore.border_objects`) is added.  A set with more states than the
-        exploration's bound goes to the planner: a plan ends the walk, and so does a call that
-        does not prove the set unsolvable (its border is then read from the states explored)."""
-        if not (self.aware and self.budget.border_walk and self.task.strips) or stage in self.walked:
+        exploration's bound goes to the planner, and the walk ends there (a set whose states
+        outgrow the bound is past what the walk does cheaply).  One walk per problem, in half the
+        time left until ``until``."""
+        if not (self.aware and self.budget.border_walk and self.task.strips) or self.walked:
             return None
-        self.walked.add(stage)
+        self.walked = True
         until = self.pruned_until(until)
+        until = self.clock() + self.time_left(until) / 2
         current = frozenset(self.task.restrict(keep).objects)
         while self.time_left(until) >= MIN_CALL_SECONDS:
             sub = self.task.restrict(current, name_suffix="_pruned")
@@ -632,11 +634,8 @@ class Context:
                 self.tried[current] = float("inf")
             else:
                 self.record(stage, len(current), Status.TIMEOUT, e.seconds, how, kept=current)
-                out, plan = self.subtask_attempt(stage, current, until, "border walk")
-                if plan is not None:
-                    return plan
-                if out is None or not out.proven:
-                    return None
+                _, plan = self.subtask_attempt(stage, current, until, "border walk")
+                return plan
             border = border_objects(self.task, current, e.reached)
             if not border:
                 return None
@@ -776,7 +775,7 @@ class ThresholdDecay(Step):
                 if plan is not None:
                     return plan
             elif out is not None and out.proven:
-                plan = ctx.border_walk(self.name, chosen, until)
+                plan = ctx.border_walk(self.name, chosen, until)  # the first such set only
                 if plan is not None:
                     return plan
         return None
@@ -857,7 +856,7 @@ class Complementary(Step):
             if out is None:
                 ctx.record(self.name, len(keep), Status.SKIPPED, 0.0, "same object set already tried")
             if out is not None and out.proven and not out.relaxed_unsolvable and len(keep) < len(ctx.task.objects):
-                plan = ctx.border_walk(self.name, keep, ctx.clock() + ctx.time_left() / 2)
+                plan = ctx.border_walk(self.name, keep, ctx.deadline)
                 if plan is not None:
                     return plan
             if ctx.aware and out is not None and out.status != Status.SKIPPED:

@@ -150,23 +150,21 @@ def border_objects(task: Task, keep: Iterable[str], reached: Iterable[Fact]) -> 
     sub-task on ``keep``: they use a kept object, their preconditions over kept objects are all in
     ``reached`` (the facts of some reachable state of the sub-task) and the others hold initially.
     Each is mapped to the ground operators it would add to the set (:func:`estimate_ground_actions`,
-    cheapest first).  The actions are looked for among the set and its neighbours (objects sharing
-    an initial fact with it)."""
+    cheapest first)."""
     kept = frozenset(keep) | task.protected_objects
-    ring = task.restrict(kept | task.neighbours(kept))
     static = static_predicates(task)
     reached = frozenset(reached)
     # the actions applicable in one "state" holding every reached fact of the set and the initial
-    init = frozenset(f for f in ring.init if f[0] in static or not kept.issuperset(f[1:])) | \
+    init = frozenset(f for f in task.init if f[0] in static or not kept.issuperset(f[1:])) | \
         frozenset(f for f in reached if kept.issuperset(f[1:]))
 
-    # facts of the rest: a grounding of the ring with no effects (so nothing chains), whose fluent
+    # facts of the rest: a grounding of the task with no effects (so nothing chains), whose fluent
     # negative preconditions are dropped (each may hold in some state: a border errs on the large side)
     def probe_schema(a):
         pre = tuple(lit for lit in a.preconditions if lit.positive or lit.fact[0] in static or lit.fact[0] == EQUALITY)
         return replace(a, preconditions=pre, add_effects=(), del_effects=())
 
-    probe = replace(ring, init=init, actions=tuple(probe_schema(a) for a in ring.actions), _memo={})
+    probe = replace(task, init=init, actions=tuple(probe_schema(a) for a in task.actions), _memo={})
     found = {v for _, values in instantiate(probe).actions
              if any(v in kept for v in values) for v in values if v not in kept}
     base = estimate_ground_actions(task, kept)
