@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from conftest import DATA, MAZE_DOMAIN, REPO, FakeClock, shared_path, up_problem, up_validate
-from test_relaxed_exploration import ACTIONS, DOMAIN, STATIC, tasks
+from test_relaxed_exploration import ACTIONS, DOMAIN, STATIC
 from up_llmflax.errors import ConfigError, UnsupportedProblemError
 from up_llmflax.loop import Budget, run_loop
 from up_llmflax.planners import PlanOutcome, SubtaskPlanner
@@ -77,16 +77,26 @@ def parsed(objects, init, goal):
 
 @st.composite
 def tasks_with_goals(draw):
-    objects, init = draw(tasks())
-    packages = sorted(o for o, t in objects.items() if t == "package")
-    places = ["depot"] + sorted(o for o, t in objects.items() if t == "place")
+    """Random ``mix`` tasks small enough for the reference search (a few thousand states)."""
+    places = ["depot"] + [f"p{i}" for i in range(draw(st.integers(1, 3)))]
+    trucks = [f"t{i}" for i in range(draw(st.integers(1, 2)))]
+    packages = [f"k{i}" for i in range(draw(st.integers(1, 3)))]
+    init = {("road", a, b) for a in places for b in places if draw(st.booleans())}
+    init |= {("big", t) for t in trucks if draw(st.booleans())}
+    for t in trucks:
+        init.add(("at", t, draw(st.sampled_from(places))))
+    for k in packages:
+        where = draw(st.sampled_from(places + trucks))
+        init.add(("in", k, where) if where in trucks else ("at", k, where))
+    objects = {**dict.fromkeys(places[1:], "place"), **dict.fromkeys(trucks, "truck"),
+               **dict.fromkeys(packages, "package")}
     goal = {("at", k, draw(st.sampled_from(places))) for k in packages if draw(st.booleans())}
     if draw(st.booleans()):
         goal.add(("done", draw(st.sampled_from(packages))))
     return objects, init, goal
 
 
-@settings(max_examples=120, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(tasks_with_goals(), st.randoms(use_true_random=False))
 def test_exploration_agrees_with_a_search_over_an_independent_grounding(case, rnd):
     objects, init, goal = case
@@ -104,7 +114,7 @@ def test_exploration_agrees_with_a_search_over_an_independent_grounding(case, rn
         assert set(sub_init) - {f for f in sub_init if f[0] in STATIC} <= e.reached
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(tasks_with_goals(), st.randoms(use_true_random=False))
 def test_border_objects_are_exactly_those_of_actions_applicable_at_the_border(case, rnd):
     objects, init, goal = case
@@ -142,7 +152,7 @@ def test_the_border_of_a_boxed_in_robot_is_the_box_and_its_cell():
 
 def test_bounds_end_an_exploration_without_a_proof():
     task = task_from_pddl(shared_path("benchmarks", "mazenamo", "domain.pddl"),
-                          shared_path("benchmarks", "mazenamo", "train_10x10", "problem_0.pddl"))
+                          shared_path("benchmarks", "mazenamo", "train_10x10", "problem_300.pddl"))
     e = explore(task, max_states=50, max_seconds=30.0)
     assert e.plan is None and not e.exhausted and e.states >= 50
 

@@ -32,6 +32,12 @@ this problem's earlier calls), and
 * a set whose goal is unreachable even in the delete relaxation is *diagnosed*: a relaxed plan of
   the full task that avoids excluded objects names the ones the goal needs, and they are added
   before any larger jump (:func:`~up_llmflax.task.relaxed.missing_objects`);
+* the first set proven unsolvable although its relaxed goal is reachable starts a *border walk*
+  (``Budget.border_walk``, :meth:`Context.border_walk`): its reachable states are enumerated
+  (:mod:`~up_llmflax.task.explore`), the excluded objects of the actions applicable at the border
+  of what they reach are named, and the cheaper half of them is added, until a set has a plan (a
+  MazeNamo robot boxed in by boxes gets the few cells and boxes it needs next, not a ring of
+  every neighbour);
 * after Step 3, :class:`Grow` takes the next set from the failure: the diagnosed objects, a ring of
   neighbours (room to move a box) or its best-scored part, Step 1's set, the next threshold — the
   smallest that at least doubles the predicted cost and fits half the time left;
@@ -112,8 +118,8 @@ RETRY_GROWTH = 2.0
 #: and the full task, predicted under 2 s, solved; at a share of 1 the tries only cost time there
 RETRY_SHARE = 0.25
 #: a border walk's exploration of a set takes at most this many seconds and states (and half the
-#: time left to its step's end); a set it cannot enumerate in them goes to the planner
-WALK_SECONDS, WALK_STATES = 1.0, 20000
+#: time left to its step's end); a set it cannot enumerate in them ends the walk
+WALK_SECONDS, WALK_STATES = 0.5, 20000
 #: ``Budget.full_instead_share`` weighs sets only when the full task's predicted seconds past the
 #: start-up are at least this many (below, every choice costs about the same)
 FULL_INSTEAD_MIN_SECONDS = 0.5
@@ -239,8 +245,8 @@ class Budget:
     #: else in Step 3) starts a border walk (:meth:`Context.border_walk`): the set's states are
     #: enumerated, the excluded objects of the actions applicable at the border of what it reaches
     #: are named, the cheaper half of them is added, and so on until a set has a plan, within half
-    #: the time left to the step's end; a set too large to enumerate goes to the planner once, and
-    #: the walk ends there unless that call solves it.  False: the behaviour before
+    #: the time left to the step's end; it ends at a set too large to enumerate.  False: the
+    #: behaviour before
     border_walk: bool = True
 
     def __post_init__(self):
@@ -607,10 +613,10 @@ class Context:
         or None.  Each set's reachable states are enumerated (:func:`~.task.explore.explore`): a
         plan found there is checked on the full task and returned; an exhausted search proves the
         set unsolvable, and the cheaper half of its border objects
-        (:func:`~.task.explore.border_objects`) is added.  A set with more states than the
-        exploration's bound goes to the planner, and the walk ends there (a set whose states
-        outgrow the bound is past what the walk does cheaply).  One walk per problem, in half the
-        time left until ``until``."""
+        (:func:`~.task.explore.border_objects`) is added.  The walk ends at a set with more states
+        than the exploration's bound: the planner could settle it only at a cost (lama cannot
+        prove a MazeNamo set with a few movable boxes unsolvable in seconds), and the loop's own
+        sets go on from there.  One walk per problem, in half the time left until ``until``."""
         if not (self.aware and self.budget.border_walk and self.task.strips) or self.walked:
             return None
         self.walked = True
@@ -632,10 +638,9 @@ class Context:
             if e.exhausted:
                 self.record(stage, len(current), Status.UNSOLVABLE_PROVEN, e.seconds, how, kept=current)
                 self.tried[current] = float("inf")
-            else:
+            else:  # past what the walk settles cheaply: the loop's own sets take over
                 self.record(stage, len(current), Status.TIMEOUT, e.seconds, how, kept=current)
-                _, plan = self.subtask_attempt(stage, current, until, "border walk")
-                return plan
+                return None
             border = border_objects(self.task, current, e.reached)
             if not border:
                 return None

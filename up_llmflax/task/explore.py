@@ -79,18 +79,20 @@ def _operators(task: Task, actions, static: frozenset[str]) -> list[_Op]:
 
 
 def _goal_test(task: Task, static: frozenset[str]):
+    """The goal's (positive, negative) fluent facts; None when a static or equality literal of it
+    does not hold (the goal is never reached)."""
     pos, neg = [], []
     for lit in task.goal:
         f = lit.fact
         if f[0] == EQUALITY:
             if (f[1] == f[2]) != lit.positive:
-                return None  # never true
+                return None
         elif f[0] in static:
             if (f in task.init) != lit.positive:
                 return None
         else:
             (pos if lit.positive else neg).append(f)
-    return lambda s: all(f in s for f in pos) and not any(f in s for f in neg)
+    return pos, neg
 
 
 def explore(task: Task, max_states: int = 20000, max_seconds: float = 1.0) -> Exploration:
@@ -101,45 +103,66 @@ def explore(task: Task, max_states: int = 20000, max_seconds: float = 1.0) -> Ex
     deadline = t0 + max_seconds
     static = static_predicates(task)
     ops = _operators(task, instantiate(task, deadline=deadline).actions, static)
-    init = frozenset(f for f in task.init if f[0] not in static)
-    reached = set(init)
+    # states are bit masks over the fluent facts; an operator is looked at only in states holding
+    # its rarest precondition (its key)
+    bits: dict[Fact, int] = {}
+
+    def mask(facts) -> int:
+        m = 0
+        for f in facts:
+            m |= 1 << bits.setdefault(f, len(bits))
+        return m
+
+    init = mask(f for f in task.init if f[0] not in static)
+    freq = Counter(f for op in ops for f in op.pre)
+    keyed: dict[int, list[tuple]] = {}
+    free: list[tuple] = []
+    for op in ops:
+        entry = (mask(op.pre), mask(op.neg), mask(op.add), ~mask(op.dele), op.step)
+        if op.pre:
+            keyed.setdefault(bits[min(op.pre, key=lambda f: (freq[f], f))], []).append(entry)
+        else:
+            free.append(entry)
+    keys = 0
+    for k in keyed:
+        keys |= 1 << k
+    reached = init
 
     def done(plan, exhausted, states):
-        return Exploration(plan, exhausted, states, frozenset(reached), len(ops), time.monotonic() - t0)
+        facts = [f for f, i in bits.items() if reached >> i & 1]
+        return Exploration(plan, exhausted, states, frozenset(facts), len(ops), time.monotonic() - t0)
 
     goal = _goal_test(task, static)
     if goal is None:  # a static goal fact that does not hold: nothing to search
         return done(None, True, 1)
-    # each operator is looked at only in states holding its rarest precondition
-    freq = Counter(f for op in ops for f in op.pre)
-    keyed: dict[Fact, list[_Op]] = {}
-    free: list[_Op] = []
-    for op in ops:
-        if op.pre:
-            keyed.setdefault(min(op.pre, key=lambda f: (freq[f], f)), []).append(op)
-        else:
-            free.append(op)
-    parent: dict[frozenset[Fact], tuple[frozenset[Fact], _Op] | None] = {init: None}
+    goal_pos, goal_neg = mask(goal[0]), mask(goal[1])
+    parent: dict[int, tuple[int, tuple[str, ...]] | None] = {init: None}
     queue = deque([init])
     expanded = 0
     while queue:
         s = queue.popleft()
-        if goal(s):
+        if s & goal_pos == goal_pos and not s & goal_neg:
             steps = []
             while parent[s] is not None:
-                s, op = parent[s]
-                steps.append(op.step)
+                s, step = parent[s]
+                steps.append(step)
             return done(tuple(reversed(steps)), False, len(parent))
         expanded += 1
         if expanded % _CHECK_EVERY == 0 and time.monotonic() > deadline:
             return done(None, False, len(parent))
-        for op in [*free, *(op for f in s for op in keyed.get(f, ()))]:
-            if op.pre <= s and not (op.neg & s):
-                t = (s - op.dele) | op.add
+        candidates = list(free)
+        m = s & keys
+        while m:
+            low = m & -m
+            candidates += keyed[low.bit_length() - 1]
+            m ^= low
+        for pre, neg, add, keep, step in candidates:
+            if s & pre == pre and not s & neg:
+                t = (s & keep) | add
                 if t not in parent:
-                    parent[t] = (s, op)
+                    parent[t] = (s, step)
                     queue.append(t)
-                    reached.update(op.add)
+                    reached |= add
         if len(parent) >= max_states:
             return done(None, False, len(parent))
     return done(None, True, len(parent))
