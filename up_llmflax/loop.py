@@ -32,12 +32,12 @@ this problem's earlier calls), and
 * a set whose goal is unreachable even in the delete relaxation is *diagnosed*: a relaxed plan of
   the full task that avoids excluded objects names the ones the goal needs, and they are added
   before any larger jump (:func:`~up_llmflax.task.relaxed.missing_objects`);
-* the first set proven unsolvable although its relaxed goal is reachable starts a *border walk*
-  (``Budget.border_walk``, :meth:`Context.border_walk`): its reachable states are enumerated
-  (:mod:`~up_llmflax.task.explore`), the excluded objects of the actions applicable at the border
-  of what they reach are named, and the cheaper half of them is added, until a set has a plan (a
-  MazeNamo robot boxed in by boxes gets the few cells and boxes it needs next, not a ring of
-  every neighbour);
+* with ``Budget.border_walk`` (off by default), the first set proven unsolvable although its
+  relaxed goal is reachable starts a *border walk* (:meth:`Context.border_walk`): its reachable
+  states are enumerated (:mod:`~up_llmflax.task.explore`), the excluded objects of the actions
+  applicable at the border of what they reach are named, and the cheaper half of them is added,
+  until a set has a plan (a MazeNamo robot boxed in by boxes gets the few cells and boxes it
+  needs next, not a ring of every neighbour);
 * after Step 3, :class:`Grow` takes the next set from the failure: the diagnosed objects, a ring of
   neighbours (room to move a box) or its best-scored part, Step 1's set, the next threshold — the
   smallest that at least doubles the predicted cost and fits half the time left;
@@ -241,13 +241,16 @@ class Budget:
     #: a 15x15 hard problem the predictions before solved; the loop's other choices (``cap_min``, the
     #: time kept for the full task) were tuned on the predictions before and are not retuned yet
     cost_strict: bool = False
-    #: ours: the first pruned set proven unsolvable although its relaxed goal is reachable (in Step 1,
-    #: else in Step 3) starts a border walk (:meth:`Context.border_walk`): the set's states are
-    #: enumerated, the excluded objects of the actions applicable at the border of what it reaches
-    #: are named, the cheaper half of them is added, and so on until a set has a plan, within half
-    #: the time left to the step's end; it ends at a set too large to enumerate.  False: the
-    #: behaviour before
-    border_walk: bool = True
+    #: ours, off by default: the first pruned set proven unsolvable although its relaxed goal is
+    #: reachable (in Step 1, else in Step 3) starts a border walk (:meth:`Context.border_walk`): the
+    #: set's states are enumerated, the excluded objects of the actions applicable at the border
+    #: of what they reach are named, the cheaper half of them is added, and so on until a set has a
+    #: plan, within half the time left to the step's end; it ends at a set too large to enumerate.
+    #: In one interleaved run on generated problems (our seeds) it solved a MazeNamo 15x15 problem
+    #: in 0.6 s against 19.3 s (a 63-object set whose robot had been boxed in), but cost 0.3-0.7 s
+    #: on most others where it ends without a plan: MazeNamo 12x12/15x15 2-8-7 (sum 180 s against
+    #: 196 s), 10x10 1-27-6, SokomindPlus 15x15 1-7-4 (sum 106 s against 96 s); docs/BENCHMARKS.md
+    border_walk: bool = False
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:

@@ -178,11 +178,11 @@ def border_objects(task: Task, keep: Iterable[str], reached: Iterable[Fact]) -> 
     static = static_predicates(task)
     reached = frozenset(reached)
     # the actions applicable in one "state" holding every reached fact of the set and the initial
+    # facts of the rest: a grounding of the task with no effects (so nothing chains), whose fluent
+    # negative preconditions are dropped (each may hold in some state: a border errs on the large side)
     init = frozenset(f for f in task.init if f[0] in static or not kept.issuperset(f[1:])) | \
         frozenset(f for f in reached if kept.issuperset(f[1:]))
 
-    # facts of the rest: a grounding of the task with no effects (so nothing chains), whose fluent
-    # negative preconditions are dropped (each may hold in some state: a border errs on the large side)
     def probe_schema(a):
         pre = tuple(lit for lit in a.preconditions if lit.positive or lit.fact[0] in static or lit.fact[0] == EQUALITY)
         return replace(a, preconditions=pre, add_effects=(), del_effects=())
