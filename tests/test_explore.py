@@ -200,3 +200,16 @@ def test_step1_walks_from_a_proven_unsolvable_set_to_a_plan(walk):
 def test_border_walk_must_be_true_or_false():
     with pytest.raises(ConfigError, match="border_walk"):
         Budget(border_walk="yes")
+
+
+def test_a_border_past_its_deadline_is_cut_short():
+    import time
+
+    from up_llmflax.task.instantiate import GroundingTimeout
+    task = task_from_pddl(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
+    keep = {"r", "p0", "p6"}
+    e = explore(task.restrict(keep))
+    with pytest.raises(GroundingTimeout):
+        border_objects(task, keep, e.reached, deadline=time.monotonic() - 1.0)
+    assert border_objects(task, keep, e.reached, deadline=time.monotonic() + 60.0) == \
+        border_objects(task, keep, e.reached)

@@ -644,7 +644,10 @@ class Context:
             else:  # past what the walk settles cheaply: the loop's own sets take over
                 self.record(stage, len(current), Status.TIMEOUT, e.seconds, how, kept=current)
                 return None
-            border = border_objects(self.task, current, e.reached)
+            try:
+                border = border_objects(self.task, current, e.reached, deadline=time.monotonic() + self.time_left(until))
+            except GroundingTimeout:
+                return None
             if not border:
                 return None
             median = statistics.median(border.values())

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 from ..errors import UnsupportedProblemError
 from .grounding import estimate_ground_actions
-from .instantiate import instantiate, static_predicates
+from .instantiate import GroundingTimeout, instantiate, static_predicates
 from .model import EQUALITY, Fact, Task
 
 #: states between two looks at the clock
@@ -168,12 +168,16 @@ def explore(task: Task, max_states: int = 20000, max_seconds: float = 1.0) -> Ex
     return done(None, True, len(parent))
 
 
-def border_objects(task: Task, keep: Iterable[str], reached: Iterable[Fact]) -> dict[str, int]:
+def border_objects(task: Task, keep: Iterable[str], reached: Iterable[Fact],
+                   deadline: float | None = None) -> dict[str, int]:
     """The excluded objects of ground actions of ``task`` that are applicable at the border of the
     sub-task on ``keep``: they use a kept object, their preconditions over kept objects are all in
     ``reached`` (the facts of some reachable state of the sub-task) and the others hold initially.
     Each is mapped to the ground operators it would add to the set (:func:`estimate_ground_actions`,
-    cheapest first)."""
+    cheapest first).  With a ``deadline`` (a ``time.monotonic()`` value): past it, no grounding is
+    started (:class:`~.instantiate.GroundingTimeout`), and objects not yet costed are left out."""
+    if deadline is not None and time.monotonic() > deadline:
+        raise GroundingTimeout("no time left to look for the border")
     kept = frozenset(keep) | task.protected_objects
     static = static_predicates(task)
     reached = frozenset(reached)
@@ -188,8 +192,12 @@ def border_objects(task: Task, keep: Iterable[str], reached: Iterable[Fact]) -> 
         return replace(a, preconditions=pre, add_effects=(), del_effects=())
 
     probe = replace(task, init=init, actions=tuple(probe_schema(a) for a in task.actions), _memo={})
-    found = {v for _, values in instantiate(probe).actions
+    found = {v for _, values in instantiate(probe, deadline=deadline).actions
              if any(v in kept for v in values) for v in values if v not in kept}
     base = estimate_ground_actions(task, kept)
-    return dict(sorted(((o, estimate_ground_actions(task, kept | {o}) - base) for o in found),
-                       key=lambda item: (item[1], item[0])))
+    costs = []
+    for o in sorted(found):
+        if deadline is not None and time.monotonic() > deadline:
+            break
+        costs.append((o, estimate_ground_actions(task, kept | {o}) - base))
+    return dict(sorted(costs, key=lambda item: (item[1], item[0])))
