@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from conftest import DATA, MAZE_DOMAIN, REPO, FakeClock, shared_path, up_problem, up_validate
-from test_relaxed_exploration import ACTIONS, DOMAIN, STATIC
+from test_relaxed_exploration import ACTIONS, DOMAIN, STATIC, tasks
 from up_llmflax.errors import ConfigError, UnsupportedProblemError
 from up_llmflax.loop import Budget, run_loop
 from up_llmflax.planners import PlanOutcome, SubtaskPlanner
@@ -77,19 +77,10 @@ def parsed(objects, init, goal):
 
 @st.composite
 def tasks_with_goals(draw):
-    """Random ``mix`` tasks small enough for the reference search (a few thousand states)."""
-    places = ["depot"] + [f"p{i}" for i in range(draw(st.integers(1, 3)))]
-    trucks = [f"t{i}" for i in range(draw(st.integers(1, 2)))]
-    packages = [f"k{i}" for i in range(draw(st.integers(1, 3)))]
-    init = {("road", a, b) for a in places for b in places if draw(st.booleans())}
-    init |= {("big", t) for t in trucks if draw(st.booleans())}
-    for t in trucks:
-        init.add(("at", t, draw(st.sampled_from(places))))
-    for k in packages:
-        where = draw(st.sampled_from(places + trucks))
-        init.add(("in", k, where) if where in trucks else ("at", k, where))
-    objects = {**dict.fromkeys(places[1:], "place"), **dict.fromkeys(trucks, "truck"),
-               **dict.fromkeys(packages, "package")}
+    """Random ``mix`` tasks small enough for the reference search (a few thousand states), with goals."""
+    objects, init = draw(tasks(places=3, trucks=2, packages=3))
+    packages = sorted(o for o, t in objects.items() if t == "package")
+    places = ["depot"] + sorted(o for o, t in objects.items() if t == "place")
     goal = {("at", k, draw(st.sampled_from(places))) for k in packages if draw(st.booleans())}
     if draw(st.booleans()):
         goal.add(("done", draw(st.sampled_from(packages))))

@@ -85,10 +85,11 @@ def reference_h_add(objects: dict[str, str], init: set[tuple]) -> dict[tuple, fl
 
 
 @st.composite
-def tasks(draw):
-    places = ["depot"] + [f"p{i}" for i in range(draw(st.integers(1, 4)))]
-    trucks = [f"t{i}" for i in range(draw(st.integers(1, 3)))]
-    packages = [f"k{i}" for i in range(draw(st.integers(1, 5)))]
+def tasks(draw, places: int = 4, trucks: int = 3, packages: int = 5):
+    """Random ``mix`` tasks with up to this many places (besides the depot), trucks and packages."""
+    places = ["depot"] + [f"p{i}" for i in range(draw(st.integers(1, places)))]
+    trucks = [f"t{i}" for i in range(draw(st.integers(1, trucks)))]
+    packages = [f"k{i}" for i in range(draw(st.integers(1, packages)))]
     init = {("road", a, b) for a in places for b in places if draw(st.booleans())}
     init |= {("big", t) for t in trucks if draw(st.booleans())}
     for t in trucks:

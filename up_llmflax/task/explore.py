@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import time
 from collections import Counter, deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
 from ..errors import UnsupportedProblemError
 from .grounding import estimate_ground_actions
 from .instantiate import GroundingTimeout, instantiate, static_predicates
-from .model import EQUALITY, Fact, Task
+from .model import EQUALITY, Fact, Task, ground_fact
 
 #: states between two looks at the clock
 _CHECK_EVERY = 256
@@ -60,10 +60,6 @@ class _Op:
     dele: frozenset[Fact]
 
 
-def _ground(fact: Fact, binding: Mapping[str, str]) -> Fact:
-    return (fact[0], *(binding.get(a, a) for a in fact[1:]))
-
-
 def _operators(task: Task, actions, static: frozenset[str]) -> list[_Op]:
     ops = []
     for si, values in actions:
@@ -71,10 +67,10 @@ def _operators(task: Task, actions, static: frozenset[str]) -> list[_Op]:
         b = {p: v for (p, _), v in zip(a.parameters, values)}
         fluent = [lit for lit in a.preconditions if lit.fact[0] != EQUALITY and lit.fact[0] not in static]
         ops.append(_Op((a.name, *values),
-                       frozenset(_ground(lit.fact, b) for lit in fluent if lit.positive),
-                       frozenset(_ground(lit.fact, b) for lit in fluent if not lit.positive),
-                       frozenset(_ground(f, b) for f in a.add_effects),
-                       frozenset(_ground(f, b) for f in a.del_effects)))
+                       frozenset(ground_fact(lit.fact, b) for lit in fluent if lit.positive),
+                       frozenset(ground_fact(lit.fact, b) for lit in fluent if not lit.positive),
+                       frozenset(ground_fact(f, b) for f in a.add_effects),
+                       frozenset(ground_fact(f, b) for f in a.del_effects)))
     return ops
 
 

@@ -123,6 +123,11 @@ class ActionSchema:
         return {a for f in facts for a in f[1:] if not a.startswith("?") and a not in bound}
 
 
+def ground_fact(fact: Fact, binding: Mapping[str, str]) -> Fact:
+    """``fact`` with its variables replaced by their values in ``binding`` (constants stay)."""
+    return (fact[0], *(binding.get(a, a) for a in fact[1:]))
+
+
 def top_literals(condition: Formula | None) -> tuple[Literal, ...]:
     """The literals that must hold whatever else the condition says: its top-level conjuncts."""
     if condition is None:

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from itertools import product
 
-from .model import EQUALITY, ActionSchema, Task
+from .model import EQUALITY, ActionSchema, Task, ground_fact
 
 
 @dataclass(frozen=True)
@@ -27,12 +27,8 @@ class PlanCheck:
         return self.valid
 
 
-def _ground(fact, binding: Mapping[str, str]) -> tuple:
-    return (fact[0],) + tuple(binding.get(a, a) for a in fact[1:])
-
-
 def _holds_literal(lit, binding, state) -> bool:
-    g = _ground(lit.fact, binding)
+    g = ground_fact(lit.fact, binding)
     holds = (g[1] == g[2]) if g[0] == EQUALITY else (g in state)
     return holds == lit.positive
 
@@ -67,9 +63,9 @@ def holds(task: Task, f, binding: Mapping[str, str], state) -> bool:
 def _effects(task: Task, effects, binding, state, adds: set, dels: set) -> None:
     for e in effects:
         if e[0] == "add":
-            adds.add(_ground(e[1], binding))
+            adds.add(ground_fact(e[1], binding))
         elif e[0] == "del":
-            dels.add(_ground(e[1], binding))
+            dels.add(ground_fact(e[1], binding))
         elif e[0] == "when":
             if holds(task, e[1], binding, state):
                 _effects(task, e[2], binding, state, adds, dels)
@@ -83,7 +79,7 @@ def _cost(task: Task, act: ActionSchema, binding) -> float:
         return 0.0
     if not isinstance(act.cost, tuple):
         return float(act.cost)
-    term = _ground(act.cost, binding)
+    term = ground_fact(act.cost, binding)
     if term not in task.numeric:
         raise KeyError(" ".join(term))
     return task.numeric[term]
@@ -115,7 +111,7 @@ def check_plan(task: Task, steps: Sequence[tuple[str, ...]], states: list[frozen
         shown = " ".join(step)
         for lit in act.preconditions:
             if not _holds_literal(lit, binding, state):
-                g = " ".join(_ground(lit.fact, binding))
+                g = " ".join(ground_fact(lit.fact, binding))
                 return PlanCheck(False, f"step {i} ({shown}): precondition {'' if lit.positive else 'not '}({g}) does not hold", i)
         if act.condition is not None and not holds(task, act.condition, binding, state):
             return PlanCheck(False, f"step {i} ({shown}): its precondition does not hold", i)
@@ -127,8 +123,8 @@ def check_plan(task: Task, steps: Sequence[tuple[str, ...]], states: list[frozen
             adds, dels = set(), set()
             _effects(task, act.effects, binding, state, adds, dels)
         else:
-            adds = {_ground(f, binding) for f in act.add_effects}
-            dels = {_ground(f, binding) for f in act.del_effects}
+            adds = {ground_fact(f, binding) for f in act.add_effects}
+            dels = {ground_fact(f, binding) for f in act.del_effects}
         state.difference_update(dels)
         state.update(adds)
         if states is not None:
