@@ -233,14 +233,13 @@ class Budget:
     #: (:attr:`~.planners.cost.CostModel.strict`); false: from every call of 500 operators or more,
     #: the behaviour before, where our grounding of small sets (faster than the start-up) made
     #: operators look free: a 293 046-operator MazeNamo 15x15 full task predicted at 0.8 s (it took
-    #: 22 s) and a 20 900-operator set at 0.2 s, cut in its translation at ``cap_min``.  On generated
-    #: problems (our seeds; one interleaved run): MazeNamo 15x15 1-3-0 (2.0 s against 26.0 s: that
-    #: set, now capped at 3 s, solves), 10x10 1-33-0, 12x12 0-4-1; SokomindPlus 15x15 0-10-2 (larger
-    #: caps on sets whose search is cut anyway, 2-3 s lost).  Off by default all the same: on the
-    #: MazeNamo dev sets (held out) it solved 71/80 against 73/80 (2-73-5), losing a 12x12 expert and
-    #: a 15x15 hard problem the predictions before solved; the loop's other choices (``cap_min``, the
-    #: time kept for the full task) were tuned on the predictions before and are not retuned yet
-    cost_strict: bool = False
+    #: 22 s) and a 20 900-operator set at 0.2 s, cut in its translation at ``cap_min``.  Retuned on
+    #: generated problems (our seeds; one interleaved run per set, with ``cap_min`` 0.5, 0.75 and
+    #: 1.5 and ``search_bound_share`` 0.5 and 0.75 beside it): against false, MazeNamo 12x12/15x15
+    #: 2-11-4 (sum 185 s against 193 s; its one large win 1.6 s against 17.5 s), 10x10 2-32-0,
+    #: SokomindPlus 15x15 1-11-0; the other values of ``cap_min`` and
+    #: ``search_bound_share`` did not do better beside it (docs/BENCHMARKS.md)
+    cost_strict: bool = True
     #: ours, off by default: the first pruned set proven unsolvable although its relaxed goal is
     #: reachable (in Step 1, else in Step 3) starts a border walk (:meth:`Context.border_walk`): the
     #: set's states are enumerated, the excluded objects of the actions applicable at the border

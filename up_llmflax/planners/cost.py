@@ -68,8 +68,8 @@ class CostModel:
     #: noise: our grounding of a 1 000-operator MazeNamo set takes less than the start-up, which
     #: made the operators look free), and the search share only from calls that settled their task
     #: (a search cut off on a small unsolvable set says nothing about the full task's search).
-    #: False (the loop's default, ``Budget.cost_strict``): every call with 500 operators or more
-    #: teaches both
+    #: False (the behaviour before; the loop's default is true, ``Budget.cost_strict``): every call
+    #: with 500 operators or more teaches both
     strict: bool = False
     _estimates: dict[frozenset[str], int] = field(default_factory=dict, repr=False)
     _ratios: list[tuple[int, float]] = field(default_factory=list, repr=False)   # (estimate, overcount)
