@@ -509,23 +509,3 @@ def test_a_try_that_would_cost_too_much_against_the_next_call_waits(maze10):
 def test_cut_retries_must_be_a_whole_number(value):
     with pytest.raises(ConfigError, match="cut_retries"):
         Budget(cut_retries=value)
-
-
-def test_share_start_ups_keeps_the_search_share_of_short_calls_out(maze10):
-    big = growing_sets(maze10)[-1]
-    short = PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 0.15, 12, "", 1200, 0.1, 0.03)   # 0.1 s: under 2 start-ups
-    long = PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 1.0, 12, "", 10_000, 0.5, 0.25)   # 0.5 s: over them
-    plain, guarded = CostModel(maze10, strict=True), CostModel(maze10, strict=True, share_start_ups=2.0)
-    for model in (plain, guarded):
-        model.observe(big, short, 5.0)
-    assert plain._shares == [pytest.approx(0.3)] and guarded._shares == []
-    assert guarded.predict(big) < plain.predict(big)  # the prior share (0.15) stands, not 0.3
-    guarded.observe(big, long, 5.0)
-    assert guarded._shares == [pytest.approx(0.5)]
-
-
-def test_share_start_ups_is_a_budget_parameter():
-    assert Budget().cost_share_start_ups == 0.0
-    for bad in (-1, True, "2"):
-        with pytest.raises(ConfigError, match="cost_share_start_ups"):
-            Budget(cost_share_start_ups=bad)

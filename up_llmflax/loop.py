@@ -240,10 +240,6 @@ class Budget:
     #: SokomindPlus 15x15 1-11-0; the other values of ``cap_min`` and
     #: ``search_bound_share`` did not do better beside it (docs/BENCHMARKS.md)
     cost_strict: bool = True
-    #: ours: the cost model learns the search share only from calls whose translator took at least
-    #: this many times its start-up (:attr:`~.planners.cost.CostModel.share_start_ups`); 0, from
-    #: every call of 500 operators or more (settled ones, with ``cost_strict``)
-    cost_share_start_ups: float = 0.0
     #: ours, off by default: the first pruned set proven unsolvable although its relaxed goal is
     #: reachable (in Step 1, else in Step 3) starts a border walk (:meth:`Context.border_walk`): the
     #: set's states are enumerated, the excluded objects of the actions applicable at the border
@@ -277,9 +273,6 @@ class Budget:
         if not (isinstance(self.search_bound_min, (int, float)) and not isinstance(self.search_bound_min, bool)
                 and self.search_bound_min >= 0):
             raise ConfigError(f"search_bound_min must be a number of seconds of at least 0, got {self.search_bound_min!r}")
-        if not (isinstance(self.cost_share_start_ups, (int, float)) and not isinstance(self.cost_share_start_ups, bool)
-                and self.cost_share_start_ups >= 0):
-            raise ConfigError(f"cost_share_start_ups must be a number of at least 0, got {self.cost_share_start_ups!r}")
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
@@ -368,8 +361,7 @@ class Context:
     def __post_init__(self):
         if self.cost is None:
             priors = getattr(self.planner, "cost_priors", None)  # a planner of a test may lack the hook
-            self.cost = CostModel(self.task, **(priors(self.task) if priors else {}), strict=self.budget.cost_strict,
-                                  share_start_ups=self.budget.cost_share_start_ups)
+            self.cost = CostModel(self.task, **(priors(self.task) if priors else {}), strict=self.budget.cost_strict)
 
     @property
     def deadline(self) -> float:

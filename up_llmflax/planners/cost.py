@@ -71,11 +71,6 @@ class CostModel:
     #: False (the behaviour before; the loop's default is true, ``Budget.cost_strict``): every call
     #: with 500 operators or more teaches both
     strict: bool = False
-    #: learn the search share only from calls whose translator took at least this many start-ups
-    #: (0: from every call of 500 operators or more, settled when ``strict``).  A share of two
-    #: timings a tenth of a second long, read off FD's log in hundredths, is noise: a 1 200-operator
-    #: MazeNamo call (search 0.02-0.03 s against 0.1 s) moved the next set's prediction by a tenth
-    share_start_ups: float = 0.0
     _estimates: dict[frozenset[str], int] = field(default_factory=dict, repr=False)
     _ratios: list[tuple[int, float]] = field(default_factory=list, repr=False)   # (estimate, overcount)
     _speeds: list[float] = field(default_factory=list, repr=False)               # seconds per operator
@@ -133,8 +128,7 @@ class CostModel:
             if ops >= 500 and (not self.strict or translate >= STRICT_START_UPS * self.start_up):
                 self._speeds.append(max(1e-6, (translate - self.start_up) / ops))
             settled = outcome.status == Status.SOLVED or outcome.status.unsolvable  # its search ran to its end
-            if ops >= 500 and outcome.search_seconds is not None and (not self.strict or settled) \
-                    and translate >= self.share_start_ups * self.start_up:
+            if ops >= 500 and outcome.search_seconds is not None and (not self.strict or settled):
                 # (not strict: a search cut off by the limit took at least that long, a lower bound)
                 self._shares.append(outcome.search_seconds / max(0.05, translate))
         if outcome.status == Status.TIMEOUT:
