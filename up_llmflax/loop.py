@@ -234,10 +234,10 @@ class Budget:
     #: the behaviour before, where our grounding of small sets (faster than the start-up) made
     #: operators look free: a 293 046-operator MazeNamo 15x15 full task predicted at 0.8 s (it took
     #: 22 s) and a 20 900-operator set at 0.2 s, cut in its translation at ``cap_min``.  Retuned on
-    #: generated problems (our seeds; one interleaved run per set, with ``cap_min`` 0.5, 0.75 and
-    #: 1.5 and ``search_bound_share`` 0.5 and 0.75 beside it): against false, MazeNamo 12x12/15x15
-    #: 2-11-4 (sum 185 s against 193 s; its one large win 1.6 s against 17.5 s), 10x10 2-32-0,
-    #: SokomindPlus 15x15 1-11-0; the other values of ``cap_min`` and
+    #: generated problems (our seeds; interleaved runs per set, with ``cap_min`` 1.5 and
+    #: ``search_bound_share`` 0.5 beside it, and ``cap_min`` 0.5 in a second run): against false,
+    #: MazeNamo 12x12/15x15 2-11-4 (sum 185 s against 193 s; its one large win 1.6 s against
+    #: 17.5 s), 10x10 2-32-0, SokomindPlus 15x15 1-11-0; the other values of ``cap_min`` and
     #: ``search_bound_share`` did not do better beside it (docs/BENCHMARKS.md)
     cost_strict: bool = True
     #: ours, off by default: the first pruned set proven unsolvable although its relaxed goal is
