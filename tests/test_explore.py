@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import tempfile
+import time
 from collections import deque
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from up_llmflax.rules import load_rules
 from up_llmflax.task.explore import border_objects, explore
 from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.task.from_up import task_from_up
+from up_llmflax.task.instantiate import GroundingTimeout
 from up_llmflax.task.validate import check_plan
 
 MAZE_RULES = REPO / "domains" / "mazenamo" / "rules" / "manual.json"
@@ -194,9 +196,6 @@ def test_border_walk_must_be_true_or_false():
 
 
 def test_a_border_past_its_deadline_is_cut_short():
-    import time
-
-    from up_llmflax.task.instantiate import GroundingTimeout
     task = task_from_pddl(MAZE_DOMAIN, DATA / "maze3" / "problem.pddl")
     keep = {"r", "p0", "p6"}
     e = explore(task.restrict(keep))

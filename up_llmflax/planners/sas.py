@@ -43,7 +43,7 @@ from fast_downward.translate.variable_order import CausalGraph
 from ..errors import UnsupportedProblemError
 from ..task.generated import define
 from ..task.instantiate import Grounding
-from ..task.model import EQUALITY, Task
+from ..task.model import EQUALITY, Task, ground_fact
 from .mutexes import choose_groups, ground_groups
 
 
@@ -80,7 +80,7 @@ def _cost(task: Task, schema, args: tuple[str, ...], has_costs: bool) -> int:
         return 0 if has_costs else 1
     if isinstance(cost, tuple):
         binding = dict(zip((p for p, _ in schema.parameters), args))
-        term = (cost[0], *(binding.get(a, a) for a in cost[1:]))
+        term = ground_fact(cost, binding)
         if term not in task.numeric:
             raise UnsupportedProblemError(f"action {schema.name} {' '.join(args)}: no value for its cost {term}")
         cost = task.numeric[term]
