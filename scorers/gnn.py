@@ -174,9 +174,10 @@ class GNNScorer(Scorer):
         if self.meta.get("domain_fingerprint") != fp:
             raise ScorerError(f"{self.path or 'model'}: trained for domain '{self.meta.get('domain_name')}' "
                               f"({self.meta.get('domain_fingerprint')}), not for this problem's ({fp})")
-        g = encode(task, self.schema)
+        g = encode(task, self.schema, time_limit)
         probs = numpy_forward(self.weights, self.steps, g)
-        return Scores({o: float(p) for o, p in zip(g.objects, probs)})
+        info = {"features": "+".join(self.schema.features)} if self.schema.features else {}
+        return Scores({o: float(p) for o, p in zip(g.objects, probs)}, info)
 
 
 def load_scorer(model: str | Path | None = None, fingerprint: str | None = None, cache_size: int = 32) -> GNNScorer:

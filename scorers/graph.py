@@ -5,7 +5,8 @@ One node per object.  Node features, in this order:
 * the object's type and all its ancestors (multi-hot over the domain's types, root excluded);
 * the unary facts it is in, in the initial state (multi-hot over the unary predicates);
 * the unary goal literals it is in (same width);
-* two flags: it is named by the goal, it is a domain constant.
+* two flags: it is named by the goal, it is a domain constant;
+* the extra features the schema names (:mod:`scorers.features`, e.g. ``relaxed``), if any.
 
 Edges, for every fact of arity n ≥ 2 and every ordered pair of argument positions (i, j), i ≠ j,
 from argument i to argument j, with a one-hot feature for the channel (predicate, i, j); binary
@@ -30,6 +31,8 @@ import numpy as np
 from up_llmflax.task import ROOT_TYPE as ROOT
 from up_llmflax.task import type_ancestors
 
+from .features import feature_width, node_features
+
 
 @dataclass(frozen=True)
 class GraphSchema:
@@ -37,34 +40,46 @@ class GraphSchema:
     unary: tuple[str, ...]
     nullary: tuple[str, ...]
     channels: tuple[tuple[str, int, int], ...]  # (predicate, i, j)
+    features: tuple[str, ...] = ()  # extra node features (scorers.features), appended in this order
 
     @classmethod
-    def from_task(cls, task) -> "GraphSchema":
+    def from_task(cls, task, features: tuple[str, ...] = ()) -> "GraphSchema":
         preds = sorted(task.predicates.items())
+        feature_width(features)  # an unknown name is an error here, not at the first encoding
         return cls(
             types=tuple(sorted(t for t in task.types if t != ROOT)),
             unary=tuple(p for p, a in preds if len(a) == 1),
             nullary=tuple(p for p, a in preds if len(a) == 0),
             channels=tuple((p, i, j) for p, a in preds if len(a) >= 2
                            for i, j in permutations(range(len(a)), 2)),
+            features=tuple(features),
         )
 
     @property
-    def node_dim(self) -> int:
+    def base_dim(self) -> int:
         return len(self.types) + 2 * len(self.unary) + 2 + 2 * len(self.nullary)
+
+    @property
+    def node_dim(self) -> int:
+        return self.base_dim + feature_width(self.features)
 
     @property
     def edge_dim(self) -> int:
         return 2 * len(self.channels)
 
     def to_json(self) -> dict:
-        return {"types": list(self.types), "unary": list(self.unary), "nullary": list(self.nullary),
-                "channels": [list(c) for c in self.channels]}
+        d = {"types": list(self.types), "unary": list(self.unary), "nullary": list(self.nullary),
+             "channels": [list(c) for c in self.channels]}
+        if self.features:  # absent for models without extra features (their files predate them)
+            d["features"] = list(self.features)
+        return d
 
     @classmethod
     def from_json(cls, d: dict) -> "GraphSchema":
+        features = tuple(d.get("features", ()))
+        feature_width(features)
         return cls(tuple(d["types"]), tuple(d["unary"]), tuple(d["nullary"]),
-                   tuple(tuple(c) for c in d["channels"]))
+                   tuple(tuple(c) for c in d["channels"]), features)
 
     def fingerprint(self) -> str:
         return "sha256:" + hashlib.sha256(json.dumps(self.to_json(), sort_keys=True).encode()).hexdigest()[:32]
@@ -79,8 +94,9 @@ class Graph:
     edges: np.ndarray        # (E, edge_dim) float32
 
 
-def encode(task, schema: GraphSchema) -> Graph:
-    """The graph of ``task`` under ``schema`` (facts of predicates unknown to it are ignored)."""
+def encode(task, schema: GraphSchema, time_limit: float | None = None) -> Graph:
+    """The graph of ``task`` under ``schema`` (facts of predicates unknown to it are ignored);
+    ``time_limit`` bounds the extra features' computation (the relaxed scorer's exploration)."""
     objects = tuple(sorted(task.objects))
     index = {o: i for i, o in enumerate(objects)}
     t_idx = {t: i for i, t in enumerate(schema.types)}
@@ -125,7 +141,9 @@ def encode(task, schema: GraphSchema) -> Graph:
     for o in task.constants:
         if o in index:
             nodes[index[o], flag + 1] = 1.0
-    nodes[:, flag + 2:] = glob
+    nodes[:, flag + 2:schema.base_dim] = glob
+    if schema.features:
+        nodes[:, schema.base_dim:] = node_features(task, objects, schema.features, time_limit)
     edges = np.zeros((len(edge_ch), schema.edge_dim), dtype=np.float32)
     if edge_ch:
         edges[np.arange(len(edge_ch)), np.asarray(edge_ch)] = 1.0

@@ -106,13 +106,14 @@ def _bar(total: int, desc: str, enabled: bool):
     return tqdm(total=total, desc=desc, disable=not enabled, leave=False)
 
 
-def make_examples(domain: Path, solved: Sequence[tuple[Path, list | None]], schema: GraphSchema | None = None):
+def make_examples(domain: Path, solved: Sequence[tuple[Path, list | None]], schema: GraphSchema | None = None,
+                  features: tuple[str, ...] = ()):
     examples, tasks = [], []
     for path, plan in solved:
         if plan is None:
             continue
         task = task_from_pddl(domain, path)
-        schema = schema or GraphSchema.from_task(task)
+        schema = schema or GraphSchema.from_task(task, features)
         g = encode(task, schema)
         used = {a for step in plan for a in step[1:]} | task.goal_objects
         labels = np.asarray([1.0 if o in used else 0.0 for o in g.objects], dtype=np.float32)
@@ -160,14 +161,15 @@ def recall_table(scorer_fn, examples: Sequence[Example]) -> dict:
 def train(domain: Path, solved: Sequence[tuple[Path, list | None]], *, epochs: int = 40, batch_size: int = 8,
           lr: float = 1e-3, pos_weight: float = 10.0, val_fraction: float = 0.1, seed: int = 0,
           config: ModelConfig = ModelConfig(), progress: bool = True, report: TrainReport | None = None,
-          data_description: str = "") -> tuple[GNNScorer, TrainReport]:
-    """Label, split, fit and describe: the scorer and its report (see the module docstring)."""
+          data_description: str = "", features: Sequence[str] = ()) -> tuple[GNNScorer, TrainReport]:
+    """Label, split, fit and describe: the scorer and its report (see the module docstring).
+    ``features`` names extra node features (:mod:`scorers.features`) the model is trained with."""
     torch = _torch()
     report = report or TrainReport()
     random.seed(seed)
     np.random.seed(seed)
     torch.manual_seed(seed)
-    examples, tasks, schema = make_examples(domain, solved)
+    examples, tasks, schema = make_examples(domain, solved, features=tuple(features))
     order = list(range(len(examples)))
     random.Random(seed).shuffle(order)
     n_val = max(1, int(round(val_fraction * len(examples)))) if len(examples) > 1 else 0

@@ -153,3 +153,57 @@ def test_gnn_without_a_model_for_the_domain_is_a_clear_error():
     with pytest.raises(ConfigError, match="no model ships for domain 'doors'"):
         LLMFlaxPlanner(scorer="gnn").scorer_for(t)
     assert LLMFlaxPlanner().scorer_for(t).name == "relaxed"  # auto: the training-free scorer, not uniform
+
+
+def test_relaxed_node_features_are_the_relaxed_scorers_and_an_unknown_feature_is_an_error():
+    from scorers.structural import RelaxedScorer
+    from up_llmflax.task.from_pddl import task_from_pddl
+
+    t = task_from_pddl(MAZE_DOMAIN, shared_path("benchmarks", "mazenamo", "train_8x8", "problem_0.pddl"))
+    plain, rich = GraphSchema.from_task(t), GraphSchema.from_task(t, ("relaxed",))
+    assert rich.node_dim == plain.node_dim + 2 and rich.base_dim == plain.node_dim
+    assert "features" not in plain.to_json()  # the files of models without extra features are unchanged
+    assert GraphSchema.from_json(rich.to_json()) == rich and rich.fingerprint() != plain.fingerprint()
+    g0, g1 = encode(t, plain), encode(t, rich)
+    assert np.array_equal(g1.nodes[:, :plain.node_dim], g0.nodes) and np.array_equal(g1.edges, g0.edges)
+    relaxed = RelaxedScorer().score(t).values
+    assert np.allclose(g1.nodes[:, plain.node_dim], [relaxed[o] for o in g1.objects])
+    level = g1.nodes[:, plain.node_dim + 1]
+    assert ((0 <= level) & (level <= 1)).all()
+    order = np.argsort([relaxed[o] for o in g1.objects])
+    assert (np.diff(level[order]) <= 1e-6).all()  # the level falls as the score rises
+    with pytest.raises(ScorerError, match="node feature 'nope' is unknown"):
+        GraphSchema.from_task(t, ("nope",))
+    with pytest.raises(ScorerError, match="node feature 'nope' is unknown"):
+        GraphSchema.from_json({**plain.to_json(), "features": ["nope"]})
+
+
+def test_a_model_trained_with_relaxed_features_keeps_them_through_save_and_load(trained, tmp_path):
+    from up_llmflax.task.from_pddl import task_from_pddl
+
+    _, _, solved, _ = trained
+    scorer, report = train(MAZE_DOMAIN, solved, epochs=3, seed=0, config=ModelConfig(hidden=16, steps=2),
+                           progress=False, val_fraction=0.25, features=("relaxed",))
+    assert scorer.schema.features == ("relaxed",) and scorer.meta["schema"]["features"] == ["relaxed"]
+    scorer.save(tmp_path / "r.npz")
+    task = task_from_pddl(MAZE_DOMAIN, solved[0][0])
+    back = GNNScorer.load(tmp_path / "r.npz", task.predicates_fingerprint())
+    assert back.schema == scorer.schema
+    answer = back.score(task)
+    assert answer.values == scorer.score(task).values and answer.info == {"features": "relaxed"}
+    assert all(0.0 <= v <= 1.0 for v in answer.values.values())
+
+
+def test_train_gnn_command_writes_a_model_with_features_and_names_an_unknown_feature(tmp_path, capsys):
+    from up_llmflax.cli import main
+
+    files = [shared_path("benchmarks", "mazenamo", "train_8x8", f"problem_{i}.pddl") for i in range(3)]
+    out = tmp_path / "m.npz"
+    assert main(["train-gnn", str(MAZE_DOMAIN), *map(str, files), "-o", str(out), "--epochs", "2", "--hidden", "8",
+                 "--features", "relaxed", "-q"]) == 0
+    meta = json.loads((tmp_path / "m.meta.json").read_text())
+    assert meta["schema"]["features"] == ["relaxed"] and (tmp_path / "m.report.json").exists()
+    assert "solved 3/3 problems" in capsys.readouterr().out
+    assert main(["train-gnn", str(MAZE_DOMAIN), str(files[0]), "-o", str(tmp_path / "x.npz"), "--features", "bogus",
+                 "-q"]) == 1
+    assert "node feature 'bogus' is unknown" in capsys.readouterr().err and not (tmp_path / "x.plans.json").exists()

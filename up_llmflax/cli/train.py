@@ -12,6 +12,7 @@ import argparse
 import json
 from pathlib import Path
 
+from scorers.features import feature_width
 from scorers.gnn import ModelConfig
 from scorers.training import TrainReport, solve_dataset, train
 
@@ -29,6 +30,8 @@ def add_parser(sub) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--hidden", type=int, default=64)
     ap.add_argument("--steps", type=int, default=3, help="message-passing rounds")
+    ap.add_argument("--features", default="", metavar="NAME,...",
+                    help="extra node features to train with (relaxed: the relaxed scorer's score and level)")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--pos-weight", type=float, default=10.0)
     ap.add_argument("--val-fraction", type=float, default=0.1)
@@ -52,6 +55,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     files = problem_files(args.problems)[: args.limit] if args.limit else problem_files(args.problems)
     if not files:
         raise ScorerError("train-gnn: no problem files given")
+    features = tuple(f for f in args.features.split(",") if f)
+    feature_width(features)  # an unknown name fails here, before any solving
     out = Path(args.output)
     cache = Path(args.cache) if args.cache else out.with_suffix(".plans.json")
     solved, secs = solve_dataset(Path(args.domain), files, time_limit=args.time_limit, workers=args.workers,
@@ -63,7 +68,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     scorer, report = train(Path(args.domain), solved, epochs=args.epochs, lr=args.lr, pos_weight=args.pos_weight,
                            val_fraction=args.val_fraction, seed=args.seed,
                            config=ModelConfig(hidden=args.hidden, steps=args.steps), progress=not args.quiet,
-                           report=report, data_description=", ".join(map(str, args.problems)))
+                           report=report, data_description=", ".join(map(str, args.problems)),
+                           features=features)
     out.parent.mkdir(parents=True, exist_ok=True)
     scorer.save(out)
     out.with_suffix(".report.json").write_text(json.dumps(report.to_json(), indent=1) + "\n")
