@@ -207,3 +207,28 @@ def test_train_gnn_command_writes_a_model_with_features_and_names_an_unknown_fea
     assert main(["train-gnn", str(MAZE_DOMAIN), str(files[0]), "-o", str(tmp_path / "x.npz"), "--features", "bogus",
                  "-q"]) == 1
     assert "node feature 'bogus' is unknown" in capsys.readouterr().err and not (tmp_path / "x.plans.json").exists()
+
+
+def test_auto_picks_a_shipped_model_with_relaxed_features_and_gnn_the_plain_one(tmp_path, monkeypatch):
+    from up_llmflax import shipped
+    from up_llmflax.planner import LLMFlaxPlanner, model_choice
+    from up_llmflax.task.from_pddl import task_from_pddl
+
+    domain, problem = DATA / "doors" / "domain.pddl", DATA / "doors" / "problem.pddl"
+    t = task_from_pddl(domain, problem)
+    solved, _ = solve_dataset(domain, [problem], time_limit=30, workers=1, cache=tmp_path / "p.json", progress=False)
+    models = tmp_path / "shipped" / "doors" / "models"
+    models.mkdir(parents=True)
+    small = dict(epochs=1, config=ModelConfig(hidden=8, steps=1), progress=False, val_fraction=0.0)
+    train(domain, solved, **small)[0].save(models / "a-plain.npz")
+    monkeypatch.setenv("LLMFLAX_DOMAINS_PATH", str(tmp_path / "shipped"))
+    assert model_choice({}, t) is None and LLMFlaxPlanner().scorer_for(t).name == "relaxed"  # no refined model
+    assert model_choice({"scorer": "gnn"}, t) == models / "a-plain.npz"
+    train(domain, solved, features=("relaxed",), **small)[0].save(models / "b-relaxed.npz")
+    shipped._scan_models.cache_clear()  # the listing is read once per process; a model appeared
+    assert model_choice({}, t) == models / "b-relaxed.npz"
+    scorer = LLMFlaxPlanner().scorer_for(t)
+    assert scorer.name == "gnn" and scorer.schema.features == ("relaxed",)
+    assert model_choice({"scorer": "gnn"}, t) == models / "a-plain.npz"  # the paper's kind first
+    assert model_choice({"scorer": "combined"}, t) == models / "a-plain.npz"
+    assert model_choice({"scorer": "relaxed"}, t) is None and model_choice({"config": "pure"}, t) is None

@@ -40,11 +40,14 @@ DEFAULTS: dict[str, Any] = {
     # auto: the first artifact shipped for the domain (by predicate fingerprint), else rules synthesized
     # in-process from the domain's actions (as rules generate --source analytic makes them, cached per domain)
     "rules": "auto",        # auto | none | <tag of a shipped artifact, e.g. manual> | <path> | RuleSet
-    # auto: relaxed (training-free), or gnn when scorer_model is given; config full: llm.  Relaxed
-    # rather than a shipped GNN because on problems generated for tuning (our own seeds, not the dev
-    # sets) it solved as many or more in one interleaved run: SokomindPlus 15x15 8/8 vs 7/8, 20x20
-    # 4/6 vs 4/6, DifficultLogistics 4/5 vs 4/5, MazeNamo 12x12 9/10 vs 9/10, 15x15 10/10 vs 10/10
-    # (median 1.4 s vs 2.6 s).  scorer="gnn" uses the shipped model.
+    # auto: a shipped GNN trained on top of the relaxed scorer (features "relaxed": MazeNamo's
+    # relaxed-gnn), else relaxed (training-free); gnn when scorer_model is given; config full: llm.
+    # Relaxed rather than a plain shipped GNN because on problems generated for tuning (our own
+    # seeds, not the dev sets) it solved as many or more in one interleaved run: SokomindPlus 15x15
+    # 8/8 vs 7/8, 20x20 4/6 vs 4/6, DifficultLogistics 4/5 vs 4/5, MazeNamo 12x12 9/10 vs 9/10,
+    # 15x15 10/10 vs 10/10 (median 1.4 s vs 2.6 s).  MazeNamo's relaxed-gnn against relaxed, same
+    # kind of run: 12x12/15x15 loop-hard 11-5-1 (median 0.76 s vs 2.09 s), 12x12 any 4-24-2.
+    # scorer="gnn" uses the plain shipped model.
     "scorer": "auto",       # auto | a name of scorers.SCORERS | a Scorer
     "scorer_model": None,   # path of a GNN model file (implies scorer gnn)
     "scorer_options": None,
@@ -216,9 +219,9 @@ def model_choice(params: Mapping[str, Any], task: Task) -> Path | None:
         return None
     if p["scorer_model"] is not None:
         return Path(p["scorer_model"])
-    if spec == "auto":  # the training-free relaxed scorer, even where a model ships (see DEFAULTS)
-        return None
     shipped = models_for(task.predicates_fingerprint())
+    if spec == "auto":  # a shipped model that refines the relaxed scorer, else that scorer itself (see DEFAULTS)
+        shipped = [m for m in shipped if "relaxed" in m.features]
     return shipped[0].path if shipped else None
 
 

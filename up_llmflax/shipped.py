@@ -79,14 +79,18 @@ class ShippedModel:
     path: Path
     domain_name: str
     fingerprint: str
+    features: tuple[str, ...] = ()  # extra node features it was trained with (scorers.features)
 
 
 @lru_cache(maxsize=8)
 def _scan_models(dirs: tuple[Path, ...]) -> tuple[ShippedModel, ...]:
     return _heads(dirs, "*/models/*.meta.json", "model description", lambda meta, head: ShippedModel(
-        meta.with_name(head["model_file"]), head["domain_name"], head["domain_fingerprint"]))
+        meta.with_name(head["model_file"]), head["domain_name"], head["domain_fingerprint"],
+        tuple(head["schema"].get("features", ()))))
 
 
 def models_for(fingerprint: str) -> list[ShippedModel]:
-    """Shipped GNN models trained for a domain (by predicate fingerprint)."""
-    return [m for m in _scan_models(tuple(domain_dirs())) if m.fingerprint == fingerprint and m.path.is_file()]
+    """Shipped GNN models trained for a domain (by predicate fingerprint): those without extra node
+    features (the paper's kind) first, then by file name."""
+    found = [m for m in _scan_models(tuple(domain_dirs())) if m.fingerprint == fingerprint and m.path.is_file()]
+    return sorted(found, key=lambda m: (bool(m.features), m.path.name))
