@@ -15,7 +15,7 @@ not the only one, so a set may solve before it is covered.
 
 A scorer is ``NAME`` or ``NAME=MODEL`` (``gnn``, ``combined``: the GNN model file).  Dev sets
 (folders named ``dev_*``) are refused: measure on training sets and generated problems.
-``-o FILE`` writes the per-problem figures as JSON lines.
+The tables go to stdout; ``-o FILE`` writes the per-problem figures as JSON lines.
 """
 
 from __future__ import annotations
@@ -36,7 +36,6 @@ from up_llmflax.cli.train import problem_files
 from up_llmflax.errors import ConfigError
 from up_llmflax.task.from_pddl import task_from_pddl
 
-log = logging.getLogger("scorer_recall")
 
 
 def make_scorer(spec: str):
@@ -80,7 +79,7 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("-o", "--output", help="per-problem rows as JSON lines")
     args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
+    logging.basicConfig(level=logging.WARNING, format="%(message)s")
     for p in args.problems:
         if any(part.startswith("dev_") for part in Path(p).resolve().parts):
             raise ConfigError(f"{p}: a dev set; measure scorers on training sets or generated problems")
@@ -88,7 +87,7 @@ def main(argv=None) -> int:
     solved, _ = solve_dataset(Path(args.domain), files, time_limit=args.time_limit, workers=args.workers,
                               cache=Path(args.plans), progress=False)
     solved = [(p, plan) for p, plan in solved if plan is not None]
-    log.info("%d of %d problems have a plan", len(solved), len(files))
+    print(f"{len(solved)} of {len(files)} problems have a plan")
     out = open(args.output, "w") if args.output else None
     for spec in args.scorer:
         scorer = make_scorer(spec)
@@ -102,7 +101,7 @@ def main(argv=None) -> int:
             rows.append(problem_row(scores, sorted(task.objects), positives & task.objects.keys()))
             if out:
                 out.write(json.dumps({"scorer": spec, "problem": str(path), **rows[-1]}) + "\n")
-        log.info("\n".join(table(spec, rows, seconds)))
+        print("\n".join(table(spec, rows, seconds)))
     if out:
         out.close()
     return 0
