@@ -13,7 +13,8 @@ objects kept by the highest threshold that holds the whole plan, per problem (it
 quartiles): the size of the first Step-1 set that contains a known plan.  The plan is one plan,
 not the only one, so a set may solve before it is covered.
 
-A scorer is ``NAME`` or ``NAME=MODEL`` (``gnn``, ``combined``: the GNN model file).  Dev sets
+A scorer is ``NAME`` or ``NAME=MODEL`` (``gnn``, ``combined``: the GNN model file), built as the
+planner builds it for ``scorer=NAME`` (``auto``: what the planner uses by default for the domain).  Dev sets
 (folders named ``dev_*``) are refused: measure on training sets and generated problems.
 The tables go to stdout; ``-o FILE`` writes the per-problem figures as JSON lines.
 """
@@ -30,28 +31,23 @@ from pathlib import Path
 
 import numpy as np
 
-from scorers import get_scorer
-from scorers.training import THRESHOLDS, solve_dataset
+from scorers.training import THRESHOLDS, solve_dataset, threshold_row
 from up_llmflax.cli.train import problem_files
 from up_llmflax.errors import ConfigError
+from up_llmflax.planner import LLMFlaxPlanner
 from up_llmflax.task.from_pddl import task_from_pddl
 
 
-
-def make_scorer(spec: str):
+def make_scorer(spec: str, task):
+    """The scorer the planner builds for ``scorer=NAME`` (and ``scorer_model=MODEL``) on ``task``'s domain."""
     name, _, model = spec.partition("=")
-    if name == "combined":
-        return get_scorer("combined", parts=(get_scorer("gnn", model=model), get_scorer("relaxed")))
-    return get_scorer(name, model=model) if model else get_scorer(name)
+    return LLMFlaxPlanner(scorer=name, **({"scorer_model": model} if model else {})).scorer_for(task)
 
 
 def problem_row(scores: dict, objects, positives: set) -> dict:
     values = np.asarray([scores[o] for o in objects])
     pos = np.asarray([o in positives for o in objects])
-    row = {"objects": len(objects), "plan_objects": int(pos.sum())}
-    for q in THRESHOLDS:
-        keep = values >= q
-        row[str(q)] = (float((keep & pos).sum() / max(pos.sum(), 1)), bool(np.all(keep[pos])), float(keep.mean()))
+    row = {"objects": len(objects), "plan_objects": int(pos.sum()), **threshold_row(values, pos)}
     low = values[pos].min() if pos.any() else 1.0
     row["cover"] = float((values >= low).mean())  # the smallest score cut that holds the whole plan
     return row
@@ -88,12 +84,14 @@ def main(argv=None) -> int:
                               cache=Path(args.plans), progress=False)
     solved = [(p, plan) for p, plan in solved if plan is not None]
     print(f"{len(solved)} of {len(files)} problems have a plan")
+    if not solved:
+        return 1
     out = open(args.output, "w") if args.output else None
+    tasks = [task_from_pddl(args.domain, path) for path, _ in solved]
     for spec in args.scorer:
-        scorer = make_scorer(spec)
+        scorer = make_scorer(spec, tasks[0])
         rows, seconds = [], []
-        for path, plan in solved:
-            task = task_from_pddl(args.domain, path)
+        for (path, plan), task in zip(solved, tasks):
             t0 = time.monotonic()
             scores = scorer.score(task).values
             seconds.append(time.monotonic() - t0)

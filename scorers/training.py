@@ -141,21 +141,26 @@ def _batch(examples: Sequence[Example]):
             torch.from_numpy(cat(edges)), torch.from_numpy(cat(labels)))
 
 
+def threshold_row(values: np.ndarray, positive: np.ndarray) -> dict[str, tuple[float, bool, float]]:
+    """One problem, per Step-1 threshold: (recall of the plan objects ``positive``, whether all of them
+    are kept, the share of objects kept), for the objects' scores ``values``."""
+    row = {}
+    for q in THRESHOLDS:
+        keep = values >= q
+        row[str(q)] = (float((keep & positive).sum() / max(positive.sum(), 1)), bool(np.all(keep[positive])),
+                       float(keep.mean()))
+    return row
+
+
 def recall_table(scorer_fn, examples: Sequence[Example]) -> dict:
     """Per Step-1 threshold: mean recall of plan objects, share of problems fully covered, share kept."""
-    rows = {}
-    probs = [scorer_fn(ex.graph) for ex in examples]
-    for q in THRESHOLDS:
-        rec, cover, kept = [], [], []
-        for ex, p in zip(examples, probs):
-            keep = p >= q
-            pos = ex.labels > 0.5
-            rec.append(float((keep & pos).sum() / max(pos.sum(), 1)))
-            cover.append(float(np.all(keep[pos])))
-            kept.append(float(keep.mean()))
-        rows[str(q)] = {"recall": round(float(np.mean(rec)), 4), "covered": round(float(np.mean(cover)), 4),
-                        "kept": round(float(np.mean(kept)), 4)}
-    return rows
+    rows = [threshold_row(scorer_fn(ex.graph), ex.labels > 0.5) for ex in examples]
+    table = {}
+    for q in map(str, THRESHOLDS):
+        rec, cover, kept = zip(*(r[q] for r in rows))
+        table[q] = {"recall": round(float(np.mean(rec)), 4), "covered": round(float(np.mean(cover)), 4),
+                    "kept": round(float(np.mean(kept)), 4)}
+    return table
 
 
 def train(domain: Path, solved: Sequence[tuple[Path, list | None]], *, epochs: int = 40, batch_size: int = 8,
