@@ -250,6 +250,13 @@ class Budget:
     #: on most others where it ends without a plan: MazeNamo 12x12/15x15 2-8-7 (sum 180 s against
     #: 196 s), 10x10 1-27-6, SokomindPlus 15x15 1-7-4 (sum 106 s against 96 s); docs/BENCHMARKS.md
     border_walk: bool = False
+    #: ours, off (0): after Step 3's first set fails, Step 3 also plans on the relaxation's room:
+    #: every object the relaxation rules did not remove, with the rough plan's objects and what the
+    #: complementary rules bring with them (not with what they bring for the rest).  In
+    #: SokomindPlus that is every cell with only the goal boxes and the boxes on the rough plan's
+    #: cells movable: the others stay where they are, as walls.  Its call gets at least this share
+    #: of the time left for pruned sets (its search, not its grounding, is what it costs)
+    room_share: float = 0.0
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -273,6 +280,9 @@ class Budget:
         if not (isinstance(self.search_bound_min, (int, float)) and not isinstance(self.search_bound_min, bool)
                 and self.search_bound_min >= 0):
             raise ConfigError(f"search_bound_min must be a number of seconds of at least 0, got {self.search_bound_min!r}")
+        if not (isinstance(self.room_share, (int, float)) and not isinstance(self.room_share, bool)
+                and 0 <= self.room_share < 1):
+            raise ConfigError(f"room_share must be a share of the time in [0, 1), got {self.room_share!r}")
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
@@ -321,6 +331,7 @@ class Context:
     tried: dict[frozenset[str], float] = field(default_factory=dict)
     proven_unsolvable: bool = False
     rough: frozenset[str] = frozenset()  # objects of Step 2's rough plan
+    relaxed_away: frozenset[str] = frozenset()  # the objects the relaxation that gave it removed
     step1_timed_out: frozenset[str] = frozenset()  # the set Step 1 timed out on (what Stage 2 recovery reacts to)
     step2_min_seconds: float = 0.0        # Step 2 runs at least this long, past its deadline if need be
     errors: list[str] = field(default_factory=list)
@@ -538,11 +549,12 @@ class Context:
         return check.valid
 
     def subtask_attempt(self, stage: str, keep: frozenset[str], until: float, detail: str = "",
-                        cap_seconds: float | None = None, retry: bool = False):
+                        cap_seconds: float | None = None, aside: bool = False):
         """Plan on the sub-task over ``keep``; returns (outcome, plan): the outcome is None when the
         set was already tried with as much time, ``SKIPPED`` when it is predicted not to finish.
-        ``cap_seconds`` replaces a pruned call's cap; a ``retry`` (:meth:`retry_cut`) is not the
-        loop's last set (Grow grows from the set before it)."""
+        ``cap_seconds`` replaces a pruned call's cap; a set tried ``aside`` (a cut set's next try,
+        :meth:`retry_cut`, or Step 3's room) is not the loop's last set (Grow grows from the set
+        before it)."""
         sub = self.task.restrict(keep, name_suffix="_pruned")
         kept = frozenset(sub.objects)
         full = len(kept) == len(self.task.objects)
@@ -590,7 +602,7 @@ class Context:
         if out.status != Status.TIMEOUT:
             self.tried[kept] = float("inf")
         if not full:
-            if not retry:
+            if not aside:
                 self.last, self.last_outcome = kept, out
             if self.aware and timed_out_in_search(out):
                 self.cut[kept] = Cut(limit, self.cut[kept].retries if kept in self.cut else 0)
@@ -677,7 +689,7 @@ class Context:
         cut.retries += 1
         return self.subtask_attempt(stage, keep, self.deadline,
                                     f"try {cut.retries + 1} of a set cut after {cut.limit:.1f}s, {seconds:.1f}s now",
-                                    cap_seconds=seconds, retry=True)
+                                    cap_seconds=seconds, aside=True)
 
 
 class Step:
@@ -823,7 +835,7 @@ class Relaxation(Step):
             if out.status == Status.SOLVED:
                 if not check_plan(ctx.task, out.plan).valid:
                     rough = frozenset({a for step in out.plan for a in step[1:]} & ctx.task.objects.keys())
-                    ctx.rough = rough
+                    ctx.rough, ctx.relaxed_away = rough, relaxed.removed
                     ctx.objects = ctx.objects | rough
                     return None
                 return out.plan  # the rough plan happens to solve the real task
@@ -870,8 +882,22 @@ class Complementary(Step):
                 if plan is not None:
                     return plan
             if ctx.aware and out is not None and out.status != Status.SKIPPED:
-                return None  # the first failure hands over to Grow, which sizes the next step
+                return self._room(ctx, keep)  # then the first failure hands over to Grow
         return None
+
+    def _room(self, ctx: Context, tried: frozenset[str]):
+        """The relaxation's room (``Budget.room_share``) after the set ``tried`` failed: a plan or None."""
+        if not (ctx.budget.room_share > 0 and ctx.rough and ctx.relaxed_away) or ctx.proven_unsolvable:
+            return None
+        needed = complementary_expand(ctx.task, ctx.task.protected_objects | ctx.rough, ctx.rules.complementary)
+        keep = (ctx.everything - ctx.relaxed_away) | needed
+        if keep == ctx.everything or len(keep) <= len(tried):
+            return None
+        cap = max(ctx.pruned_cap(keep), ctx.budget.room_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
+        _, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline,
+                                      f"the relaxation's room, {len(ctx.relaxed_away - needed)} objects left as they are",
+                                      cap_seconds=cap, aside=True)
+        return plan
 
 
 class Grow(Step):
