@@ -882,12 +882,12 @@ class Complementary(Step):
                 if plan is not None:
                     return plan
             if ctx.aware and out is not None and out.status != Status.SKIPPED:
-                return self._room(ctx, keep)  # then the first failure hands over to Grow
-        return None
+                break  # the first failure hands over to Grow (after the room, when it is on)
+        return self._room(ctx, keep)
 
     def _room(self, ctx: Context, tried: frozenset[str]):
         """The relaxation's room (``Budget.room_share``) after the set ``tried`` failed: a plan or None."""
-        if not (ctx.budget.room_share > 0 and ctx.rough and ctx.relaxed_away) or ctx.proven_unsolvable:
+        if not (ctx.aware and ctx.budget.room_share > 0 and ctx.rough and ctx.relaxed_away) or ctx.proven_unsolvable:
             return None
         needed = complementary_expand(ctx.task, ctx.task.protected_objects | ctx.rough, ctx.rules.complementary)
         keep = (ctx.everything - ctx.relaxed_away) | needed

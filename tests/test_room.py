@@ -1,0 +1,136 @@
+"""Step 3's room (``Budget.room_share``): after Step 3's first set fails, the loop plans on every
+object the relaxation kept, with only the rough plan's relaxed-away objects brought back."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import REPO, FakeClock, up_validate
+from up_llmflax.errors import ConfigError
+from up_llmflax.generators.sokomindplus import SokoGrid, soko_to_pddl
+from up_llmflax.loop import Budget, run_loop
+from up_llmflax.planner import LLMFlaxPlanner
+from up_llmflax.planners import PlanOutcome, SubtaskPlanner
+from up_llmflax.results import Status
+from up_llmflax.rules.artifact import load_rules
+from up_llmflax.task.from_pddl import task_from_pddl
+from up_llmflax.task.from_up import task_from_up
+from up_llmflax.task.validate import check_plan
+
+SOKO_DOMAIN = REPO / "domains" / "sokomindplus" / "domain.pddl"
+SOKO_RULES = REPO / "domains" / "sokomindplus" / "rules" / "manual.json"
+
+# 6x6, cells row-major.  Row 1: the robot (6), the goal box b0 (7), an empty cell, the box b1 (9)
+# on the way to b0's goal cell (10).  Rows 0 and 2 are free; row 3 is wall; b2 and b3 stand in
+# row 4, out of the robot's reach, and row 5 is wall.
+#
+#   . . . . . .
+#   R G . b x .
+#   . . . . . .
+#   # # # # # #
+#   . b . . b .
+#   # # # # # #
+GRID = SokoGrid(size=6, walls=tuple(range(18, 24)) + tuple(range(30, 36)), boxes=(7, 9, 25, 28), robot=6,
+                goals=((0, 10),))
+# the rough plan (every box but b0 relaxed away) pushes b0 right along row 1: its set, with b1
+# brought back by the complementary rules, cannot move b1 out of the way; the room can (b1 pushed
+# along row 1 or into row 0 or 2) and leaves b2 and b3 where they are
+ROOM = frozenset({"r", "b0", "b1"} | {f"p{i}" for i in range(36)})
+
+
+@pytest.fixture
+def soko(tmp_path):
+    path = tmp_path / "blocked.pddl"
+    path.write_text(soko_to_pddl(GRID))
+    return path
+
+
+def _scores(task):
+    # Step 1's one set is the robot with the goal's objects: it cannot move b0
+    return {o: (0.9 if o in ("r", "b0", "p10") else 0.0) for o in task.objects}
+
+
+def test_the_room_solves_where_the_rough_plans_set_cannot_move_the_box_in_the_way(soko):
+    task = task_from_pddl(SOKO_DOMAIN, soko)
+    planner = LLMFlaxPlanner().subtask_planner
+    res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
+                   timeout=30.0, budget=Budget(full_first_seconds=0, room_share=0.25))
+    assert res.status == Status.SOLVED and res.stage == "step3", res.trace()
+    # the rough plan's set (Step 3's first; Step 1's diagnosis reaches it too) has b1 and no room to move it
+    small = frozenset({"r", "b0", "b1"} | {f"p{i}" for i in range(6, 11)})
+    assert any(a.kept == small and a.status == Status.UNSOLVABLE_PROVEN for a in res.attempts), res.trace()
+    room = res.attempts[-1]
+    assert room.status == Status.SOLVED and room.kept == ROOM, room.detail
+    assert "the relaxation's room, 2 objects left as they are" in room.detail
+    # b2 and b3 are not in the plan's task: their cells are walls there, and the plan holds in the full task
+    assert check_plan(task, res.plan).valid
+    from conftest import up_problem
+
+    problem = up_problem(SOKO_DOMAIN, soko)
+    _, mapping = task_from_up(problem)
+    assert up_validate(problem, mapping.to_up_plan(problem, res.plan))
+
+
+class Scripted(SubtaskPlanner):
+    """Proves every set but the room unsolvable and finds no plan in the room; records the calls."""
+
+    name = "scripted"
+
+    def __init__(self, clock):
+        self.clock, self.calls = clock, []
+
+    def solve(self, task, time_limit):
+        self.calls.append((frozenset(task.objects), time_limit))
+        self.clock.now += 0.1
+        if frozenset(task.objects) == ROOM:
+            return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "", 900, 0.1, time_limit - 0.1)
+        return PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 0.1, 1, "", 100, 0.05, 0.05)
+
+
+@pytest.mark.parametrize("share", [0.0, 0.25, 0.5])
+def test_the_room_gets_its_share_of_the_time_and_grow_goes_on_from_the_set_before_it(soko, share):
+    task = task_from_pddl(SOKO_DOMAIN, soko)
+    clock = FakeClock()
+    planner = Scripted(clock)
+    # a scripted planner cannot tell the rough plan: Step 2 is given it (b0 pushed right along row 1)
+    res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
+                   timeout=40.0, clock=clock, budget=Budget(full_first_seconds=0, room_share=share, cpu_caps=False),
+                   steps=_steps_with_rough(task))
+    rooms = [(i, limit) for i, (kept, limit) in enumerate(planner.calls) if kept == ROOM]
+    if share == 0:
+        assert not any("relaxation's room" in a.detail for a in res.attempts)
+        return
+    (i, limit), = rooms
+    before = planner.calls[i - 1][0]  # Step 3's first set, proven unsolvable
+    assert "b1" in before and len(before) < len(ROOM)
+    left = 40.0 - clock_at(planner, i)  # the time left then; the share is of it less the full task's reserve
+    assert share * (left - 2.0) <= limit <= share * left
+    # Grow then grows from Step 3's first set, not from the room
+    nxt = planner.calls[i + 1][0]
+    assert nxt != ROOM and before < nxt
+
+
+def clock_at(planner, i):
+    """The fake clock's reading when call ``i`` started (each call advances it by 0.1 s)."""
+    return 0.1 * i
+
+
+def _steps_with_rough(task):
+    from up_llmflax.loop import Complementary, Grow, Step, ThresholdDecay
+
+    class GivenRough(Step):
+        name = "step2"
+
+        def run(self, ctx):
+            ctx.rough = frozenset({"r", "b0"} | {f"p{i}" for i in range(6, 11)})
+            ctx.relaxed_away = frozenset({"b1", "b2", "b3"})
+            ctx.objects = ctx.objects | ctx.rough
+            return None
+
+    return [ThresholdDecay(1 / 6, full_task=False), GivenRough(), Complementary(), Grow()]
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.0, True, "half"])
+def test_room_share_must_be_a_share_below_one(value):
+    with pytest.raises(ConfigError, match="room_share"):
+        Budget(room_share=value)
