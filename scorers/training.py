@@ -75,7 +75,10 @@ def solve_dataset(domain: Path, problems: Sequence[Path], *, time_limit: float =
         except ValueError as exc:
             raise ScorerError(f"{cache}: plan cache is not valid JSON ({exc}); delete it to rebuild") from exc
     dtext = Path(domain).read_text()
-    planner = FastDownward()
+    # a fork copies only the thread that forks: with several solving threads, a translator forked
+    # from one while another holds a lock (logging's, the import lock) hung until the time limit,
+    # so the translator then runs as a process of its own
+    planner = FastDownward(fork_translator=workers <= 1)
     t0 = time.monotonic()
 
     def one(p: Path):
