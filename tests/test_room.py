@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from conftest import REPO, FakeClock, up_validate
+from conftest import REPO, FakeClock, up_problem, up_validate
 from up_llmflax.errors import ConfigError
 from up_llmflax.generators.sokomindplus import SokoGrid, soko_to_pddl
-from up_llmflax.loop import Budget, run_loop
+from up_llmflax.loop import Budget, Complementary, Grow, Step, ThresholdDecay, run_loop
 from up_llmflax.planner import LLMFlaxPlanner
 from up_llmflax.planners import PlanOutcome, SubtaskPlanner
 from up_llmflax.results import Status
@@ -64,8 +64,6 @@ def test_the_room_solves_where_the_rough_plans_set_cannot_move_the_box_in_the_wa
     assert "the relaxation's room, 2 objects left as they are" in room.detail
     # b2 and b3 are not in the plan's task: their cells are walls there, and the plan holds in the full task
     assert check_plan(task, res.plan).valid
-    from conftest import up_problem
-
     problem = up_problem(SOKO_DOMAIN, soko)
     _, mapping = task_from_up(problem)
     assert up_validate(problem, mapping.to_up_plan(problem, res.plan))
@@ -95,7 +93,7 @@ def test_the_room_gets_its_share_of_the_time_and_grow_goes_on_from_the_set_befor
     # a scripted planner cannot tell the rough plan: Step 2 is given it (b0 pushed right along row 1)
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
                    timeout=40.0, clock=clock, budget=Budget(full_first_seconds=0, room_share=share, cpu_caps=False),
-                   steps=_steps_with_rough(task))
+                   steps=_steps_with_rough())
     rooms = [(i, limit) for i, (kept, limit) in enumerate(planner.calls) if kept == ROOM]
     if share == 0:
         assert not any("relaxation's room" in a.detail for a in res.attempts)
@@ -103,21 +101,15 @@ def test_the_room_gets_its_share_of_the_time_and_grow_goes_on_from_the_set_befor
     (i, limit), = rooms
     before = planner.calls[i - 1][0]  # Step 3's first set, proven unsolvable
     assert "b1" in before and len(before) < len(ROOM)
-    left = 40.0 - clock_at(planner, i)  # the time left then; the share is of it less the full task's reserve
+    # the time left then (each call advances the clock by 0.1 s); the share is of it less the full task's reserve
+    left = 40.0 - 0.1 * i
     assert share * (left - 2.0) <= limit <= share * left
     # Grow then grows from Step 3's first set, not from the room
     nxt = planner.calls[i + 1][0]
     assert nxt != ROOM and before < nxt
 
 
-def clock_at(planner, i):
-    """The fake clock's reading when call ``i`` started (each call advances it by 0.1 s)."""
-    return 0.1 * i
-
-
-def _steps_with_rough(task):
-    from up_llmflax.loop import Complementary, Grow, Step, ThresholdDecay
-
+def _steps_with_rough():
     class GivenRough(Step):
         name = "step2"
 

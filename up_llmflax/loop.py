@@ -275,13 +275,11 @@ class Budget:
             raise ConfigError(f"full_instead_share must be positive, got {self.full_instead_share}")
         if not 0 < self.search_bound_share <= 1:
             raise ConfigError(f"search_bound_share must be in (0, 1], got {self.search_bound_share}")
-        if not (isinstance(self.cap_min, (int, float)) and not isinstance(self.cap_min, bool) and self.cap_min > 0):
+        if not (_is_number(self.cap_min) and self.cap_min > 0):
             raise ConfigError(f"cap_min must be a positive number of seconds, got {self.cap_min!r}")
-        if not (isinstance(self.search_bound_min, (int, float)) and not isinstance(self.search_bound_min, bool)
-                and self.search_bound_min >= 0):
+        if not (_is_number(self.search_bound_min) and self.search_bound_min >= 0):
             raise ConfigError(f"search_bound_min must be a number of seconds of at least 0, got {self.search_bound_min!r}")
-        if not (isinstance(self.room_share, (int, float)) and not isinstance(self.room_share, bool)
-                and 0 <= self.room_share < 1):
+        if not (_is_number(self.room_share) and 0 <= self.room_share < 1):
             raise ConfigError(f"room_share must be a share of the time in [0, 1), got {self.room_share!r}")
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
@@ -294,6 +292,11 @@ class Budget:
             raise ConfigError(f"search_bound_run must be a whole number of at least 1, got {self.search_bound_run!r}")
         if isinstance(self.cut_retries, bool) or not isinstance(self.cut_retries, int) or self.cut_retries < 0:
             raise ConfigError(f"cut_retries must be a whole number of at least 0, got {self.cut_retries!r}")
+
+
+def _is_number(value) -> bool:
+    """True for an int or a float (a bool is neither here)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 #: the outcome of a call that was not made because it was predicted not to finish
@@ -861,10 +864,12 @@ class Complementary(Step):
     def run(self, ctx: Context):
         full = complementary_expand(ctx.task, ctx.objects, ctx.rules.complementary)
         candidates = []
-        if ctx.rough and not self.paper:
-            small = complementary_expand(ctx.task, ctx.task.protected_objects | ctx.rough, ctx.rules.complementary)
-            if small != full:
-                candidates.append(small)
+        # the rough plan's objects with their complementary ones: Step 3's first set, and what the
+        # room brings back
+        small = complementary_expand(ctx.task, ctx.task.protected_objects | ctx.rough, ctx.rules.complementary) \
+            if ctx.rough else frozenset()
+        if ctx.rough and not self.paper and small != full:
+            candidates.append(small)
         candidates.append(full)
         ctx.objects = full
         for n, keep in enumerate(candidates):
@@ -883,13 +888,13 @@ class Complementary(Step):
                     return plan
             if ctx.aware and out is not None and out.status != Status.SKIPPED:
                 break  # the first failure hands over to Grow (after the room, when it is on)
-        return self._room(ctx, keep)
+        return self._room(ctx, keep, small)
 
-    def _room(self, ctx: Context, tried: frozenset[str]):
-        """The relaxation's room (``Budget.room_share``) after the set ``tried`` failed: a plan or None."""
+    def _room(self, ctx: Context, tried: frozenset[str], needed: frozenset[str]):
+        """The relaxation's room (``Budget.room_share``) after the set ``tried`` failed: the objects
+        the relaxation kept with ``needed`` (the rough plan's, with their complementary ones); a plan or None."""
         if not (ctx.aware and ctx.budget.room_share > 0 and ctx.rough and ctx.relaxed_away) or ctx.proven_unsolvable:
             return None
-        needed = complementary_expand(ctx.task, ctx.task.protected_objects | ctx.rough, ctx.rules.complementary)
         keep = (ctx.everything - ctx.relaxed_away) | needed
         if keep == ctx.everything or len(keep) <= len(tried):
             return None
