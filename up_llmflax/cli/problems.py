@@ -24,7 +24,7 @@ log = logging.getLogger("llmflax.gen_problems")
 
 #: the flags of the built-in families' parameters (a family lists the ones it takes in FLAGS)
 FAMILY_FLAGS = ("size", "walls", "heavy", "light", "boxes", "goal_weights", "cities", "locations", "packages",
-                "max_height", "planes", "keys", "lock_prob", "goals", "cross_city", "goal_bottom", "extra_roads",
+                "pulls", "max_height", "planes", "keys", "lock_prob", "goals", "cross_city", "goal_bottom", "extra_roads",
                 "extra_road_prob", "extra_air_prob", "blocks", "ontable", "buried", "floors", "passengers")
 
 
@@ -103,6 +103,9 @@ def add_parser(sub) -> None:
                    metavar="MIN,MAX", help="box count between these fractions of the cells (0.06,0.2)")
     g.add_argument("--goal-weights", type=_floats(None, "comma-separated weights"), metavar="W1,W2,..",
                    help="weights of 1, 2, ... goal boxes (0.6,0.4)")
+    g.add_argument("--pulls", type=int, metavar="N",
+                   help="build each problem backwards from its goal by N random pulls: solvable by "
+                        "construction, its plan written as problem_N.plan (0: drawn at random, the shipped form)")
     g = ap.add_argument_group("difficultlogistics (defaults: the shipped dev set) and logistics")
     g.add_argument("--cities", type=int, help="cities (5; logistics 20)")
     g.add_argument("--locations", type=_ints2, metavar="MIN,MAX",

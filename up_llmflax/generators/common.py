@@ -119,6 +119,11 @@ class ProblemFamily(ABC):
     def to_pddl(self, instance) -> str:
         """The problem text in the shipped benchmarks' exact layout."""
 
+    def known_plan(self, instance):
+        """A plan known to solve ``instance`` (``(action, arg, ...)`` steps, built with it), or None.
+        The generation loop validates it and writes it beside the problem."""
+        return None
+
     def describe(self, instance) -> dict:
         """Per-problem fields for index.json (after plan_length, before sha256)."""
         return {}

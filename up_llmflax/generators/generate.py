@@ -15,7 +15,8 @@ overrides the shipped domain file):
   --light 0.15`` (per interior cell);
 * ``sokomindplus``: ``--size W`` (grid width; the shipped sets use 10, 15, 18, 20),
   ``--walls 0.19`` (per cell), ``--boxes 0.06,0.2`` (box count drawn evenly between these
-  fractions of the cells), ``--goal-weights 0.6,0.4`` (weights of 1, 2, ... goal boxes);
+  fractions of the cells), ``--goal-weights 0.6,0.4`` (weights of 1, 2, ... goal boxes),
+  ``--pulls 0`` (N > 0: each problem built backwards from its goal by N pulls, with its plan);
 * ``difficultlogistics``: ``--cities 5`` and ``--locations 8,12 --packages 6,10`` (per city),
   ``--max-height 3`` (stack height), ``--planes 2 --keys 2``, ``--lock-prob 0.5`` (per city),
   ``--goals 3,5``, ``--cross-city 0.34`` (goal in another city), ``--goal-bottom 0.66`` (goal
@@ -43,7 +44,10 @@ their goals are reachable by construction), plain Fast Downward
 least ``min_plan_length`` steps long.  ``difficulty="beyond"`` keeps the opposite: candidates
 plain FD does *not* finish within the time limit (it neither solved them nor proved them
 unsolvable), with no FD plan, so no length check and no guarantee they are solvable: problems
-for tuning a pruning planner on what plain FD cannot do.  Its difficulty comes from FD's wall-clock time
+for tuning a pruning planner on what plain FD cannot do.  A family that builds its problems with a
+plan (SokomindPlus ``--pulls``: :meth:`ProblemFamily.known_plan`) gives the guarantee: the plan
+is validated on the full task, written as ``problem_N.plan`` and its length recorded in the index
+(``known_plan_length``); a candidate whose known plan does not validate is rejected.  Its difficulty comes from FD's wall-clock time
 (:func:`classify`) with per-domain, per-size thresholds (``default_thresholds`` of each domain;
 ``--thresholds`` overrides).  **The thresholds and so the labels depend on the machine and its
 load**; the PDDL does not.  With ``difficulty`` set, candidates of other classes are skipped, so
@@ -233,6 +237,15 @@ class _Run:
                                    detail=f"the default planner solves it in {stage} in {seconds:.2f}s, want harder")
             loop = {"loop_stage": stage, "loop_seconds": round(seconds, 3)}
         outcome = planner.plan(domain_text, text, s.fd_time_limit)
+        known = family.known_plan(instance)
+        if known is not None:
+            why = validate(domain_file, text, known)
+            if why:
+                return self.reject(k, "invalid known plan", logging.ERROR, f"the plan built with it does not validate: {why}")
+            loop["known_plan_length"] = len(known)
+            if outcome.status == Status.UNSOLVABLE_PROVEN:
+                return self.reject(k, "fd unsolvable despite a known plan", logging.ERROR,
+                                   f"FD proved unsolvable a problem whose plan validates ({len(known)} steps)")
         if s.difficulty == BEYOND:
             if outcome.status != Status.TIMEOUT:
                 label = classify(outcome.seconds, s.thresholds) if outcome.status == Status.SOLVED else None
@@ -240,7 +253,7 @@ class _Run:
                     self.solved_by_class[label] += 1
                 return self.reject(k, f"difficulty {label}" if label else f"fd {outcome.status}",
                                    detail=f"FD {outcome.status} after {outcome.seconds:.1f}s, want beyond")
-            return self.keep(k, text, cand_seed, instance, BEYOND, None, None, loop)
+            return self.keep(k, text, cand_seed, instance, BEYOND, None, None, loop, known)
         if outcome.status != Status.SOLVED:
             return self.reject(k, f"fd {outcome.status}", detail=f"FD {outcome.status} after {outcome.seconds:.1f}s")
         plan = tuple(tuple(step) for step in outcome.plan)
@@ -253,16 +266,19 @@ class _Run:
         why = validate(domain_file, text, plan)
         if why:
             return self.reject(k, "invalid plan", logging.ERROR, f"FD's plan does not validate: {why}")
-        self.keep(k, text, cand_seed, instance, label, outcome.seconds, len(plan), loop)
+        self.keep(k, text, cand_seed, instance, label, outcome.seconds, len(plan), loop, known)
 
     def keep(self, k: int, text: str, cand_seed: int, instance, label: str, fd_seconds: float | None,
-             plan_length: int | None, loop: dict) -> None:
+             plan_length: int | None, loop: dict, known=None) -> None:
         """Write candidate ``k`` as the next problem and add it to the index (``fd_seconds`` and
         ``plan_length`` are None for a ``beyond`` problem: FD gave no plan; ``loop``: the loop's
-        stage and seconds when the run filters by them)."""
+        stage and seconds when the run filters by them, and the known plan's length; ``known``:
+        the family's validated plan, written as ``problem_N.plan``)."""
         n = len(self.kept)
         name = f"problem_{n}.pddl"
         (self.out / name).write_text(text)
+        if known is not None:
+            (self.out / f"problem_{n}.plan").write_text("".join(f"({' '.join(step)})\n" for step in known))
         self.kept.append({"file": name, "candidate": k, "seed": cand_seed, "difficulty": label,
                           "fd_seconds": None if fd_seconds is None else round(fd_seconds, 3),
                           "plan_length": plan_length, **loop, **self.family.describe(instance),

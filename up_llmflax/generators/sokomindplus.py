@@ -27,20 +27,31 @@ cheap dead-end filter below that leaves 0.187 walls on 10x10 and 0.189 on 15x15,
 shipped 0.187 and 0.194), then the number of goals from ``goal_weights`` (0.6, 0.4), the box
 count evenly in ``[int(boxes[0] n), int(boxes[1] n)]``, the robot and boxes on distinct free
 cells, the goal boxes among the boxes and their goal cells among the remaining empty cells.
+
+With ``pulls=N`` (``--pulls``) a grid is built backwards from its goal instead
+(:func:`reverse_soko`): the same draw, the goal boxes put on their goal cells, then N random pulls.
+Such a grid is solvable by construction and comes with a plan (``SokoGrid.plan``), so it can be
+kept even when plain FD does not finish it (``difficulty="beyond"``): problems known to be
+solvable that plain FD cannot do, like most of the shipped 18x18 and 20x20 ones.  Its make-up
+differs from the shipped form's in one way: the goal boxes start where the pulls left them, not
+on cells drawn at random.
 """
 
 from __future__ import annotations
 
 import random
 import re
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 from ..errors import ProblemGenerationError
 from ..task.graph import bfs
 from .common import (
     CandidateRejected,
     ProblemFamily,
+    check_at_least,
     check_probability,
+    derive_seed,
     scaled,
 )
 
@@ -55,6 +66,9 @@ class SokoGrid:
     boxes: tuple[int, ...]  # the cell of b0, b1, ...
     robot: int
     goals: tuple[tuple[int, int], ...]  # (box number, cell), in the goal's order
+    #: a plan known to solve the grid (``reverse_soko``), as ``(action, arg, ...)`` steps; not
+    #: part of the problem, so not compared
+    plan: tuple[tuple[str, ...], ...] = field(default=(), compare=False)
 
     def counts(self) -> dict[str, int]:
         n = self.size * self.size
@@ -76,6 +90,11 @@ def _neighbours(i: int, w: int):
 
 
 _OPPOSITE = {"up": "down", "down": "up", "left": "right", "right": "left"}
+
+
+def _direction(a: int, b: int, w: int) -> str:
+    """The direction of the step from cell ``a`` to its neighbour ``b``."""
+    return {-w: "up", w: "down", -1: "left", 1: "right"}[b - a]
 
 
 def soko_to_pddl(grid: SokoGrid) -> str:
@@ -174,6 +193,128 @@ def random_soko(size: int, seed: int, walls: float = 0.19, boxes: tuple[float, f
                     tuple(zip(goal_boxes, goal_cells)))
 
 
+def _manhattan(a: int, b: int, w: int) -> int:
+    return abs(a // w - b // w) + abs(a % w - b % w)
+
+
+def _walk(w: int, free, start: int, end: int) -> list[int]:
+    """A shortest path of cells from ``start`` to ``end`` through cells ``free`` accepts (the end
+    must be reachable)."""
+    dist = bfs(lambda i: [j for _, j in _neighbours(i, w) if free(j)], [end])
+    path = [start]
+    while path[-1] != end:
+        here = path[-1]
+        path.append(next(j for _, j in _neighbours(here, w) if dist.get(j) == dist[here] - 1))
+    return path
+
+
+def _free_neighbours(w: int, taken: set):
+    return lambda i: [j for _, j in _neighbours(i, w) if j not in taken]
+
+
+def _pull_route(w: int, taken: set, robot: int, box: int, home: int, banned: set) -> list[tuple[int, int]]:
+    """The pulls that bring the box on cell ``box`` as near to ``home`` as pulls can (Manhattan
+    distance; the fewest pulls among the nearest), the other boxes standing still: a list of
+    (box cell, robot's cell after) per pull.  ``taken``: walls and the other boxes; no pull puts
+    the box or the robot on a cell of ``banned``.  A breadth-first search over (box cell, the
+    robot's side of it)."""
+    def sides(b: int, r: int) -> list[int]:
+        """The box's neighbours the robot reaches from ``r``."""
+        seen = bfs(_free_neighbours(w, taken | {b}), [r])
+        return [j for _, j in _neighbours(b, w) if j in seen]
+
+    start = sides(box, robot)
+    seen = {(box, r) for r in start}
+    parent: dict[tuple[int, int], tuple[int, int] | None] = {(box, start[0]): None} if start else {}
+    queue = deque([(box, start[0])] if start else [])
+    best = (box, start[0]) if start else None
+    while queue:
+        b, r = queue.popleft()
+        for s in sides(b, r):
+            d = _direction(b, s, w)
+            t = next((j for e, j in _neighbours(s, w) if e == d), None)
+            if t is None or t in taken or s in banned or t in banned:
+                continue
+            nxt = (s, t)
+            if nxt in seen:
+                continue
+            for r2 in sides(s, t):
+                seen.add((s, r2))
+            parent[nxt] = (b, r)
+            queue.append(nxt)
+            if _manhattan(s, home, w) < _manhattan(best[0], home, w):
+                best = nxt
+    route = []
+    while best is not None and parent[best] is not None:
+        route.append(best)
+        best = parent[best]
+    return route[::-1]
+
+
+def reverse_soko(size: int, seed: int, pulls: int, walls: float = 0.19, boxes: tuple[float, float] = (0.06, 0.2),
+                 goal_weights: tuple[float, ...] = (0.6, 0.4)) -> SokoGrid:
+    """A grid solvable by construction, with the plan that solves it (``SokoGrid.plan``).
+
+    It starts from :func:`random_soko`'s grid (its walls, box count, robot and goal) with the goal
+    boxes moved onto their goal cells, and plays backwards: the robot walks to a box and steps
+    back, drawing the box after it (a pull).  Each goal box in turn is pulled as near as pulls can
+    bring it to the cell the draw gave it (so the goal boxes start about as far from their goal
+    cells as in the shipped form, where that cell is where they start), then ``pulls`` random
+    pulls move the other boxes, which the plan then has to push back out of the way.  Each pull
+    undone is a push, so the pushes in the opposite order, with the walks between them reversed,
+    solve the grid.  No pull leaves a box or the robot on a goal cell, so the goal cells are empty
+    at the start, as in the shipped form; a random pull keeps at least 0.9 of the cells the robot
+    reaches (without that the pulls soon shut it in a pocket).  A pure function of its arguments.
+    Raises :class:`CandidateRejected` when a goal box cannot be pulled off its goal cell.
+    """
+    grid = random_soko(size, seed, walls, boxes, goal_weights)
+    rng = random.Random(derive_seed(seed, pulls, "sokomindplus-pulls"))
+    w, wall = size, set(grid.walls)
+    at = list(grid.boxes)
+    goal_cells = {cell for _, cell in grid.goals}
+    for k, cell in grid.goals:
+        at[k] = cell
+    robot = grid.robot
+    undone = []  # per pull: the robot's walk to the box, the box, its cell, the robot's cell after
+
+    def pull(k: int, s: int, t: int) -> None:
+        nonlocal robot
+        taken = wall | set(at)
+        undone.append((_walk(w, lambda j: j not in taken, robot, s), k, at[k], s, t))
+        at[k], robot = s, t
+
+    for k, cell in grid.goals:
+        others = wall | {c for j, c in enumerate(at) if j != k}
+        route = _pull_route(w, others, robot, cell, grid.boxes[k], goal_cells)
+        if not route:
+            raise CandidateRejected("a goal box cannot be pulled off its goal cell")
+        for s, t in route:
+            pull(k, s, t)
+    goal_boxes = {k for k, _ in grid.goals}
+    for _ in range(pulls):
+        taken = wall | set(at)
+        reach = bfs(_free_neighbours(w, taken), [robot])
+        moves = []
+        for k, c in enumerate(at):
+            if k in goal_boxes:
+                continue
+            for d, s in _neighbours(c, w):
+                t = next((j for e, j in _neighbours(s, w) if e == d), None)
+                if s in reach and t is not None and t not in taken and not {s, t} & goal_cells:
+                    moves.append((k, s, t))
+        roomy = [m for m in moves
+                 if len(bfs(_free_neighbours(w, (taken - {at[m[0]]}) | {m[1]}), [m[2]])) >= 0.9 * len(reach)]
+        if not (roomy or moves):
+            break
+        pull(*rng.choice(roomy or moves))
+    plan = []
+    for path, k, c, s, t in reversed(undone):
+        plan.append((f"pushboxwhen{_direction(t, s, w)}", "r", f"b{k}", f"p{t}", f"p{s}", f"p{c}"))
+        back = path[::-1]
+        plan += [(f"moveforwardwhen{_direction(a, b, w)}", "r", f"p{a}", f"p{b}") for a, b in zip(back, back[1:])]
+    return SokoGrid(size, grid.walls, tuple(at), robot, grid.goals, tuple(plan))
+
+
 def unsolvable_reason(grid: SokoGrid) -> str:
     """A cheap certain reason why the grid cannot be solved, or ''.
 
@@ -202,19 +343,25 @@ def default_thresholds(size: int) -> tuple[float, float, float]:
 
 class SokomindPlusFamily(ProblemFamily):
     name = "sokomindplus"
-    FLAGS = ("size", "walls", "boxes", "goal_weights")
+    FLAGS = ("size", "walls", "boxes", "goal_weights", "pulls")
 
     def __init__(self, size: int, walls: float = 0.19, boxes: tuple[float, float] = (0.06, 0.2),
-                 goal_weights: tuple[float, ...] = (0.6, 0.4)):
+                 goal_weights: tuple[float, ...] = (0.6, 0.4), pulls: int = 0):
         self.boxes, self.goal_weights = _check_params(size, walls, boxes, goal_weights)
-        self.size, self.walls = size, walls
+        self.size, self.walls, self.pulls = size, walls, check_at_least("pulls", pulls, 0)
 
     def parameters(self) -> dict:
-        return {"size": self.size, "walls": self.walls, "boxes": list(self.boxes),
+        head = {"size": self.size, "walls": self.walls, "boxes": list(self.boxes),
                 "goal_weights": list(self.goal_weights)}
+        return {**head, "pulls": self.pulls} if self.pulls else head
 
     def draw(self, seed: int) -> SokoGrid:
+        if self.pulls:
+            return reverse_soko(self.size, seed, self.pulls, self.walls, self.boxes, self.goal_weights)
         return random_soko(self.size, seed, self.walls, self.boxes, self.goal_weights)
+
+    def known_plan(self, grid: SokoGrid):
+        return grid.plan or None
 
     def prefilter(self, grid: SokoGrid) -> str:
         return unsolvable_reason(grid)
