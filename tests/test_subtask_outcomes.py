@@ -50,3 +50,30 @@ def test_dev_sets_are_refused(tmp_path):
     out = subprocess.run([sys.executable, str(REPO / "benchmarks" / "subtask_outcomes.py"), "--domain",
                           str(MAZE_DOMAIN), "--problems", str(dev)], capture_output=True, text=True, timeout=120)
     assert out.returncode != 0 and "a dev set" in out.stderr
+
+
+def test_calls_are_named_by_the_stage_that_made_them_and_the_room_by_its_own_name():
+    from types import SimpleNamespace as NS
+
+    from up_llmflax.results import Attempt
+
+    sets = [frozenset("ab"), frozenset("abc"), frozenset("abcd")]
+    calls = [outcomes.Call(NS(objects=dict.fromkeys(s)), 1.0, _out(Status.TIMEOUT)) for s in (*sets, "xyz")]
+    attempts = [Attempt("step1", 2, Status.TIMEOUT, 1.0, kept=sets[0]),
+                Attempt("step3", 0, Status.SKIPPED, 0.0, "no rough plan"),  # names no set: not a call
+                Attempt("step3", 3, Status.TIMEOUT, 1.0, kept=sets[1]),
+                Attempt("step3", 4, Status.TIMEOUT, 1.0, "the relaxation's room, 1 objects left as they are",
+                        kept=sets[2])]
+    assert outcomes.call_stages(calls, attempts) == ["step1", "step3", "room", "?"]
+
+
+def test_full_adds_the_full_task_alone_and_says_which_sets_solved_sooner():
+    problem = DATA / "maze3" / "problem.pddl"
+    rows = outcomes.rows_for(problem, MAZE_DOMAIN, 20.0, 10.0, {"full_first_seconds": 0}, full=True)
+    *calls, full = rows
+    assert full["stage"] == "full" and full["objects"] == full["of"] and full["rerun_status"] == str(Status.SOLVED)
+    assert calls and all(r["stage"] not in ("?", "full") for r in calls)
+    lines = outcomes.summary(rows)
+    assert lines[0].startswith(f"{len(calls)} calls on 1 problems")  # the full task is not a loop call
+    assert lines[-2] == "full tasks alone:" and lines[-1].startswith("  problem: full task alone solved in ")
+    assert fd_processes() == [] and fd_temp_dirs() == []
