@@ -252,7 +252,7 @@ def _pull_route(w: int, taken: set, robot: int, box: int, home: int, banned: set
 
 
 def reverse_soko(size: int, seed: int, pulls: int, walls: float = 0.19, boxes: tuple[float, float] = (0.06, 0.2),
-                 goal_weights: tuple[float, ...] = (0.6, 0.4)) -> SokoGrid:
+                 goal_weights: tuple[float, ...] = (0.6, 0.4), block: float = 0.8) -> SokoGrid:
     """A grid solvable by construction, with the plan that solves it (``SokoGrid.plan``).
 
     It starts from :func:`random_soko`'s grid (its walls, box count, robot and goal) with the goal
@@ -260,7 +260,8 @@ def reverse_soko(size: int, seed: int, pulls: int, walls: float = 0.19, boxes: t
     back, drawing the box after it (a pull).  Each goal box in turn is pulled as near as pulls can
     bring it to the cell the draw gave it (so the goal boxes start about as far from their goal
     cells as in the shipped form, where that cell is where they start), then ``pulls`` random
-    pulls move the other boxes, which the plan then has to push back out of the way.  Each pull
+    pulls move the other boxes, which the plan then has to push back out of the way: with
+    probability ``block`` (when there is one) a pull that puts a box on a cell of a goal box's way.  Each pull
     undone is a push, so the pushes in the opposite order, with the walks between them reversed,
     solve the grid.  No pull leaves a box or the robot on a goal cell, so the goal cells are empty
     at the start, as in the shipped form; a random pull keeps at least 0.9 of the cells the robot
@@ -291,6 +292,8 @@ def reverse_soko(size: int, seed: int, pulls: int, walls: float = 0.19, boxes: t
         for s, t in route:
             pull(k, s, t)
     goal_boxes = {k for k, _ in grid.goals}
+    way = {c for _, _, c, s, t in undone} | {s for _, _, c, s, t in undone}  # the goal boxes' cells on their way
+    way -= set(at)
     for _ in range(pulls):
         taken = wall | set(at)
         reach = bfs(_free_neighbours(w, taken), [robot])
@@ -306,7 +309,9 @@ def reverse_soko(size: int, seed: int, pulls: int, walls: float = 0.19, boxes: t
                  if len(bfs(_free_neighbours(w, (taken - {at[m[0]]}) | {m[1]}), [m[2]])) >= 0.9 * len(reach)]
         if not (roomy or moves):
             break
-        pull(*rng.choice(roomy or moves))
+        moves = roomy or moves
+        onto = [m for m in moves if m[1] in way]
+        pull(*rng.choice(onto if onto and rng.random() < block else moves))
     plan = []
     for path, k, c, s, t in reversed(undone):
         plan.append((f"pushboxwhen{_direction(t, s, w)}", "r", f"b{k}", f"p{t}", f"p{s}", f"p{c}"))
