@@ -50,11 +50,13 @@ def _scores(task):
     return {o: (0.9 if o in ("r", "b0", "p10") else 0.0) for o in task.objects}
 
 
-def test_the_room_solves_where_the_rough_plans_set_cannot_move_the_box_in_the_way(soko):
+@pytest.mark.parametrize("budget", [Budget(full_first_seconds=0, room_share=0.5), Budget(full_first_seconds=0)],
+                         ids=["0.5", "the-default"])
+def test_the_room_solves_where_the_rough_plans_set_cannot_move_the_box_in_the_way(soko, budget):
     task = task_from_pddl(SOKO_DOMAIN, soko)
     planner = LLMFlaxPlanner().subtask_planner
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
-                   timeout=30.0, budget=Budget(full_first_seconds=0, room_share=0.25))
+                   timeout=30.0, budget=budget)
     assert res.status == Status.SOLVED and res.stage == "step3", res.trace()
     # the rough plan's set (Step 3's first; Step 1's diagnosis reaches it too) has b1 and no room to move it
     small = frozenset({"r", "b0", "b1"} | {f"p{i}" for i in range(6, 11)})

@@ -250,13 +250,16 @@ class Budget:
     #: on most others where it ends without a plan: MazeNamo 12x12/15x15 2-8-7 (sum 180 s against
     #: 196 s), 10x10 1-27-6, SokomindPlus 15x15 1-7-4 (sum 106 s against 96 s); docs/BENCHMARKS.md
     border_walk: bool = False
-    #: ours, off (0): after Step 3's first set fails, Step 3 also plans on the relaxation's room:
-    #: every object the relaxation rules did not remove, with the rough plan's objects and what the
-    #: complementary rules bring with them (not with what they bring for the rest).  In
+    #: ours, 0.25 (0: off): after Step 3's first set fails, Step 3 also plans on the relaxation's
+    #: room: every object the relaxation rules did not remove, with the rough plan's objects and
+    #: what the complementary rules bring with them (not with what they bring for the rest).  In
     #: SokomindPlus that is every cell with only the goal boxes and the boxes on the rough plan's
     #: cells movable: the others stay where they are, as walls.  Its call gets at least this share
-    #: of the time left for pruned sets (its search, not its grounding, is what it costs)
-    room_share: float = 0.0
+    #: of the time left for pruned sets (its search, not its grounding, is what it costs).  On
+    #: generated SokomindPlus 20x20 problems known to be solvable that plain FD does not finish in
+    #: 40 s (our seeds): 8/16 against 4/16 (0.5: 10/16); on generated problems plain FD solves, no
+    #: problem lost (0.5 came within 8 s of the time-out there); docs/BENCHMARKS.md
+    room_share: float = 0.25
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
