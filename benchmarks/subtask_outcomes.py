@@ -121,7 +121,8 @@ def full_task_lines(rows: list[dict]) -> list[str]:
     """Per problem planned with ``--full``: the full task alone, and the sets that solved alone sooner."""
     lines = []
     for full in (r for r in rows if r["stage"] == "full"):
-        sets = [r for r in rows if r["problem"] == full["problem"] and r["stage"] != "full"]
+        # Step 2 plans the relaxed task, not a set of the full task: its plan is no plan of it
+        sets = [r for r in rows if r["problem"] == full["problem"] and r["stage"] not in ("full", "step2")]
         solved = full["rerun_status"] == str(Status.SOLVED)
         faster = [r for r in sets if r["verdict"] == "solvable"
                   and (not solved or r["rerun_seconds"] < full["rerun_seconds"])]

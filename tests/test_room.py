@@ -128,3 +128,34 @@ def _steps_with_rough():
 def test_room_share_must_be_a_share_below_one(value):
     with pytest.raises(ConfigError, match="room_share"):
         Budget(room_share=value)
+
+
+# 7x7, no walls.  The robot (21), the goal box b0 (22) and its goal cell (26) in row 3, the box b1
+# (24) between them; b2 (0) and b3 (48) in the corners.  With b1 left as a wall b0 goes round it
+# through row 2: the relaxation's kept objects alone have a plan.
+AROUND = SokoGrid(size=7, walls=(), boxes=(22, 24, 0, 48), robot=21, goals=((0, 26),))
+
+
+@pytest.mark.parametrize("grid, solved_by", [(GRID, "room"), (AROUND, "walls")], ids=["blocked", "around"])
+def test_room_walls_first_plans_on_the_relaxations_kept_objects_alone(tmp_path, grid, solved_by):
+    path = tmp_path / "p.pddl"
+    path.write_text(soko_to_pddl(grid))
+    task = task_from_pddl(SOKO_DOMAIN, path)
+    res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES),
+                   planner=LLMFlaxPlanner().subtask_planner, timeout=30.0,
+                   budget=Budget(full_first_seconds=0, room_walls=True))
+    assert res.status == Status.SOLVED and res.stage == "step3", res.trace()
+    walls = frozenset(task.objects) - {f"b{k}" for k in range(1, len(grid.boxes))}
+    [alone] = [a for a in res.attempts if "relaxation's kept objects" in a.detail]
+    assert alone.kept == walls
+    if solved_by == "walls":  # b0 round b1, which stays where it is
+        assert alone is res.attempts[-1] and alone.status == Status.SOLVED
+        assert not any(s[0].startswith("pushbox") and s[2] != "b0" for s in res.plan)
+    else:  # b1 blocks row 1 for good: proven at once, and the room solves
+        assert alone.status == Status.UNSOLVABLE_PROVEN and "relaxation's room" in res.attempts[-1].detail
+    assert check_plan(task, res.plan).valid
+
+
+def test_room_walls_must_be_true_or_false():
+    with pytest.raises(ConfigError, match="room_walls"):
+        Budget(room_walls="yes")

@@ -260,6 +260,10 @@ class Budget:
     #: 40 s (our seeds): 8/16 against 4/16 (0.5: 10/16); on generated problems plain FD solves, no
     #: problem lost (0.5 came within 8 s of the time-out there); docs/BENCHMARKS.md
     room_share: float = 0.25
+    #: ours, off: before the room, plan on the relaxation's kept objects alone (every object it
+    #: removed left as it is: in SokomindPlus every box but the goal boxes is a wall), with the
+    #: cost model's cap for a pruned set
+    room_walls: bool = False
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -287,7 +291,7 @@ class Budget:
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
-                     "search_bound_carry", "cost_strict", "border_walk"):
+                     "search_bound_carry", "cost_strict", "border_walk", "room_walls"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
@@ -898,9 +902,18 @@ class Complementary(Step):
         the relaxation kept with ``needed`` (the rough plan's, with their complementary ones); a plan or None."""
         if not (ctx.aware and ctx.budget.room_share > 0 and ctx.rough and ctx.relaxed_away) or ctx.proven_unsolvable:
             return None
-        keep = (ctx.everything - ctx.relaxed_away) | needed
+        walls = ctx.everything - ctx.relaxed_away
+        keep = walls | needed
         if keep == ctx.everything or len(keep) <= len(tried):
             return None
+        if ctx.budget.room_walls and walls != keep and not walls <= tried:
+            # what the relaxation kept, alone: the objects it removed stand still (in SokomindPlus
+            # every box off the goal is a wall), so only the goal's objects move and the search is small
+            _, plan = ctx.subtask_attempt(self.name, walls, ctx.deadline,
+                                          f"the relaxation's kept objects, {len(ctx.relaxed_away)} objects left as they are",
+                                          cap_seconds=ctx.pruned_cap(walls), aside=True)
+            if plan is not None:
+                return plan
         cap = max(ctx.pruned_cap(keep), ctx.budget.room_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
         _, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline,
                                       f"the relaxation's room, {len(ctx.relaxed_away - needed)} objects left as they are",
