@@ -94,7 +94,7 @@ def test_the_room_gets_its_share_of_the_time_and_grow_goes_on_from_the_set_befor
     planner = Scripted(clock)
     # a scripted planner cannot tell the rough plan: Step 2 is given it (b0 pushed right along row 1)
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
-                   timeout=40.0, clock=clock, budget=Budget(full_first_seconds=0, room_share=share, cpu_caps=False),
+                   timeout=40.0, clock=clock, budget=Budget(full_first_seconds=0, room_share=share, room_walls=False, cpu_caps=False),
                    steps=_steps_with_rough())
     rooms = [(i, limit) for i, (kept, limit) in enumerate(planner.calls) if kept == ROOM]
     if share == 0:

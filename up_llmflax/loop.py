@@ -260,10 +260,13 @@ class Budget:
     #: 40 s (our seeds): 8/16 against 4/16 (0.5: 10/16); on generated problems plain FD solves, no
     #: problem lost (0.5 came within 8 s of the time-out there); docs/BENCHMARKS.md
     room_share: float = 0.25
-    #: ours, off: before the room, plan on the relaxation's kept objects alone (every object it
+    #: ours, on: before the room, plan on the relaxation's kept objects alone (every object it
     #: removed left as it is: in SokomindPlus every box but the goal boxes is a wall), with the
-    #: cost model's cap for a pruned set
-    room_walls: bool = False
+    #: cost model's cap for a pruned set.  Only the goal's objects move, so its search is small:
+    #: on generated SokomindPlus 20x20 problems known to be solvable that plain FD does not finish
+    #: (our seeds) 9/16 against 7/16 without it, on generated ones plain FD solves 29/31 against
+    #: 28/31, MazeNamo 18/21 both; docs/BENCHMARKS.md
+    room_walls: bool = True
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
