@@ -257,15 +257,16 @@ class Budget:
     #: cells movable: the others stay where they are, as walls.  Its call gets at least this share
     #: of the time left for pruned sets (its search, not its grounding, is what it costs).  On
     #: generated SokomindPlus 20x20 problems known to be solvable that plain FD does not finish in
-    #: 40 s (our seeds): 8/16 against 4/16 (0.5: 10/16); on generated problems plain FD solves, no
-    #: problem lost (0.5 came within 8 s of the time-out there); docs/BENCHMARKS.md
+    #: 40 s (our seeds): 8/16 against 4/16 (0.5: 10/16).  On generated problems plain FD solves it
+    #: took 38.5 s of 40 on one and lost it in the next run, which ``room_walls`` solves in 2.9 s
+    #: (0.5 came within 8 s of the time-out on others); docs/BENCHMARKS.md
     room_share: float = 0.25
-    #: ours, on: before the room, plan on the relaxation's kept objects alone (every object it
-    #: removed left as it is: in SokomindPlus every box but the goal boxes is a wall), with the
-    #: cost model's cap for a pruned set.  Only the goal's objects move, so its search is small:
-    #: on generated SokomindPlus 20x20 problems known to be solvable that plain FD does not finish
-    #: (our seeds) 9/16 against 7/16 without it, on generated ones plain FD solves 29/31 against
-    #: 28/31, MazeNamo 18/21 both; docs/BENCHMARKS.md
+    #: ours, on (with ``room_share`` above 0): before the room, plan on the relaxation's kept
+    #: objects alone (every object it removed left as it is: in SokomindPlus every box but the goal
+    #: boxes is a wall), with the cost model's cap for a pruned set.  Only the goal's objects move,
+    #: so its search is small: on generated SokomindPlus 20x20 problems known to be solvable that
+    #: plain FD does not finish (our seeds) 9/16 against 7/16 without it, on generated ones plain FD
+    #: solves 36/44 against 35/44, MazeNamo 18/21 both; docs/BENCHMARKS.md
     room_walls: bool = True
 
     def __post_init__(self):
@@ -902,7 +903,8 @@ class Complementary(Step):
 
     def _room(self, ctx: Context, tried: frozenset[str], needed: frozenset[str]):
         """The relaxation's room (``Budget.room_share``) after the set ``tried`` failed: the objects
-        the relaxation kept with ``needed`` (the rough plan's, with their complementary ones); a plan or None."""
+        the relaxation kept with ``needed`` (the rough plan's, with their complementary ones); a plan or None.
+        With ``Budget.room_walls`` what the relaxation kept is tried alone first."""
         if not (ctx.aware and ctx.budget.room_share > 0 and ctx.rough and ctx.relaxed_away) or ctx.proven_unsolvable:
             return None
         walls = ctx.everything - ctx.relaxed_away
