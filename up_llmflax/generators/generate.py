@@ -238,14 +238,22 @@ class _Run:
             loop = {"loop_stage": stage, "loop_seconds": round(seconds, 3)}
         outcome = planner.plan(domain_text, text, s.fd_time_limit)
         known = family.known_plan(instance)
-        if known is not None:
+
+        def known_fails() -> bool:
+            """Whether the family's plan (validated only for a candidate about to be kept, or one
+            FD proves unsolvable) refuses the candidate; counted and logged when it does."""
+            if known is None:
+                return False
             why = validate(domain_file, text, known)
             if why:
-                return self.reject(k, "invalid known plan", logging.ERROR, f"the plan built with it does not validate: {why}")
-            loop["known_plan_length"] = len(known)
-            if outcome.status == Status.UNSOLVABLE_PROVEN:
-                return self.reject(k, "fd unsolvable despite a known plan", logging.ERROR,
-                                   f"FD proved unsolvable a problem whose plan validates ({len(known)} steps)")
+                self.reject(k, "invalid known plan", logging.ERROR, f"the plan built with it does not validate: {why}")
+            elif outcome.status == Status.UNSOLVABLE_PROVEN:
+                self.reject(k, "fd unsolvable despite a known plan", logging.ERROR,
+                            f"FD proved unsolvable a problem whose plan validates ({len(known)} steps)")
+            return bool(why) or outcome.status == Status.UNSOLVABLE_PROVEN
+
+        if outcome.status == Status.UNSOLVABLE_PROVEN and known_fails():
+            return None
         if s.difficulty == BEYOND:
             if outcome.status != Status.TIMEOUT:
                 label = classify(outcome.seconds, s.thresholds) if outcome.status == Status.SOLVED else None
@@ -253,6 +261,8 @@ class _Run:
                     self.solved_by_class[label] += 1
                 return self.reject(k, f"difficulty {label}" if label else f"fd {outcome.status}",
                                    detail=f"FD {outcome.status} after {outcome.seconds:.1f}s, want beyond")
+            if known_fails():
+                return None
             return self.keep(k, text, cand_seed, instance, BEYOND, None, None, loop, known)
         if outcome.status != Status.SOLVED:
             return self.reject(k, f"fd {outcome.status}", detail=f"FD {outcome.status} after {outcome.seconds:.1f}s")
@@ -266,19 +276,22 @@ class _Run:
         why = validate(domain_file, text, plan)
         if why:
             return self.reject(k, "invalid plan", logging.ERROR, f"FD's plan does not validate: {why}")
+        if known_fails():
+            return None
         self.keep(k, text, cand_seed, instance, label, outcome.seconds, len(plan), loop, known)
 
     def keep(self, k: int, text: str, cand_seed: int, instance, label: str, fd_seconds: float | None,
              plan_length: int | None, loop: dict, known=None) -> None:
         """Write candidate ``k`` as the next problem and add it to the index (``fd_seconds`` and
         ``plan_length`` are None for a ``beyond`` problem: FD gave no plan; ``loop``: the loop's
-        stage and seconds when the run filters by them, and the known plan's length; ``known``:
-        the family's validated plan, written as ``problem_N.plan``)."""
+        stage and seconds when the run filters by them; ``known``: the family's validated plan,
+        written as ``problem_N.plan``, its length recorded as ``known_plan_length``)."""
         n = len(self.kept)
         name = f"problem_{n}.pddl"
         (self.out / name).write_text(text)
         if known is not None:
             (self.out / f"problem_{n}.plan").write_text("".join(f"({' '.join(step)})\n" for step in known))
+            loop = {**loop, "known_plan_length": len(known)}
         self.kept.append({"file": name, "candidate": k, "seed": cand_seed, "difficulty": label,
                           "fd_seconds": None if fd_seconds is None else round(fd_seconds, 3),
                           "plan_length": plan_length, **loop, **self.family.describe(instance),

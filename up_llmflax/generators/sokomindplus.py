@@ -197,19 +197,25 @@ def _manhattan(a: int, b: int, w: int) -> int:
     return abs(a // w - b // w) + abs(a % w - b % w)
 
 
-def _walk(w: int, free, start: int, end: int) -> list[int]:
-    """A shortest path of cells from ``start`` to ``end`` through cells ``free`` accepts (the end
+def _free_neighbours(w: int, taken: set):
+    """The neighbours function of the grid's cells outside ``taken``, for :func:`bfs`."""
+    return lambda i: [j for _, j in _neighbours(i, w) if j not in taken]
+
+
+def _beyond(i: int, d: str, w: int) -> int | None:
+    """The cell next to ``i`` in direction ``d``, None at the grid's edge."""
+    return next((j for e, j in _neighbours(i, w) if e == d), None)
+
+
+def _walk(w: int, taken: set, start: int, end: int) -> list[int]:
+    """A shortest path of cells from ``start`` to ``end`` through cells outside ``taken`` (the end
     must be reachable)."""
-    dist = bfs(lambda i: [j for _, j in _neighbours(i, w) if free(j)], [end])
+    dist = bfs(_free_neighbours(w, taken), [end])
     path = [start]
     while path[-1] != end:
         here = path[-1]
         path.append(next(j for _, j in _neighbours(here, w) if dist.get(j) == dist[here] - 1))
     return path
-
-
-def _free_neighbours(w: int, taken: set):
-    return lambda i: [j for _, j in _neighbours(i, w) if j not in taken]
 
 
 def _pull_route(w: int, taken: set, robot: int, box: int, home: int, banned: set) -> list[tuple[int, int]]:
@@ -224,28 +230,29 @@ def _pull_route(w: int, taken: set, robot: int, box: int, home: int, banned: set
         return [j for _, j in _neighbours(b, w) if j in seen]
 
     start = sides(box, robot)
+    if not start:
+        return []
     seen = {(box, r) for r in start}
-    parent: dict[tuple[int, int], tuple[int, int] | None] = {(box, start[0]): None} if start else {}
-    queue = deque([(box, start[0])] if start else [])
-    best = (box, start[0]) if start else None
+    parent: dict[tuple[int, int], tuple[int, int] | None] = {(box, start[0]): None}
+    queue = deque([((box, start[0]), start)])  # a state with the sides the robot reaches from it
+    best = (box, start[0])
     while queue:
-        b, r = queue.popleft()
-        for s in sides(b, r):
-            d = _direction(b, s, w)
-            t = next((j for e, j in _neighbours(s, w) if e == d), None)
+        (b, r), reached = queue.popleft()
+        for s in reached:
+            t = _beyond(s, _direction(b, s, w), w)
             if t is None or t in taken or s in banned or t in banned:
                 continue
             nxt = (s, t)
             if nxt in seen:
                 continue
-            for r2 in sides(s, t):
-                seen.add((s, r2))
+            nxt_sides = sides(s, t)
+            seen.update((s, r2) for r2 in nxt_sides)
             parent[nxt] = (b, r)
-            queue.append(nxt)
+            queue.append((nxt, nxt_sides))
             if _manhattan(s, home, w) < _manhattan(best[0], home, w):
                 best = nxt
     route = []
-    while best is not None and parent[best] is not None:
+    while parent[best] is not None:
         route.append(best)
         best = parent[best]
     return route[::-1]
@@ -281,7 +288,7 @@ def reverse_soko(size: int, seed: int, pulls: int, walls: float = 0.19, boxes: t
     def pull(k: int, s: int, t: int) -> None:
         nonlocal robot
         taken = wall | set(at)
-        undone.append((_walk(w, lambda j: j not in taken, robot, s), k, at[k], s, t))
+        undone.append((_walk(w, taken, robot, s), k, at[k], s, t))
         at[k], robot = s, t
 
     for k, cell in grid.goals:
@@ -302,7 +309,7 @@ def reverse_soko(size: int, seed: int, pulls: int, walls: float = 0.19, boxes: t
             if k in goal_boxes:
                 continue
             for d, s in _neighbours(c, w):
-                t = next((j for e, j in _neighbours(s, w) if e == d), None)
+                t = _beyond(s, d, w)
                 if s in reach and t is not None and t not in taken and not {s, t} & goal_cells:
                     moves.append((k, s, t))
         roomy = [m for m in moves
@@ -327,7 +334,7 @@ def unsolvable_reason(grid: SokoGrid) -> str:
     component; and a goal box off its goal cell with walls (or the edge) on two perpendicular
     sides can never be pushed."""
     w, wall = grid.size, set(grid.walls)
-    seen = bfs(lambda i: [j for _, j in _neighbours(i, w) if j not in wall], [grid.robot])
+    seen = bfs(_free_neighbours(w, wall), [grid.robot])
     for k, cell in grid.goals:
         if grid.boxes[k] not in seen or cell not in seen:
             return "goal walled off"
