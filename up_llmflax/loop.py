@@ -268,6 +268,12 @@ class Budget:
     #: plain FD does not finish (our seeds) 9/16 against 7/16 without it, on generated ones plain FD
     #: solves 36/44 against 35/44, MazeNamo 18/21 both; docs/BENCHMARKS.md
     room_walls: bool = True
+    #: ours, 0 (off): with ``room_walls``, the call on the relaxation's kept objects alone gets at
+    #: least this share of the time left for pruned sets, not only the cost model's cap for a
+    #: pruned set (its grounding is cheap; its search is what it costs, and it is nearly always
+    #: proven unsolvable or solved in a fraction of a second, so the share is spent only where its
+    #: search is long)
+    walls_share: float = 0.0
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -292,6 +298,8 @@ class Budget:
             raise ConfigError(f"search_bound_min must be a number of seconds of at least 0, got {self.search_bound_min!r}")
         if not (_is_number(self.room_share) and 0 <= self.room_share < 1):
             raise ConfigError(f"room_share must be a share of the time in [0, 1), got {self.room_share!r}")
+        if not (_is_number(self.walls_share) and 0 <= self.walls_share < 1):
+            raise ConfigError(f"walls_share must be a share of the time in [0, 1), got {self.walls_share!r}")
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
@@ -914,9 +922,10 @@ class Complementary(Step):
         if ctx.budget.room_walls and walls != keep and not walls <= tried:
             # what the relaxation kept, alone: the objects it removed stand still (in SokomindPlus
             # every box off the goal is a wall), so only the goal's objects move and the search is small
+            cap = max(ctx.pruned_cap(walls), ctx.budget.walls_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
             _, plan = ctx.subtask_attempt(self.name, walls, ctx.deadline,
                                           f"the relaxation's kept objects, {len(ctx.relaxed_away)} objects left as they are",
-                                          cap_seconds=ctx.pruned_cap(walls), aside=True)
+                                          cap_seconds=cap, aside=True)
             if plan is not None:
                 return plan
         cap = max(ctx.pruned_cap(keep), ctx.budget.room_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
