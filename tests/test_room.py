@@ -156,6 +156,47 @@ def test_room_walls_first_plans_on_the_relaxations_kept_objects_alone(tmp_path, 
     assert check_plan(task, res.plan).valid
 
 
+class WallsUndecided(Scripted):
+    """As :class:`Scripted`, but the relaxation's kept objects alone time out too (a long search)."""
+
+    def __init__(self, clock, walls):
+        super().__init__(clock)
+        self.walls = walls
+
+    def solve(self, task, time_limit):
+        if frozenset(task.objects) == self.walls:
+            self.calls.append((self.walls, time_limit))
+            self.clock.now += time_limit
+            return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "", 300, 0.05, time_limit - 0.05)
+        return super().solve(task, time_limit)
+
+
+@pytest.mark.parametrize("share", [0.0, 0.25])
+def test_walls_share_gives_the_relaxations_kept_objects_alone_a_share_of_the_time(soko, share):
+    task = task_from_pddl(SOKO_DOMAIN, soko)
+    walls = frozenset(task.objects) - {"b1", "b2", "b3"}
+    clock = FakeClock()
+    planner = WallsUndecided(clock, walls)
+    run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
+             timeout=40.0, clock=clock, steps=_steps_with_rough(),
+             budget=Budget(full_first_seconds=0, room_walls=True, walls_share=share, cpu_caps=False))
+    [(i, limit)] = [(i, limit) for i, (kept, limit) in enumerate(planner.calls) if kept == walls]
+    cap = Budget().cap_min * 2  # a pruned set's cap here: CAP_FACTOR times a prediction well under a second
+    if share == 0:
+        assert limit <= cap
+    else:  # the share of the time left then, less the full task's reserve
+        left = 40.0 - 0.1 * i
+        assert share * (left - 2.0) <= limit <= share * left
+    # the room comes after it, with its own share of what is left
+    assert planner.calls[i + 1][0] == ROOM
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.0, True, "half"])
+def test_walls_share_must_be_a_share_below_one(value):
+    with pytest.raises(ConfigError, match="walls_share"):
+        Budget(walls_share=value)
+
+
 def test_room_walls_must_be_true_or_false():
     with pytest.raises(ConfigError, match="room_walls"):
         Budget(room_walls="yes")

@@ -274,6 +274,13 @@ class Budget:
     #: proven unsolvable or solved in a fraction of a second, so the share is spent only where its
     #: search is long)
     walls_share: float = 0.0
+    #: ours, 0 (off): with ``room_walls``, between the relaxation's kept objects alone and the room,
+    #: Step 3 climbs a ladder: the relaxed-away objects the room brings back are added one at a
+    #: time, in the order the rough plan first needs them (in SokomindPlus the boxes on its way,
+    #: the first box in the way first), each rung capped at half of this share of the time left for
+    #: pruned sets, the rungs together at the share.  A rung proven unsolvable costs a fraction of
+    #: a second, and the first rung with a plan has only the boxes that had to move
+    room_ladder: float = 0.0
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -298,6 +305,8 @@ class Budget:
             raise ConfigError(f"search_bound_min must be a number of seconds of at least 0, got {self.search_bound_min!r}")
         if not (_is_number(self.room_share) and 0 <= self.room_share < 1):
             raise ConfigError(f"room_share must be a share of the time in [0, 1), got {self.room_share!r}")
+        if not (_is_number(self.room_ladder) and 0 <= self.room_ladder < 1):
+            raise ConfigError(f"room_ladder must be a share of the time in [0, 1), got {self.room_ladder!r}")
         if not (_is_number(self.walls_share) and 0 <= self.walls_share < 1):
             raise ConfigError(f"walls_share must be a share of the time in [0, 1), got {self.walls_share!r}")
         if not self.search_bound_room >= 1:
@@ -353,6 +362,7 @@ class Context:
     tried: dict[frozenset[str], float] = field(default_factory=dict)
     proven_unsolvable: bool = False
     rough: frozenset[str] = frozenset()  # objects of Step 2's rough plan
+    rough_order: tuple[str, ...] = ()  # the same, in the order the rough plan first uses them
     relaxed_away: frozenset[str] = frozenset()  # the objects the relaxation that gave it removed
     step1_timed_out: frozenset[str] = frozenset()  # the set Step 1 timed out on (what Stage 2 recovery reacts to)
     step2_min_seconds: float = 0.0        # Step 2 runs at least this long, past its deadline if need be
@@ -856,9 +866,9 @@ class Relaxation(Step):
                               f"level {n}, {len(relaxed.removed)} objects relaxed away")
             if out.status == Status.SOLVED:
                 if not check_plan(ctx.task, out.plan).valid:
-                    rough = frozenset({a for step in out.plan for a in step[1:]} & ctx.task.objects.keys())
-                    ctx.rough, ctx.relaxed_away = rough, relaxed.removed
-                    ctx.objects = ctx.objects | rough
+                    order = tuple(dict.fromkeys(a for step in out.plan for a in step[1:] if a in ctx.task.objects))
+                    ctx.rough, ctx.rough_order, ctx.relaxed_away = frozenset(order), order, relaxed.removed
+                    ctx.objects = ctx.objects | ctx.rough
                     return None
                 return out.plan  # the rough plan happens to solve the real task
             if out.status == Status.TIMEOUT:
@@ -928,11 +938,51 @@ class Complementary(Step):
                                           cap_seconds=cap, aside=True)
             if plan is not None:
                 return plan
+            plan = self._ladder(ctx, walls, keep)
+            if plan is not None:
+                return plan
         cap = max(ctx.pruned_cap(keep), ctx.budget.room_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
         _, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline,
                                       f"the relaxation's room, {len(ctx.relaxed_away - needed)} objects left as they are",
                                       cap_seconds=cap, aside=True)
         return plan
+
+    @staticmethod
+    def rungs(ctx: Context, walls: frozenset[str], room: frozenset[str]) -> list[frozenset[str]]:
+        """The sets between ``walls`` (what the relaxation kept) and ``room`` (``Budget.room_ladder``):
+        the relaxed-away objects of the room added one at a time, in the order the rough plan first
+        needs them (each rough-plan object brings what the complementary rules bring with it).
+        Neither end is a rung."""
+        base = ctx.task.protected_objects
+        extra: dict[str, None] = {}
+        for o in ctx.rough_order:
+            brought = complementary_expand(ctx.task, base | {o}, ctx.rules.complementary) & room & ctx.relaxed_away
+            extra.update(dict.fromkeys(sorted(brought - walls)))
+        extra.update(dict.fromkeys(sorted((room - walls) - extra.keys())))
+        added = list(extra)
+        return [walls | frozenset(added[:j]) for j in range(1, len(added))]
+
+    def _ladder(self, ctx: Context, walls: frozenset[str], room: frozenset[str]):
+        """Plan on each rung between ``walls`` and ``room`` in turn (``Budget.room_ladder``) until one
+        has a plan or the ladder's share of the time is spent; a plan or None."""
+        share = ctx.budget.room_ladder
+        if share <= 0 or not ctx.rough_order:
+            return None
+        budget = share * ctx.time_left(ctx.pruned_until(ctx.deadline))
+        end = ctx.clock() + budget
+        rungs = self.rungs(ctx, walls, room)
+        for j, rung in enumerate(rungs, 1):
+            left = end - ctx.clock()
+            if left < max(MIN_CALL_SECONDS, ctx.budget.cap_min):
+                break
+            cap = min(left, max(ctx.pruned_cap(rung), budget / 2))
+            _, plan = ctx.subtask_attempt(self.name, rung, ctx.deadline,
+                                          f"the room's rung {j} of {len(rungs) + 1}, "
+                                          f"{len(ctx.relaxed_away - rung)} objects left as they are",
+                                          cap_seconds=cap, aside=True)
+            if plan is not None:
+                return plan
+        return None
 
 
 class Grow(Step):
