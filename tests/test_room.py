@@ -8,7 +8,7 @@ import pytest
 from conftest import REPO, FakeClock, up_problem, up_validate
 from up_llmflax.errors import ConfigError
 from up_llmflax.generators.sokomindplus import SokoGrid, soko_to_pddl
-from up_llmflax.loop import Budget, Complementary, Grow, Step, ThresholdDecay, run_loop
+from up_llmflax.loop import Budget, Complementary, Context, Grow, Step, ThresholdDecay, run_loop
 from up_llmflax.planner import LLMFlaxPlanner
 from up_llmflax.planners import PlanOutcome, SubtaskPlanner
 from up_llmflax.results import Status
@@ -111,12 +111,12 @@ def test_the_room_gets_its_share_of_the_time_and_grow_goes_on_from_the_set_befor
     assert nxt != ROOM and before < nxt
 
 
-def _steps_with_rough():
+def _steps_with_rough(rough=("r", "b0", "p6", "p7", "p8", "p9", "p10")):
     class GivenRough(Step):
         name = "step2"
 
         def run(self, ctx):
-            ctx.rough = frozenset({"r", "b0"} | {f"p{i}" for i in range(6, 11)})
+            ctx.rough, ctx.rough_order = frozenset(rough), tuple(rough)
             ctx.relaxed_away = frozenset({"b1", "b2", "b3"})
             ctx.objects = ctx.objects | ctx.rough
             return None
@@ -189,6 +189,52 @@ def test_walls_share_gives_the_relaxations_kept_objects_alone_a_share_of_the_tim
         assert share * (left - 2.0) <= limit <= share * left
     # the room comes after it, with its own share of what is left
     assert planner.calls[i + 1][0] == ROOM
+
+
+@pytest.mark.parametrize("share", [0.0, 0.25])
+def test_room_ladder_adds_the_rough_plans_relaxed_away_objects_one_at_a_time(soko, share):
+    task = task_from_pddl(SOKO_DOMAIN, soko)
+    # a rough plan that also walks over b2's cell (25): the room brings b1 and b2 back, b1 first
+    rough = ("r", "b0", "p6", "p7", "p8", "p9", "p10", "p25")
+    res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES),
+                   planner=LLMFlaxPlanner().subtask_planner, timeout=30.0, steps=_steps_with_rough(rough),
+                   budget=Budget(full_first_seconds=0, room_walls=True, room_ladder=share))
+    assert res.status == Status.SOLVED and res.stage == "step3", res.trace()
+    walls = frozenset(task.objects) - {"b1", "b2", "b3"}
+    [alone] = [a for a in res.attempts if "relaxation's kept objects" in a.detail]
+    assert alone.kept == walls and alone.status == Status.UNSOLVABLE_PROVEN
+    last = res.attempts[-1]
+    if share == 0:  # no rungs: the room (b1 and b2 movable) solves
+        assert not any("rung" in a.detail for a in res.attempts)
+        assert last.kept == walls | {"b1", "b2"} and "relaxation's room" in last.detail
+    else:  # the one rung, b1 movable and b2 a wall, solves before the room
+        assert last.kept == walls | {"b1"} and "the room's rung 1 of 2" in last.detail, res.trace()
+        assert not any("relaxation's room" in a.detail for a in res.attempts)
+        assert not any(s[0].startswith("pushbox") and s[2] == "b2" for s in res.plan)
+    assert check_plan(task, res.plan).valid
+    problem = up_problem(SOKO_DOMAIN, soko)
+    _, mapping = task_from_up(problem)
+    assert up_validate(problem, mapping.to_up_plan(problem, res.plan))
+
+
+def test_the_rungs_follow_the_rough_plans_order(soko):
+    task = task_from_pddl(SOKO_DOMAIN, soko)
+    ctx = Context(task=task, given_scores={}, rules=load_rules(SOKO_RULES), planner=LLMFlaxPlanner().subtask_planner,
+                  budget=Budget(), start=0.0, timeout=10.0)
+    ctx.relaxed_away = frozenset({"b1", "b2", "b3"})
+    walls = frozenset(task.objects) - ctx.relaxed_away
+    for order, first in ((("r", "p28", "p9"), "b3"), (("r", "p9", "p28"), "b1")):
+        ctx.rough_order = order
+        room = walls | {"b1", "b3"}
+        assert Complementary.rungs(ctx, walls, room) == [walls | {first}]
+    ctx.rough_order = ("r", "p9")
+    assert Complementary.rungs(ctx, walls, walls | {"b1"}) == []  # one object more is the room itself
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.0, True, "half"])
+def test_room_ladder_must_be_a_share_below_one(value):
+    with pytest.raises(ConfigError, match="room_ladder"):
+        Budget(room_ladder=value)
 
 
 @pytest.mark.parametrize("value", [-0.1, 1.0, True, "half"])
