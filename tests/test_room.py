@@ -208,7 +208,7 @@ def test_room_ladder_adds_the_rough_plans_relaxed_away_objects_one_at_a_time(sok
         assert not any("rung" in a.detail for a in res.attempts)
         assert last.kept == walls | {"b1", "b2"} and "relaxation's room" in last.detail
     else:  # the one rung, b1 movable and b2 a wall, solves before the room
-        assert last.kept == walls | {"b1"} and "the room's rung 1," in last.detail, res.trace()
+        assert last.kept == walls | {"b1"} and "the room's rung 1 of 2" in last.detail, res.trace()
         assert not any("relaxation's room" in a.detail for a in res.attempts)
         assert not any(s[0].startswith("pushbox") and s[2] == "b2" for s in res.plan)
     assert check_plan(task, res.plan).valid

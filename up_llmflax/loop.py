@@ -274,13 +274,12 @@ class Budget:
     #: proven unsolvable or solved in a fraction of a second, so the share is spent only where its
     #: search is long)
     walls_share: float = 0.0
-    #: ours, 0 (off): with ``room_walls``, Step 3 climbs a ladder from the relaxation's kept objects
-    #: alone to the room: the relaxed-away objects the room brings back are added one at a time, in
-    #: the order the rough plan first needs them (in SokomindPlus the boxes on its way, the first
-    #: box in the way first).  Before the room each rung gets a pruned set's cap, the rungs
-    #: together a quarter of this share of the time left for pruned sets; after the room the rungs
-    #: left undecided get up to half the share each, together the share.  A rung proven unsolvable
-    #: costs a fraction of a second, and the first rung with a plan moves only what had to move
+    #: ours, 0 (off): with ``room_walls``, between the relaxation's kept objects alone and the room,
+    #: Step 3 climbs a ladder: the relaxed-away objects the room brings back are added one at a
+    #: time, in the order the rough plan first needs them (in SokomindPlus the boxes on its way,
+    #: the first box in the way first), each rung capped at half of this share of the time left for
+    #: pruned sets, the rungs together at the share.  A rung proven unsolvable costs a fraction of
+    #: a second, and the first rung with a plan has only the boxes that had to move
     room_ladder: float = 0.0
 
     def __post_init__(self):
@@ -939,18 +938,13 @@ class Complementary(Step):
                                           cap_seconds=cap, aside=True)
             if plan is not None:
                 return plan
-        # the ladder's rungs: a pruned set's cap each before the room, the undecided ones again after it
-        undecided = self.rungs(ctx, walls, keep) if ctx.budget.room_walls and ctx.budget.room_ladder > 0 else []
-        if undecided:
-            plan, undecided = self._ladder(ctx, undecided, wide=False)
+            plan = self._ladder(ctx, walls, keep)
             if plan is not None:
                 return plan
         cap = max(ctx.pruned_cap(keep), ctx.budget.room_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
         _, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline,
                                       f"the relaxation's room, {len(ctx.relaxed_away - needed)} objects left as they are",
                                       cap_seconds=cap, aside=True)
-        if plan is None and undecided:
-            plan, _ = self._ladder(ctx, undecided, wide=True)
         return plan
 
     @staticmethod
@@ -968,30 +962,27 @@ class Complementary(Step):
         added = list(extra)
         return [walls | frozenset(added[:j]) for j in range(1, len(added))]
 
-    def _ladder(self, ctx: Context, rungs: Sequence[frozenset[str]], wide: bool):
-        """Plan on each of ``rungs`` in turn (``Budget.room_ladder``) until one has a plan or the
-        pass's time is spent; returns (plan or None, the rungs left undecided).  The first pass
-        (``wide`` false, before the room) gives each rung a pruned set's cap and stops at a quarter
-        of the ladder's share of the time left; the second (after the room) gives each rung it
-        left undecided up to half the share, and stops at the share."""
-        share = ctx.budget.room_ladder * (1.0 if wide else 0.25)
+    def _ladder(self, ctx: Context, walls: frozenset[str], room: frozenset[str]):
+        """Plan on each rung between ``walls`` and ``room`` in turn (``Budget.room_ladder``) until one
+        has a plan or the ladder's share of the time is spent; a plan or None."""
+        share = ctx.budget.room_ladder
+        if share <= 0 or not ctx.rough_order:
+            return None
         budget = share * ctx.time_left(ctx.pruned_until(ctx.deadline))
-        end, undecided = ctx.clock() + budget, []
-        for n, rung in enumerate(rungs):
+        end = ctx.clock() + budget
+        rungs = self.rungs(ctx, walls, room)
+        for j, rung in enumerate(rungs, 1):
             left = end - ctx.clock()
             if left < max(MIN_CALL_SECONDS, ctx.budget.cap_min):
-                return None, undecided + list(rungs[n:])
-            cap = min(left, max(ctx.pruned_cap(rung), budget / 2 if wide else 0.0))
-            j = len(rung - ctx.everything.difference(ctx.relaxed_away))
-            out, plan = ctx.subtask_attempt(self.name, rung, ctx.deadline,
-                                            f"the room's rung {j}{' again' if wide else ''}, "
-                                            f"{len(ctx.relaxed_away - rung)} objects left as they are",
-                                            cap_seconds=cap, aside=True)
+                break
+            cap = min(left, max(ctx.pruned_cap(rung), budget / 2))
+            _, plan = ctx.subtask_attempt(self.name, rung, ctx.deadline,
+                                          f"the room's rung {j} of {len(rungs) + 1}, "
+                                          f"{len(ctx.relaxed_away - rung)} objects left as they are",
+                                          cap_seconds=cap, aside=True)
             if plan is not None:
-                return plan, []
-            if out is None or not out.proven:
-                undecided.append(rung)
-        return None, undecided
+                return plan
+        return None
 
 
 class Grow(Step):
