@@ -270,17 +270,24 @@ class Budget:
     room_walls: bool = True
     #: ours, 0 (off): with ``room_walls``, the call on the relaxation's kept objects alone gets at
     #: least this share of the time left for pruned sets, not only the cost model's cap for a
-    #: pruned set (its grounding is cheap; its search is what it costs, and it is nearly always
-    #: proven unsolvable or solved in a fraction of a second, so the share is spent only where its
-    #: search is long)
+    #: pruned set (its grounding is cheap; its search is what it costs).  At 0.25, on generated
+    #: SokomindPlus 20x20 problems known to be solvable that plain FD does not finish (our seeds)
+    #: 10/16 both (1-10-5), on generated ones plain FD solves 36/44 both (5-35-4): the few such
+    #: sets that are not settled at once are seldom the ones that solve; docs/BENCHMARKS.md
     walls_share: float = 0.0
-    #: ours, 0 (off): with ``room_walls``, between the relaxation's kept objects alone and the room,
-    #: Step 3 climbs a ladder: the relaxed-away objects the room brings back are added one at a
-    #: time, in the order the rough plan first needs them (in SokomindPlus the boxes on its way,
-    #: the first box in the way first), each rung capped at half of this share of the time left for
-    #: pruned sets, the rungs together at the share.  A rung proven unsolvable costs a fraction of
-    #: a second, and the first rung with a plan has only the boxes that had to move
-    room_ladder: float = 0.0
+    #: ours, 0.25 (0: off): with ``room_walls``, between the relaxation's kept objects alone and
+    #: the room, Step 3 climbs a ladder: the relaxed-away objects the room brings back are added
+    #: one at a time, in the order the rough plan first needs them (in SokomindPlus the boxes on
+    #: its way, the first box in the way first), each rung capped at half of this share of the time
+    #: left for pruned sets, the rungs together at the share; then the room as before.  A rung
+    #: proven unsolvable costs a fraction of a second, and the first rung with a plan moves only
+    #: the boxes that had to move.  On generated SokomindPlus 20x20 problems known to be solvable
+    #: that plain FD does not finish (our seeds): 12/16 against 9/16 (5-6-5); on generated ones
+    #: plain FD solves 36/44 both (8-27-9; those the full task solves come 5-8 s later), MazeNamo
+    #: 18/21 both (1-19-1).  A second pass after the room, with the first at a pruned set's cap,
+    #: also solved 12/16 but made the full task later still (1-16-10 on 27 problems plain FD
+    #: solves); docs/BENCHMARKS.md
+    room_ladder: float = 0.25
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
