@@ -231,6 +231,20 @@ def test_the_rungs_follow_the_rough_plans_order(soko):
     assert Complementary.rungs(ctx, walls, walls | {"b1"}) == []  # one object more is the room itself
 
 
+def test_no_ladder_above_kept_objects_whose_search_was_cut(soko):
+    task = task_from_pddl(SOKO_DOMAIN, soko)
+    walls = frozenset(task.objects) - {"b1", "b2", "b3"}
+    clock = FakeClock()
+    planner = WallsUndecided(clock, walls)
+    rough = ("r", "b0", "p6", "p7", "p8", "p9", "p10", "p25")  # b1 and b2 on its cells: one rung
+    res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
+                   timeout=40.0, clock=clock, steps=_steps_with_rough(rough),
+                   budget=Budget(full_first_seconds=0, room_walls=True, room_ladder=0.25, cpu_caps=False))
+    [i] = [i for i, (kept, _) in enumerate(planner.calls) if kept == walls]
+    assert planner.calls[i + 1][0] == walls | {"b1", "b2"}, res.trace()  # the room, no rung between
+    assert not any("rung" in a.detail for a in res.attempts)
+
+
 @pytest.mark.parametrize("value", [-0.1, 1.0, True, "half"])
 def test_room_ladder_must_be_a_share_below_one(value):
     with pytest.raises(ConfigError, match="room_ladder"):

@@ -38,6 +38,11 @@ this problem's earlier calls), and
   applicable at the border of what they reach are named, and the cheaper half of them is added,
   until a set has a plan (a MazeNamo robot boxed in by boxes gets the few cells and boxes it
   needs next, not a ring of every neighbour);
+* after Step 3's first set fails, Step 3 plans on what the relaxation kept, alone
+  (``Budget.room_walls``: in SokomindPlus every box but the goal boxes a wall), then climbs a ladder
+  that adds the relaxed-away objects of the rough plan's cells one at a time, in the order the rough
+  plan reaches them (``Budget.room_ladder``), then plans on the relaxation's room, all of them
+  (``Budget.room_share``);
 * after Step 3, :class:`Grow` takes the next set from the failure: the diagnosed objects, a ring of
   neighbours (room to move a box) or its best-scored part, Step 1's set, the next threshold — the
   smallest that at least doubles the predicted cost and fits half the time left;
@@ -279,7 +284,9 @@ class Budget:
     #: the room, Step 3 climbs a ladder: the relaxed-away objects the room brings back are added
     #: one at a time, in the order the rough plan first needs them (in SokomindPlus the boxes on
     #: its way, the first box in the way first), each rung capped at half of this share of the time
-    #: left for pruned sets, the rungs together at the share; then the room as before.  A rung
+    #: left for pruned sets, the rungs together at the share; then the room as before.  Only when
+    #: the kept objects alone were proven unsolvable: where their search was cut (MazeNamo, whose
+    #: small sets lama seldom settles), more objects that move only make it harder.  A rung
     #: proven unsolvable costs a fraction of a second, and the first rung with a plan moves only
     #: the boxes that had to move.  On generated SokomindPlus 20x20 problems known to be solvable
     #: that plain FD does not finish (our seeds): 12/16 against 9/16 (5-6-5); on generated ones
@@ -940,14 +947,16 @@ class Complementary(Step):
             # what the relaxation kept, alone: the objects it removed stand still (in SokomindPlus
             # every box off the goal is a wall), so only the goal's objects move and the search is small
             cap = max(ctx.pruned_cap(walls), ctx.budget.walls_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
-            _, plan = ctx.subtask_attempt(self.name, walls, ctx.deadline,
-                                          f"the relaxation's kept objects, {len(ctx.relaxed_away)} objects left as they are",
-                                          cap_seconds=cap, aside=True)
+            out, plan = ctx.subtask_attempt(self.name, walls, ctx.deadline,
+                                            f"the relaxation's kept objects, {len(ctx.relaxed_away)} objects left as they are",
+                                            cap_seconds=cap, aside=True)
             if plan is not None:
                 return plan
-            plan = self._ladder(ctx, walls, keep)
-            if plan is not None:
-                return plan
+            if out is not None and out.proven:
+                # only above a settled set: where its search was cut, more objects that move make it harder
+                plan = self._ladder(ctx, walls, keep)
+                if plan is not None:
+                    return plan
         cap = max(ctx.pruned_cap(keep), ctx.budget.room_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
         _, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline,
                                       f"the relaxation's room, {len(ctx.relaxed_away - needed)} objects left as they are",
