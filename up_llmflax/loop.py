@@ -39,10 +39,10 @@ this problem's earlier calls), and
   until a set has a plan (a MazeNamo robot boxed in by boxes gets the few cells and boxes it
   needs next, not a ring of every neighbour);
 * after Step 3's first set fails, Step 3 plans on what the relaxation kept, alone
-  (``Budget.room_walls``: in SokomindPlus every box but the goal boxes a wall), then climbs a ladder
-  that adds the relaxed-away objects of the rough plan's cells one at a time, in the order the rough
-  plan reaches them (``Budget.room_ladder``), then plans on the relaxation's room, all of them
-  (``Budget.room_share``);
+  (``Budget.room_walls``: in SokomindPlus every box but the goal boxes a wall); when those alone
+  are proven unsolvable, it climbs a ladder that adds the relaxed-away objects of the rough plan's
+  cells one at a time, in the order the rough plan reaches them (``Budget.room_ladder``); then it
+  plans on the relaxation's room, all of them (``Budget.room_share``);
 * after Step 3, :class:`Grow` takes the next set from the failure: the diagnosed objects, a ring of
   neighbours (room to move a box) or its best-scored part, Step 1's set, the next threshold — the
   smallest that at least doubles the predicted cost and fits half the time left;
