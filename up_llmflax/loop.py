@@ -277,7 +277,7 @@ class Budget:
     #: least this share of the time left for pruned sets, not only the cost model's cap for a
     #: pruned set (its grounding is cheap; its search is what it costs).  At 0.25, on generated
     #: SokomindPlus 20x20 problems known to be solvable that plain FD does not finish (our seeds)
-    #: 10/16 both (1-10-5), on generated ones plain FD solves 36/44 both (5-35-4): the few such
+    #: 10/16 both (1-10-5), on 44 generated 15x15/18x18 ones 36/44 both (5-35-4): the few such
     #: sets that are not settled at once are seldom the ones that solve; docs/BENCHMARKS.md
     walls_share: float = 0.0
     #: ours, 0.25 (0: off): with ``room_walls``, between the relaxation's kept objects alone and
@@ -289,11 +289,12 @@ class Budget:
     #: small sets lama seldom settles), more objects that move only make it harder.  A rung
     #: proven unsolvable costs a fraction of a second, and the first rung with a plan moves only
     #: the boxes that had to move.  On generated SokomindPlus 20x20 problems known to be solvable
-    #: that plain FD does not finish (our seeds): 12/16 against 9/16 (5-6-5); on generated ones
-    #: plain FD solves 36/44 both (8-27-9; those the full task solves come 5-8 s later), MazeNamo
-    #: 18/21 both (1-19-1).  A second pass after the room, with the first at a pruned set's cap,
-    #: also solved 12/16 but made the full task later still (1-16-10 on 27 problems plain FD
-    #: solves); docs/BENCHMARKS.md
+    #: that plain FD does not finish (our seeds): 12/16 against 9/16 (5-6-5), and 13/16 against
+    #: 11/16 (4-10-2) once it climbs only above proven-unsolvable kept objects; on 44 generated
+    #: 15x15/18x18 ones (34 of which plain FD solves) 36/44 both (8-27-9; where the full task is
+    #: what solves, it comes 5-8 s later); MazeNamo 18/21 both (1-19-1, then 0-20-1).  A second
+    #: pass after the room, with the first at a pruned set's cap, also solved 12/16 but made the
+    #: full task later still (1-16-10 on 27 problems plain FD solves); docs/BENCHMARKS.md
     room_ladder: float = 0.25
 
     def __post_init__(self):
