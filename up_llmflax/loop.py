@@ -501,6 +501,14 @@ class Context:
         """``until`` for a pruned call: not into the time kept for the full task."""
         return min(until, self.deadline - self.full_reserve()) if self.aware else until
 
+    def pruned_left(self) -> float:
+        """The seconds left for pruned sets: up to the time kept for the full task."""
+        return self.time_left(self.pruned_until(self.deadline))
+
+    def share_cap(self, keep: frozenset[str], share: float) -> float:
+        """The cap of a pruned call on ``keep`` that gets at least ``share`` of :meth:`pruned_left`."""
+        return max(self.pruned_cap(keep), share * self.pruned_left())
+
     def missing(self, keep: frozenset[str]) -> frozenset[str]:
         """The excluded objects a relaxed plan of the full task needs (cached per set)."""
         if keep not in self._missing:
@@ -723,7 +731,7 @@ class Context:
         pruned sets; None when there is none (``Budget.cut_retries``)."""
         if not self.aware or self.budget.cut_retries <= 0 or not self.cut:
             return None
-        room = self.time_left(self.pruned_until(self.deadline)) / 2
+        room = self.pruned_left() / 2
         due = [s for s, c in self.cut.items()
                if s != exclude and c.retries < self.budget.cut_retries
                and self.retry_seconds(s) <= min(RETRY_SHARE * move, room)]
@@ -947,7 +955,7 @@ class Complementary(Step):
         if ctx.budget.room_walls and walls != keep and not walls <= tried:
             # what the relaxation kept, alone: the objects it removed stand still (in SokomindPlus
             # every box off the goal is a wall), so only the goal's objects move and the search is small
-            cap = max(ctx.pruned_cap(walls), ctx.budget.walls_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
+            cap = ctx.share_cap(walls, ctx.budget.walls_share)
             out, plan = ctx.subtask_attempt(self.name, walls, ctx.deadline,
                                             f"the relaxation's kept objects, {len(ctx.relaxed_away)} objects left as they are",
                                             cap_seconds=cap, aside=True)
@@ -958,7 +966,7 @@ class Complementary(Step):
                 plan = self._ladder(ctx, walls, keep)
                 if plan is not None:
                     return plan
-        cap = max(ctx.pruned_cap(keep), ctx.budget.room_share * ctx.time_left(ctx.pruned_until(ctx.deadline)))
+        cap = ctx.share_cap(keep, ctx.budget.room_share)
         _, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline,
                                       f"the relaxation's room, {len(ctx.relaxed_away - needed)} objects left as they are",
                                       cap_seconds=cap, aside=True)
@@ -970,12 +978,11 @@ class Complementary(Step):
         the relaxed-away objects of the room added one at a time, in the order the rough plan first
         needs them (each rough-plan object brings what the complementary rules bring with it).
         Neither end is a rung."""
-        base = ctx.task.protected_objects
+        base, movable = ctx.task.protected_objects, room - walls
         extra: dict[str, None] = {}
         for o in ctx.rough_order:
-            brought = complementary_expand(ctx.task, base | {o}, ctx.rules.complementary) & room & ctx.relaxed_away
-            extra.update(dict.fromkeys(sorted(brought - walls)))
-        extra.update(dict.fromkeys(sorted((room - walls) - extra.keys())))
+            extra.update(dict.fromkeys(sorted(complementary_expand(ctx.task, base | {o}, ctx.rules.complementary) & movable)))
+        extra.update(dict.fromkeys(sorted(movable - extra.keys())))
         added = list(extra)
         return [walls | frozenset(added[:j]) for j in range(1, len(added))]
 
@@ -985,7 +992,7 @@ class Complementary(Step):
         share = ctx.budget.room_ladder
         if share <= 0 or not ctx.rough_order:
             return None
-        budget = share * ctx.time_left(ctx.pruned_until(ctx.deadline))
+        budget = share * ctx.pruned_left()
         end = ctx.clock() + budget
         rungs = self.rungs(ctx, walls, room)
         for j, rung in enumerate(rungs, 1):
@@ -1122,7 +1129,7 @@ class Grow(Step):
         candidates = sorted(set(proposals.values()), key=lambda s: (ctx.cost.predict(s), len(s)))
         if not ctx.aware:
             return candidates[0] if candidates else everything
-        room = ctx.time_left(ctx.pruned_until(ctx.deadline)) / 2
+        room = ctx.pruned_left() / 2
         if log.isEnabledFor(logging.DEBUG):
             log.debug("fallback proposals (room %.1fs): %s", room, "; ".join(
                 f"{len(s)} objects {ctx.cost.predict(s):.1f}s ({Grow._why(s, proposals)})" for s in candidates))
