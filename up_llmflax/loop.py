@@ -1129,7 +1129,7 @@ class Grow(Step):
         candidates = sorted(set(proposals.values()), key=lambda s: (ctx.cost.predict(s), len(s)))
         if not ctx.aware:
             return candidates[0] if candidates else everything
-        room = ctx.pruned_left() / 2
+        room = ctx.time_left(ctx.pruned_until(ctx.deadline)) / 2  # not pruned_left(): tests hand _choose a stand-in context
         if log.isEnabledFor(logging.DEBUG):
             log.debug("fallback proposals (room %.1fs): %s", room, "; ".join(
                 f"{len(s)} objects {ctx.cost.predict(s):.1f}s ({Grow._why(s, proposals)})" for s in candidates))
