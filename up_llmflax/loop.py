@@ -296,6 +296,12 @@ class Budget:
     #: pass after the room, with the first at a pruned set's cap, also solved 12/16 but made the
     #: full task later still (1-16-10 on 27 problems plain FD solves); docs/BENCHMARKS.md
     room_ladder: float = 0.25
+    #: ours, off: the ladder (``room_ladder``) ends when its first rung's search is cut, not
+    #: settled, and goes on to the room: where adding one relaxed-away object to kept objects
+    #: proven unsolvable already makes a search lama cannot finish (MazeNamo, whose room often
+    #: solves in a second), the next rungs are larger searches still; where the first rungs are
+    #: proven unsolvable at once (SokomindPlus) a cut rung further up does not end it
+    ladder_first_cut: bool = False
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -327,7 +333,7 @@ class Budget:
         if not self.search_bound_room >= 1:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
-                     "search_bound_carry", "cost_strict", "border_walk", "room_walls"):
+                     "search_bound_carry", "cost_strict", "border_walk", "room_walls", "ladder_first_cut"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \
@@ -1000,12 +1006,14 @@ class Complementary(Step):
             if left < max(MIN_CALL_SECONDS, ctx.budget.cap_min):
                 break
             cap = min(left, max(ctx.pruned_cap(rung), budget / 2))
-            _, plan = ctx.subtask_attempt(self.name, rung, ctx.deadline,
-                                          f"the room's rung {j} of {len(rungs) + 1}, "
-                                          f"{len(ctx.relaxed_away - rung)} objects left as they are",
-                                          cap_seconds=cap, aside=True)
+            out, plan = ctx.subtask_attempt(self.name, rung, ctx.deadline,
+                                            f"the room's rung {j} of {len(rungs) + 1}, "
+                                            f"{len(ctx.relaxed_away - rung)} objects left as they are",
+                                            cap_seconds=cap, aside=True)
             if plan is not None:
                 return plan
+            if j == 1 and ctx.budget.ladder_first_cut and out is not None and out.status == Status.TIMEOUT:
+                break  # one object more than a proven-unsolvable set is already past lama: on to the room
         return None
 
 
