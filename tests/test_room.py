@@ -111,13 +111,13 @@ def test_the_room_gets_its_share_of_the_time_and_grow_goes_on_from_the_set_befor
     assert nxt != ROOM and before < nxt
 
 
-def _steps_with_rough(rough=("r", "b0", "p6", "p7", "p8", "p9", "p10")):
+def _steps_with_rough(rough=("r", "b0", "p6", "p7", "p8", "p9", "p10"), relaxed_away=("b1", "b2", "b3")):
     class GivenRough(Step):
         name = "step2"
 
         def run(self, ctx):
             ctx.rough, ctx.rough_order = frozenset(rough), tuple(rough)
-            ctx.relaxed_away = frozenset({"b1", "b2", "b3"})
+            ctx.relaxed_away = frozenset(relaxed_away)
             ctx.objects = ctx.objects | ctx.rough
             return None
 
@@ -243,6 +243,52 @@ def test_no_ladder_above_kept_objects_whose_search_was_cut(soko):
     [i] = [i for i, (kept, _) in enumerate(planner.calls) if kept == walls]
     assert planner.calls[i + 1][0] == walls | {"b1", "b2"}, res.trace()  # the room, no rung between
     assert not any("rung" in a.detail for a in res.attempts)
+
+
+class FirstRungCut(Scripted):
+    """As :class:`Scripted`, but the first rung (the kept objects with b1) times out in its search."""
+
+    def __init__(self, clock, rung):
+        super().__init__(clock)
+        self.rung = rung
+
+    def solve(self, task, time_limit):
+        if frozenset(task.objects) == self.rung:
+            self.calls.append((self.rung, time_limit))
+            self.clock.now += time_limit
+            return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "", 300, 0.05, time_limit - 0.05)
+        return super().solve(task, time_limit)
+
+
+@pytest.mark.parametrize("first_cut", [False, True])
+def test_ladder_first_cut_ends_the_ladder_when_its_first_rung_is_cut(tmp_path, first_cut):
+    # GRID with a fifth box, b4, in row 4 (cell 26), off the rough plan below
+    path = tmp_path / "five.pddl"
+    path.write_text(soko_to_pddl(SokoGrid(size=6, walls=GRID.walls, boxes=GRID.boxes + (26,), robot=6, goals=GRID.goals)))
+    task = task_from_pddl(SOKO_DOMAIN, path)
+    away = ("b1", "b2", "b3", "b4")
+    walls = frozenset(task.objects) - set(away)
+    clock = FakeClock()
+    planner = FirstRungCut(clock, walls | {"b1"})
+    # b1, b2 and b3 on the rough plan's cells, in that order: rungs b1, then b1 and b2; the room all three
+    rough = ("r", "b0", "p6", "p7", "p8", "p9", "p10", "p25", "p28")
+    res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
+                   timeout=40.0, clock=clock, steps=_steps_with_rough(rough, away),
+                   budget=Budget(full_first_seconds=0, room_walls=True, room_ladder=0.25, cpu_caps=False,
+                                 ladder_first_cut=first_cut))
+    [i] = [i for i, (kept, _) in enumerate(planner.calls) if kept == walls]
+    after = [kept for kept, _ in planner.calls[i + 1:i + 4]]
+    room = walls | {"b1", "b2", "b3"}
+    if first_cut:  # proven walls, a cut first rung: straight on to the room
+        assert after[:2] == [walls | {"b1"}, room], res.trace()
+    else:
+        assert after == [walls | {"b1"}, walls | {"b1", "b2"}, room], res.trace()
+    assert sum("rung" in a.detail for a in res.attempts) == (1 if first_cut else 2)
+
+
+def test_ladder_first_cut_must_be_true_or_false():
+    with pytest.raises(ConfigError, match="ladder_first_cut"):
+        Budget(ladder_first_cut=1)
 
 
 @pytest.mark.parametrize("value", [-0.1, 1.0, True, "half"])
