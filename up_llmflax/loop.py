@@ -297,10 +297,13 @@ class Budget:
     #: full task later still (1-16-10 on 27 problems plain FD solves); docs/BENCHMARKS.md
     room_ladder: float = 0.25
     #: ours, off: the ladder (``room_ladder``) ends when its first rung's search is cut, not
-    #: settled, and goes on to the room: where adding one relaxed-away object to kept objects
-    #: proven unsolvable already makes a search lama cannot finish (MazeNamo, whose room often
-    #: solves in a second), the next rungs are larger searches still; where the first rungs are
-    #: proven unsolvable at once (SokomindPlus) a cut rung further up does not end it
+    #: settled, and goes on to the room: where one relaxed-away object more than kept objects
+    #: proven unsolvable is already a search lama cannot finish, the next rungs are larger
+    #: searches still (a cut rung further up does not end it: in SokomindPlus the rung after one
+    #: is often the one that solves).  A wash: on generated problems (our seeds) it almost never
+    #: acts (SokomindPlus 20x20 1-14-1, 15x15/18x18 4-38-2, MazeNamo 1-49-1); on MazeNamo dev
+    #: 6-70-4, one 12x12 problem 8.2 s to 5.2 s, one 15x15 15.3 s to 29.6 s (its second rung
+    #: solves after a cut first one); docs/BENCHMARKS.md
     ladder_first_cut: bool = False
 
     def __post_init__(self):
