@@ -300,10 +300,11 @@ class Budget:
     #: settled, and goes on to the room: where one relaxed-away object more than kept objects
     #: proven unsolvable is already a search lama cannot finish, the next rungs are larger
     #: searches still (a cut rung further up does not end it: in SokomindPlus the rung after one
-    #: is often the one that solves).  A wash: on generated problems (our seeds) it almost never
-    #: acts (SokomindPlus 20x20 1-14-1, 15x15/18x18 4-38-2, MazeNamo 1-49-1); on MazeNamo dev
-    #: 6-70-4, one 12x12 problem 8.2 s to 5.2 s, one 15x15 15.3 s to 29.6 s (its second rung
-    #: solves after a cut first one); docs/BENCHMARKS.md
+    #: is often the one that solves).  On generated problems (our seeds) it seldom acts
+    #: (SokomindPlus 20x20 1-14-1, 15x15/18x18 4-38-2, MazeNamo 1-49-1), except on generated
+    #: MazeNamo 12x12 problems that reach Step 3, 5-10-1 (where the ladder itself is 1-9-6 against
+    #: none); on MazeNamo dev 6-70-4, one 12x12 problem 8.2 s to 5.2 s, one 15x15 15.3 s to 29.6 s
+    #: (its second rung solves after a cut first one); docs/BENCHMARKS.md
     ladder_first_cut: bool = False
 
     def __post_init__(self):
