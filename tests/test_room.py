@@ -156,16 +156,17 @@ def test_room_walls_first_plans_on_the_relaxations_kept_objects_alone(tmp_path, 
     assert check_plan(task, res.plan).valid
 
 
-class WallsUndecided(Scripted):
-    """As :class:`Scripted`, but the relaxation's kept objects alone time out too (a long search)."""
+class Undecided(Scripted):
+    """As :class:`Scripted`, but one given set times out too, in its search (a long search): the
+    relaxation's kept objects alone, or the ladder's first rung."""
 
-    def __init__(self, clock, walls):
+    def __init__(self, clock, undecided):
         super().__init__(clock)
-        self.walls = walls
+        self.undecided = undecided
 
     def solve(self, task, time_limit):
-        if frozenset(task.objects) == self.walls:
-            self.calls.append((self.walls, time_limit))
+        if frozenset(task.objects) == self.undecided:
+            self.calls.append((self.undecided, time_limit))
             self.clock.now += time_limit
             return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "", 300, 0.05, time_limit - 0.05)
         return super().solve(task, time_limit)
@@ -176,7 +177,7 @@ def test_walls_share_gives_the_relaxations_kept_objects_alone_a_share_of_the_tim
     task = task_from_pddl(SOKO_DOMAIN, soko)
     walls = frozenset(task.objects) - {"b1", "b2", "b3"}
     clock = FakeClock()
-    planner = WallsUndecided(clock, walls)
+    planner = Undecided(clock, walls)
     run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
              timeout=40.0, clock=clock, steps=_steps_with_rough(),
              budget=Budget(full_first_seconds=0, room_walls=True, walls_share=share, cpu_caps=False))
@@ -235,7 +236,7 @@ def test_no_ladder_above_kept_objects_whose_search_was_cut(soko):
     task = task_from_pddl(SOKO_DOMAIN, soko)
     walls = frozenset(task.objects) - {"b1", "b2", "b3"}
     clock = FakeClock()
-    planner = WallsUndecided(clock, walls)
+    planner = Undecided(clock, walls)
     rough = ("r", "b0", "p6", "p7", "p8", "p9", "p10", "p25")  # b1 and b2 on its cells: one rung
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
                    timeout=40.0, clock=clock, steps=_steps_with_rough(rough),
@@ -243,21 +244,6 @@ def test_no_ladder_above_kept_objects_whose_search_was_cut(soko):
     [i] = [i for i, (kept, _) in enumerate(planner.calls) if kept == walls]
     assert planner.calls[i + 1][0] == walls | {"b1", "b2"}, res.trace()  # the room, no rung between
     assert not any("rung" in a.detail for a in res.attempts)
-
-
-class FirstRungCut(Scripted):
-    """As :class:`Scripted`, but the first rung (the kept objects with b1) times out in its search."""
-
-    def __init__(self, clock, rung):
-        super().__init__(clock)
-        self.rung = rung
-
-    def solve(self, task, time_limit):
-        if frozenset(task.objects) == self.rung:
-            self.calls.append((self.rung, time_limit))
-            self.clock.now += time_limit
-            return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "", 300, 0.05, time_limit - 0.05)
-        return super().solve(task, time_limit)
 
 
 @pytest.mark.parametrize("first_cut", [False, True])
@@ -269,7 +255,7 @@ def test_ladder_first_cut_ends_the_ladder_when_its_first_rung_is_cut(tmp_path, f
     away = ("b1", "b2", "b3", "b4")
     walls = frozenset(task.objects) - set(away)
     clock = FakeClock()
-    planner = FirstRungCut(clock, walls | {"b1"})
+    planner = Undecided(clock, walls | {"b1"})  # the first rung is cut
     # b1, b2 and b3 on the rough plan's cells, in that order: rungs b1, then b1 and b2; the room all three
     rough = ("r", "b0", "p6", "p7", "p8", "p9", "p10", "p25", "p28")
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
