@@ -158,16 +158,19 @@ def test_room_walls_first_plans_on_the_relaxations_kept_objects_alone(tmp_path, 
 
 class Undecided(Scripted):
     """As :class:`Scripted`, but one given set times out too, in its search (a long search): the
-    relaxation's kept objects alone, or the ladder's first rung."""
+    relaxation's kept objects alone, or the ladder's first rung.  With ``in_translation`` it times
+    out before its search starts, in a translation that takes the whole call."""
 
-    def __init__(self, clock, undecided):
+    def __init__(self, clock, undecided, in_translation=False):
         super().__init__(clock)
-        self.undecided = undecided
+        self.undecided, self.in_translation = undecided, in_translation
 
     def solve(self, task, time_limit):
         if frozenset(task.objects) == self.undecided:
             self.calls.append((self.undecided, time_limit))
             self.clock.now += time_limit
+            if self.in_translation:
+                return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "", None, time_limit, None)
             return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "", 300, 0.05, time_limit - 0.05)
         return super().solve(task, time_limit)
 
@@ -246,8 +249,9 @@ def test_no_ladder_above_kept_objects_whose_search_was_cut(soko):
     assert not any("rung" in a.detail for a in res.attempts)
 
 
-@pytest.mark.parametrize("first_cut", [False, True])
-def test_ladder_first_cut_ends_the_ladder_when_its_first_rung_is_cut(tmp_path, first_cut):
+@pytest.mark.parametrize("first_cut, in_translation", [(False, False), (True, False), (True, True)],
+                         ids=["off", "search-cut", "translation-cut"])
+def test_ladder_first_cut_ends_the_ladder_when_its_first_rung_is_cut(tmp_path, first_cut, in_translation):
     # GRID with a fifth box, b4, in row 4 (cell 26), off the rough plan below
     path = tmp_path / "five.pddl"
     path.write_text(soko_to_pddl(SokoGrid(size=6, walls=GRID.walls, boxes=GRID.boxes + (26,), robot=6, goals=GRID.goals)))
@@ -255,7 +259,7 @@ def test_ladder_first_cut_ends_the_ladder_when_its_first_rung_is_cut(tmp_path, f
     away = ("b1", "b2", "b3", "b4")
     walls = frozenset(task.objects) - set(away)
     clock = FakeClock()
-    planner = Undecided(clock, walls | {"b1"})  # the first rung is cut
+    planner = Undecided(clock, walls | {"b1"}, in_translation)  # the first rung is cut
     # b1, b2 and b3 on the rough plan's cells, in that order: rungs b1, then b1 and b2; the room all three
     rough = ("r", "b0", "p6", "p7", "p8", "p9", "p10", "p25", "p28")
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
@@ -265,11 +269,12 @@ def test_ladder_first_cut_ends_the_ladder_when_its_first_rung_is_cut(tmp_path, f
     [i] = [i for i, (kept, _) in enumerate(planner.calls) if kept == walls]
     after = [kept for kept, _ in planner.calls[i + 1:i + 4]]
     room = walls | {"b1", "b2", "b3"}
-    if first_cut:  # proven walls, a cut first rung: straight on to the room
+    ends = first_cut and not in_translation  # a rung cut in its translation says nothing of its search
+    if ends:  # proven walls, a first rung cut in its search: straight on to the room
         assert after[:2] == [walls | {"b1"}, room], res.trace()
     else:
         assert after == [walls | {"b1"}, walls | {"b1", "b2"}, room], res.trace()
-    assert sum("rung" in a.detail for a in res.attempts) == (1 if first_cut else 2)
+    assert sum("rung" in a.detail for a in res.attempts) == (1 if ends else 2)
 
 
 def test_ladder_first_cut_must_be_true_or_false():

@@ -1016,7 +1016,7 @@ class Complementary(Step):
                                             cap_seconds=cap, aside=True)
             if plan is not None:
                 return plan
-            if j == 1 and ctx.budget.ladder_first_cut and out is not None and out.status == Status.TIMEOUT:
+            if j == 1 and ctx.budget.ladder_first_cut and out is not None and timed_out_in_search(out):
                 break  # one object more than a proven-unsolvable set is already past lama: on to the room
         return None
 
