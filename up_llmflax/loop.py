@@ -296,16 +296,16 @@ class Budget:
     #: pass after the room, with the first at a pruned set's cap, also solved 12/16 but made the
     #: full task later still (1-16-10 on 27 problems plain FD solves); docs/BENCHMARKS.md
     room_ladder: float = 0.25
-    #: ours, off: the ladder (``room_ladder``) ends when its first rung's search is cut, not
-    #: settled, and goes on to the room: where one relaxed-away object more than kept objects
-    #: proven unsolvable is already a search lama cannot finish, the next rungs are larger
-    #: searches still (a cut rung further up does not end it: in SokomindPlus the rung after one
-    #: is often the one that solves).  On generated problems (our seeds) it seldom acts
-    #: (SokomindPlus 20x20 1-14-1, 15x15/18x18 4-38-2, MazeNamo 1-49-1), except on generated
-    #: MazeNamo 12x12 problems that reach Step 3, 5-10-1 (where the ladder itself is 1-9-6 against
-    #: none); on MazeNamo dev 6-70-4, one 12x12 problem 8.2 s to 5.2 s, one 15x15 15.3 s to 29.6 s
-    #: (its second rung solves after a cut first one); docs/BENCHMARKS.md
-    ladder_first_cut: bool = False
+    #: ours, on: the ladder (``room_ladder``) ends when its first rung timed out in its search (not
+    #: in its translation), and Step 3 goes on to the room: where one relaxed-away object more than
+    #: kept objects proven unsolvable is already a search lama cannot finish, the next rungs are
+    #: larger searches still (a cut rung further up does not end it: in SokomindPlus the rung after
+    #: one is often the one that solves).  On generated problems (our seeds) it seldom acts
+    #: (SokomindPlus 20x20 1-14-1, 15x15/18x18 4-38-2, MazeNamo 1-49-1); on generated MazeNamo 12x12
+    #: problems that reach Step 3 5-10-1, and in a second run with two more such sets 6-12-3, where
+    #: it won the two problems it acted on (14.8 s to 12.3 s, 21.9 s to 17.6 s); its three losses
+    #: (0.2-0.7 s) made the same calls or differed before Step 3.  Before 2026-12-24 (night) it was off; docs/BENCHMARKS.md
+    ladder_first_cut: bool = True
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
