@@ -198,7 +198,7 @@ def test_groups_cover_largest_first_and_leave_no_fact_twice():
     chosen = choose_groups(groups)
     assert chosen[0] == [("a", "1"), ("a", "2"), ("a", "3")]
     flat = [f for g in chosen for f in g]
-    assert len(flat) == len(set(flat)) and all(len(g) > 1 for g in chosen)
+    assert len(flat) == len(set(flat)) and all(len(g) > 1 for g in chosen) and set(flat) <= facts
     assert ground_groups([[("at", "?X")], [("b", "x")]], {("at", "p"), ("at", "q"), ("c", "x")}) == \
         [[("at", "p"), ("at", "q")]]
 

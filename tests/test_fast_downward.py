@@ -9,7 +9,7 @@ import pytest
 from conftest import DATA, MAZE_DOMAIN, fd_processes, fd_temp_dirs, shared_path
 from up_llmflax.planners import fast_downward as fd
 from up_llmflax.results import Status
-from up_llmflax.errors import ConfigError, PlannerError
+from up_llmflax.errors import ConfigError
 from up_llmflax.task.from_pddl import task_from_pddl
 from up_llmflax.task.to_pddl import domain_pddl, problem_pddl
 from up_llmflax.task.validate import check_plan
