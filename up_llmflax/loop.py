@@ -304,7 +304,8 @@ class Budget:
     #: (SokomindPlus 20x20 1-14-1, 15x15/18x18 4-38-2, MazeNamo 1-49-1); on generated MazeNamo 12x12
     #: problems that reach Step 3 5-10-1, and in a second run with two more such sets 6-12-3, where
     #: it won the two problems it acted on (14.8 s to 12.3 s, 21.9 s to 17.6 s); its three losses
-    #: (0.2-0.7 s) made the same calls or differed before Step 3.  Before 2026-12-24 (night) it was off; docs/BENCHMARKS.md
+    #: (0.2-0.7 s) made the same calls or differed before Step 3.  Off before 2026-12-24 (night);
+    #: docs/BENCHMARKS.md
     ladder_first_cut: bool = True
 
     def __post_init__(self):
