@@ -72,6 +72,29 @@ def test_calls_that_are_mostly_start_up_or_cut_off_teach_no_speed_and_no_search_
     assert (1.2 - START_UP) / 10_000 in model._speeds
 
 
+@pytest.mark.parametrize("apart", [True, False])
+def test_a_proof_of_unsolvability_teaches_the_full_task_no_search_share_when_proofs_are_apart(maze10, apart):
+    model = CostModel(maze10, strict=True, proofs_apart=apart)
+    small, big = growing_sets(maze10)[0], growing_sets(maze10)[-1]
+    everything = frozenset(maze10.objects)
+    before = model.predict(everything)
+    # a small set proven unsolvable after a search 20 times its translation (lama exhausting it),
+    # then a large set solved with a search a fifth of its translation
+    model.observe(small, PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 2.2, 12, "", 1800, 0.1, 2.0), 5.0)
+    proof_share = model.predict(everything)
+    model.observe(big, PlanOutcome(Status.SOLVED, None, 1.2, 0, "", 4000, 1.0, 0.2), 5.0)
+    if apart:  # the full task: the prior share until a plan was found, then the plan's share
+        assert proof_share == pytest.approx(before)
+        expected = START_UP + model.speed() * model.operators(everything) * 1.2
+        assert model.predict(everything) == pytest.approx(expected)
+    else:  # the proof's share of 20 counts (the median of 20 and 0.2)
+        assert proof_share > 5 * before
+        expected = START_UP + model.speed() * model.operators(everything) * (1 + (20 + 0.2) / 2)
+        assert model.predict(everything) == pytest.approx(expected)
+    # a pruned set learns from both either way
+    assert model.predict(big) == pytest.approx(START_UP + model.speed() * model.operators(big) * (1 + (20 + 0.2) / 2))
+
+
 def test_a_timed_out_set_is_predicted_to_cost_at_least_its_limit(maze10):
     model = CostModel(maze10)
     small = growing_sets(maze10)[0]
@@ -244,7 +267,7 @@ def test_grow_offers_parts_of_the_ring_best_scored_neighbours_first(maze10):
 
 
 def test_parts_of_the_ring_are_built_on_the_diagnosed_objects(maze10, monkeypatch):
-    import up_llmflax.loop as loop
+    import up_llmflax.loop.context as loop
 
     current = maze10.protected_objects | frozenset(sorted(o for o in maze10.objects if maze10.objects[o] == "pos")[:6])
     far = sorted(o for o in maze10.objects if o not in current and o not in maze10.neighbours(current))
@@ -509,3 +532,8 @@ def test_a_try_that_would_cost_too_much_against_the_next_call_waits(maze10):
 def test_cut_retries_must_be_a_whole_number(value):
     with pytest.raises(ConfigError, match="cut_retries"):
         Budget(cut_retries=value)
+
+
+def test_cost_proofs_apart_must_be_true_or_false():
+    with pytest.raises(ConfigError, match="cost_proofs_apart"):
+        Budget(cost_proofs_apart="yes")

@@ -71,10 +71,17 @@ class CostModel:
     #: False (the behaviour before; the loop's default is true, ``Budget.cost_strict``): every call
     #: with 500 operators or more teaches both
     strict: bool = False
+    #: predict the full task's search from the calls that found a plan only: a proof that a
+    #: pruned set is unsolvable searches that set's whole state space (lama took 2.2 s to prove a
+    #: 41-object MazeNamo 10x10 set unsolvable after a 0.1 s translation), which says nothing of
+    #: the search of a task with a plan.  Pruned sets, mostly unsolvable ones, still learn from
+    #: both.  False (the behaviour before): the full task learns from every settled call
+    proofs_apart: bool = False
     _estimates: dict[frozenset[str], int] = field(default_factory=dict, repr=False)
     _ratios: list[tuple[int, float]] = field(default_factory=list, repr=False)   # (estimate, overcount)
     _speeds: list[float] = field(default_factory=list, repr=False)               # seconds per operator
     _shares: list[float] = field(default_factory=list, repr=False)               # search / translate
+    _plan_shares: list[float] = field(default_factory=list, repr=False)          # the same, solved calls
     _floors: dict[frozenset[str], float] = field(default_factory=dict, repr=False)  # timed out after
 
     def estimate(self, keep: Iterable[str]) -> int:
@@ -110,7 +117,8 @@ class CostModel:
         """Seconds the call on ``keep`` will probably take (translator and search); ``pessimistic``
         takes the estimate at its word (no overcount), for decisions a wrong guess makes costly."""
         key = frozenset(keep) | self.task.protected_objects
-        share = statistics.median(self._shares) if self._shares else self.search_share
+        shares = self._plan_shares if self.proofs_apart and len(key) == len(self.task.objects) else self._shares
+        share = statistics.median(shares) if shares else self.search_share
         ops = self.estimate(key) if pessimistic else self.operators(key)
         seconds = self.start_up + self.speed() * ops * (1.0 + share)
         return max(seconds, self._floors.get(key, 0.0))
@@ -131,6 +139,8 @@ class CostModel:
             if ops >= 500 and outcome.search_seconds is not None and (not self.strict or settled):
                 # (not strict: a search cut off by the limit took at least that long, a lower bound)
                 self._shares.append(outcome.search_seconds / max(0.05, translate))
+                if outcome.status == Status.SOLVED:
+                    self._plan_shares.append(self._shares[-1])
         if outcome.status == Status.TIMEOUT:
             self._floors[key] = max(self._floors.get(key, 0.0), time_limit)
             if ops is None and est > 2000:  # the translator did not finish: its speed is lower than hoped
