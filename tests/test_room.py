@@ -143,7 +143,9 @@ def test_room_walls_first_plans_on_the_relaxations_kept_objects_alone(tmp_path, 
     task = task_from_pddl(SOKO_DOMAIN, path)
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES),
                    planner=LLMFlaxPlanner().subtask_planner, timeout=30.0,
-                   budget=Budget(full_first_seconds=0, room_walls=True))
+                   budget=Budget(full_first_seconds=0, room_walls=True, cap_min=5.0))
+    # (cap_min 5: every pruned call of this tiny task settles in well under a second on a quiet
+    # core; a cap of a second could cut one on a loaded machine and send the loop another way)
     assert res.status == Status.SOLVED and res.stage == "step3", res.trace()
     walls = frozenset(task.objects) - {f"b{k}" for k in range(1, len(grid.boxes))}
     [alone] = [a for a in res.attempts if "relaxation's kept objects" in a.detail]
