@@ -537,3 +537,49 @@ def test_cut_retries_must_be_a_whole_number(value):
 def test_cost_proofs_apart_must_be_true_or_false():
     with pytest.raises(ConfigError, match="cost_proofs_apart"):
         Budget(cost_proofs_apart="yes")
+
+
+def test_a_call_cut_in_its_search_gives_a_lower_bound_on_the_search_share_and_predict_ignores_it(maze10):
+    model = CostModel(maze10, strict=True)
+    small, big = growing_sets(maze10)[0], growing_sets(maze10)[-1]
+    before = model.predict(big)
+    assert model.cut_search_share() is None and model.predict_searching(big) is None
+    # cut in the translator (no operators) or below 500 operators: no bound
+    model.observe(small, PlanOutcome(Status.TIMEOUT, None, 1.0, None, "", None, 1.0, None), 1.0)
+    model.observe(small, PlanOutcome(Status.TIMEOUT, None, 1.0, None, "", 400, 0.05, 0.9), 1.0)
+    assert model.cut_search_share() is None
+    # a 1 800-operator set cut after 0.1 s of translation and 1.5 s of search: a share of at least 15
+    model.observe(small, PlanOutcome(Status.TIMEOUT, None, 1.6, None, "", 1800, 0.1, 1.5), 1.6)
+    assert model.cut_search_share() == pytest.approx(15.0)
+    assert model.predict(big) == pytest.approx(before)  # strict: a cut search teaches predict nothing
+    expected = START_UP + model.speed() * model.operators(big) * 16.0
+    assert model.predict_searching(big) == pytest.approx(expected) and expected > 5 * before
+    # a settled call with a larger share wins over the bound
+    model.observe(big, PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 3.0, 12, "", 4000, 0.1, 2.9), 5.0)
+    model.observe(big, PlanOutcome(Status.UNSOLVABLE_PROVEN, None, 3.0, 12, "", 4000, 0.1, 2.9), 5.0)
+    assert model.predict_searching(big) == pytest.approx(START_UP + model.speed() * model.operators(big) * 30.0)
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_search_sized_caps_raise_a_pruned_calls_cap_after_a_cut_search(maze10, on):
+    from up_llmflax.loop import Context
+    from up_llmflax.loop.budget import CAP_FACTOR, RETRY_GROWTH
+    from up_llmflax.rules import EMPTY_RULES
+
+    ctx = Context(task=maze10, given_scores=dict.fromkeys(maze10.objects, 0.5), rules=EMPTY_RULES,
+                  planner=Recorder(), budget=Budget(search_sized_caps=on), start=0.0, timeout=100.0,
+                  clock=lambda: 0.0)
+    small, big = growing_sets(maze10)[0], growing_sets(maze10)[-1]
+    usual = max(Budget().cap_min, CAP_FACTOR * ctx.cost.predict(big))
+    assert ctx.pruned_cap(big) == pytest.approx(usual)  # no cut yet: the translator's cap either way
+    ctx.cost.observe(small, PlanOutcome(Status.TIMEOUT, None, 1.6, None, "", 1800, 0.1, 1.5), 1.6)
+    if on:
+        assert ctx.pruned_cap(big) == pytest.approx(RETRY_GROWTH * ctx.cost.predict_searching(big))
+        assert ctx.pruned_cap(big) > usual
+    else:
+        assert ctx.pruned_cap(big) == pytest.approx(usual)
+
+
+def test_search_sized_caps_must_be_true_or_false():
+    with pytest.raises(ConfigError, match="search_sized_caps"):
+        Budget(search_sized_caps=1)

@@ -227,6 +227,14 @@ class Budget:
     #: 2-8-1, where it acted once, 1.3 s against 8.7 s.  Off before 2026-12-24 (late night);
     #: docs/BENCHMARKS.md
     cost_proofs_apart: bool = True
+    #: ours, off: once a pruned call was cut in its search (the translator finished), a pruned
+    #: call's cap is at least RETRY_GROWTH times what it would take with a search as long, against
+    #: its translation, as the cut calls' searches were at least (the median of their lower
+    #: bounds, :meth:`~up_llmflax.planners.cost.CostModel.predict_searching`).  Caps are otherwise
+    #: sized by the translator's prediction, and where search is the time (MazeNamo 15x15 hard 1:
+    #: the ring of Step 3's first set solves in 2.3 s, the loop cuts sets at 0.8 s) every pruned
+    #: call is cut at its first second
+    search_sized_caps: bool = False
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -259,7 +267,7 @@ class Budget:
             raise ConfigError(f"search_bound_room must be at least 1, got {self.search_bound_room}")
         for name in ("cpu_caps", "full_task_resume", "step1_full_task", "partial_rings", "search_bound_full",
                      "search_bound_carry", "cost_strict", "border_walk", "room_walls", "ladder_first_cut",
-                     "cost_proofs_apart"):
+                     "cost_proofs_apart", "search_sized_caps"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.search_bound_run, bool) or not isinstance(self.search_bound_run, int) \

@@ -181,8 +181,14 @@ class Context:
 
     def pruned_cap(self, keep: frozenset[str]) -> float:
         """The cap of a pruned call on ``keep``: CAP_FACTOR times its predicted seconds, at least
-        ``Budget.cap_min``."""
-        return max(self.budget.cap_min, CAP_FACTOR * self.cost.predict(keep))
+        ``Budget.cap_min`` (and, with ``Budget.search_sized_caps``, RETRY_GROWTH times what it
+        would take with a search as long as the cut calls' were)."""
+        cap = max(self.budget.cap_min, CAP_FACTOR * self.cost.predict(keep))
+        if self.budget.search_sized_caps:
+            searching = self.cost.predict_searching(keep)
+            if searching is not None:
+                cap = max(cap, RETRY_GROWTH * searching)
+        return cap
 
     def pruned_until(self, until: float) -> float:
         """``until`` for a pruned call: not into the time kept for the full task."""

@@ -82,6 +82,7 @@ class CostModel:
     _speeds: list[float] = field(default_factory=list, repr=False)               # seconds per operator
     _shares: list[float] = field(default_factory=list, repr=False)               # search / translate
     _plan_shares: list[float] = field(default_factory=list, repr=False)          # the same, solved calls
+    _cut_shares: list[float] = field(default_factory=list, repr=False)           # at least, calls cut in search
     _floors: dict[frozenset[str], float] = field(default_factory=dict, repr=False)  # timed out after
 
     def estimate(self, keep: Iterable[str]) -> int:
@@ -123,6 +124,23 @@ class CostModel:
         seconds = self.start_up + self.speed() * ops * (1.0 + share)
         return max(seconds, self._floors.get(key, 0.0))
 
+    def cut_search_share(self) -> float | None:
+        """The median search share (search seconds per translate second) that this problem's
+        calls cut in their search showed at least (each was cut, so its share is a lower bound),
+        or None before there is one.  Strict learning keeps these out of :meth:`predict`."""
+        return statistics.median(self._cut_shares) if self._cut_shares else None
+
+    def predict_searching(self, keep: Iterable[str]) -> float | None:
+        """Seconds the call on ``keep`` would take if its search took, relative to its
+        translation, at least what the cut calls' searches did (:meth:`cut_search_share`); None
+        before a call was cut in its search."""
+        cut = self.cut_search_share()
+        if cut is None:
+            return None
+        key = frozenset(keep) | self.task.protected_objects
+        share = max(cut, statistics.median(self._shares) if self._shares else self.search_share)
+        return self.start_up + self.speed() * self.operators(key) * (1.0 + share)
+
     def observe(self, keep: Iterable[str], outcome: PlanOutcome, time_limit: float) -> None:
         """Learn from a call on ``keep`` that gave ``outcome`` within ``time_limit`` seconds."""
         key = frozenset(keep) | self.task.protected_objects
@@ -141,6 +159,9 @@ class CostModel:
                 self._shares.append(outcome.search_seconds / max(0.05, translate))
                 if outcome.status == Status.SOLVED:
                     self._plan_shares.append(self._shares[-1])
+            if ops >= 500 and outcome.status == Status.TIMEOUT and outcome.search_seconds is not None:
+                # the translator finished and the search was cut: its share is at least this
+                self._cut_shares.append(outcome.search_seconds / max(0.05, translate))
         if outcome.status == Status.TIMEOUT:
             self._floors[key] = max(self._floors.get(key, 0.0), time_limit)
             if ops is None and est > 2000:  # the translator did not finish: its speed is lower than hoped
