@@ -235,6 +235,13 @@ class Budget:
     #: the ring of Step 3's first set solves in 2.3 s, the loop cuts sets at 0.8 s) every pruned
     #: call is cut at its first second
     search_sized_caps: bool = False
+    #: ours, off (0): when Step 3's first set fails, the full task is tried before the room when
+    #: the calls so far make it look cheap: its calibrated prediction at most this share of the
+    #: time left.  Its limit: CAP_FACTOR times that prediction, at most the share of the time left
+    #: (with ``full_task_resume`` a later full-task attempt goes on from it).  On a generated
+    #: MazeNamo 10x10 problem (our seeds) the full task solves in 0.9 s where the room and its
+    #: ladder take 5.5 s first
+    full_again_share: float = 0.0
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
@@ -261,6 +268,8 @@ class Budget:
             raise ConfigError(f"room_share must be a share of the time in [0, 1), got {self.room_share!r}")
         if not (_is_number(self.room_ladder) and 0 <= self.room_ladder < 1):
             raise ConfigError(f"room_ladder must be a share of the time in [0, 1), got {self.room_ladder!r}")
+        if not (_is_number(self.full_again_share) and 0 <= self.full_again_share < 1):
+            raise ConfigError(f"full_again_share must be a share of the time in [0, 1), got {self.full_again_share!r}")
         if not (_is_number(self.walls_share) and 0 <= self.walls_share < 1):
             raise ConfigError(f"walls_share must be a share of the time in [0, 1), got {self.walls_share!r}")
         if not self.search_bound_room >= 1:

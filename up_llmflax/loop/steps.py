@@ -63,16 +63,33 @@ class FullTask(Step):
         self.name = name
 
     def run(self, ctx: Context):
-        until = ctx.deadline
         if self.only_if_cheap:
-            if not ctx.aware:
-                return None
-            predicted = ctx.cost.predict(ctx.everything, pessimistic=True)
-            if predicted > min(ctx.budget.full_first_seconds, FIRST_SHARE * ctx.timeout):
-                return None
-            until = min(until, ctx.clock() + max(ctx.budget.cap_min, CAP_FACTOR * predicted))  # a first try, not the last
-        out, plan = ctx.subtask_attempt(self.name, ctx.everything, until)
+            return cheap_full_try(ctx, self.name)
+        out, plan = ctx.subtask_attempt(self.name, ctx.everything, ctx.deadline)
         return plan
+
+
+def cheap_full_try(ctx: Context, stage: str, share: float | None = None):
+    """A short try of the full task; a plan or None.  Without ``share`` (the first try) when it
+    is predicted to take under ``Budget.full_first_seconds`` and FIRST_SHARE of T, the operator
+    estimate taken at its word (no call has calibrated it yet).  With ``share``, when its
+    calibrated prediction is at most that share of the time left and it has not been tried.  Its
+    limit is CAP_FACTOR times the prediction (at least ``Budget.cap_min``; with ``share``, at most
+    that share of the time left): a first try, not the last (with ``Budget.full_task_resume`` a
+    later full-task attempt goes on from it)."""
+    if not ctx.aware or (share is not None and (ctx.everything in ctx.tried or ctx.full_is_elsewhere())):
+        return None
+    predicted = ctx.cost.predict(ctx.everything, pessimistic=share is None)
+    bound = min(ctx.budget.full_first_seconds, FIRST_SHARE * ctx.timeout) if share is None else share * ctx.time_left()
+    if predicted > bound:
+        log.debug("%s: the full task predicted %.1fs (above %.1fs): no short try of it", stage, predicted, bound)
+        return None
+    limit = max(ctx.budget.cap_min, CAP_FACTOR * predicted)
+    if share is not None:
+        limit = min(limit, bound)
+    _, plan = ctx.subtask_attempt(stage, ctx.everything, min(ctx.deadline, ctx.clock() + limit),
+                                  "" if share is None else "the full task, cheap by the calls so far, before the room")
+    return plan
 
 
 class ThresholdDecay(Step):
@@ -205,6 +222,12 @@ class Complementary(Step):
                     return plan
             if ctx.aware and out is not None and out.status != Status.SKIPPED:
                 break  # the first failure hands over to Grow (after the room, when it is on)
+        if ctx.aware and ctx.budget.full_again_share > 0 and not ctx.proven_unsolvable:
+            # the calls so far calibrated the cost model: a full task that looks cheap now goes
+            # before the room, whose searches can take seconds
+            plan = cheap_full_try(ctx, self.name, ctx.budget.full_again_share)
+            if plan is not None:
+                return plan
         return self._room(ctx, keep, small)
 
     def _room(self, ctx: Context, tried: frozenset[str], needed: frozenset[str]):
