@@ -299,3 +299,48 @@ def test_walls_share_must_be_a_share_below_one(value):
 def test_room_walls_must_be_true_or_false():
     with pytest.raises(ConfigError, match="room_walls"):
         Budget(room_walls="yes")
+
+
+class FullUndecided(Scripted):
+    """As :class:`Scripted`, and the full task times out in its search."""
+
+    def solve(self, task, time_limit):
+        if len(task.objects) == len(self.everything):
+            self.calls.append((frozenset(task.objects), time_limit))
+            self.clock.now += time_limit
+            return PlanOutcome(Status.TIMEOUT, None, time_limit, None, "", 900, 0.1, time_limit - 0.1)
+        return super().solve(task, time_limit)
+
+
+@pytest.mark.parametrize("share", [0.0, 0.25, 0.001])
+def test_full_again_tries_the_full_task_before_the_room_when_it_looks_cheap(soko, share):
+    from up_llmflax.loop.budget import CAP_FACTOR
+
+    task = task_from_pddl(SOKO_DOMAIN, soko)
+    clock = FakeClock()
+    planner = FullUndecided(clock)
+    planner.everything = frozenset(task.objects)
+    res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
+                   timeout=40.0, clock=clock, steps=_steps_with_rough(),
+                   budget=Budget(full_first_seconds=0, room_walls=False, cpu_caps=False, full_again_share=share))
+    sizes = [kept for kept, _ in planner.calls]
+    room = sizes.index(ROOM)
+    full = [i for i, kept in enumerate(sizes) if kept == planner.everything]
+    if share == 0.25:  # the full task right after Step 3's first set, a short try, then the room as before
+        i = full[0]
+        assert i == room - 1 and sizes[i - 1] < ROOM, sizes
+        [attempt] = [a for a in res.attempts if "before the room" in a.detail]
+        limit = planner.calls[i][1]
+        assert limit <= share * (40.0 - 0.1 * i) + 1e-9
+        # CAP_FACTOR times the prediction (the detail rounds it to a tenth), at least cap_min
+        predicted = float(attempt.detail.rsplit("predicted ", 1)[1].rstrip("s"))
+        assert limit >= Budget().cap_min and limit == pytest.approx(CAP_FACTOR * predicted, abs=CAP_FACTOR * 0.05 + 1e-9)
+    else:  # off, or the full task predicted above the share of the time left: the room first
+        assert not full or full[0] > room, sizes
+        assert not any("before the room" in a.detail for a in res.attempts)
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.0, True, "quarter"])
+def test_full_again_share_must_be_a_share_below_one(value):
+    with pytest.raises(ConfigError, match="full_again_share"):
+        Budget(full_again_share=value)
