@@ -312,9 +312,9 @@ class FullUndecided(Scripted):
         return super().solve(task, time_limit)
 
 
-@pytest.mark.parametrize("share", [0.0, 0.25, 0.001])
-def test_full_again_tries_the_full_task_before_the_room_when_it_looks_cheap(soko, share):
-    from up_llmflax.loop.budget import CAP_FACTOR
+@pytest.mark.parametrize("share, walls", [(0.0, False), (0.25, False), (0.25, True), (0.001, True)])
+def test_full_again_tries_the_full_task_before_the_room_when_it_looks_cheap(soko, share, walls):
+    from up_llmflax.loop.budget import RESERVE_FACTOR
 
     task = task_from_pddl(SOKO_DOMAIN, soko)
     clock = FakeClock()
@@ -322,19 +322,22 @@ def test_full_again_tries_the_full_task_before_the_room_when_it_looks_cheap(soko
     planner.everything = frozenset(task.objects)
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
                    timeout=40.0, clock=clock, steps=_steps_with_rough(),
-                   budget=Budget(full_first_seconds=0, room_walls=False, cpu_caps=False, full_again_share=share))
+                   budget=Budget(full_first_seconds=0, room_walls=walls, cpu_caps=False, full_again_share=share))
     sizes = [kept for kept, _ in planner.calls]
     room = sizes.index(ROOM)
     full = [i for i, kept in enumerate(sizes) if kept == planner.everything]
-    if share == 0.25:  # the full task right after Step 3's first set, a short try, then the room as before
+    kept_alone = frozenset(task.objects) - {"b1", "b2", "b3"}
+    if share == 0.25:  # a short try of the full task before the ladder and the room
         i = full[0]
-        assert i == room - 1 and sizes[i - 1] < ROOM, sizes
+        assert i < room and sizes[i - 1] == (kept_alone if walls else sizes[i - 1]) and sizes[i - 1] < ROOM, sizes
+        if not walls:  # right after Step 3's first set
+            assert i == room - 1
         [attempt] = [a for a in res.attempts if "before the room" in a.detail]
         limit = planner.calls[i][1]
         assert limit <= share * (40.0 - 0.1 * i) + 1e-9
-        # CAP_FACTOR times the prediction (the detail rounds it to a tenth), at least cap_min
+        # RESERVE_FACTOR times the prediction (the detail rounds it to a tenth), at least cap_min
         predicted = float(attempt.detail.rsplit("predicted ", 1)[1].rstrip("s"))
-        assert limit >= Budget().cap_min and limit == pytest.approx(CAP_FACTOR * predicted, abs=CAP_FACTOR * 0.05 + 1e-9)
+        assert limit == pytest.approx(max(Budget().cap_min, RESERVE_FACTOR * predicted), abs=RESERVE_FACTOR * 0.05 + 1e-9)
     else:  # off, or the full task predicted above the share of the time left: the room first
         assert not full or full[0] > room, sizes
         assert not any("before the room" in a.detail for a in res.attempts)

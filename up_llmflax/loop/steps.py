@@ -12,7 +12,7 @@ from ..results import Status
 from ..rules.apply import apply_relaxation, complementary_expand
 from ..task import Task
 from ..task.validate import check_plan
-from .budget import CAP_FACTOR, FIRST_SHARE, GROWTH, RING_PARTS
+from .budget import CAP_FACTOR, FIRST_SHARE, GROWTH, RESERVE_FACTOR, RING_PARTS
 from .context import Context, timed_out_in_search
 
 log = logging.getLogger(__package__)  # the loop's one logger, as before its modules were split
@@ -72,11 +72,11 @@ class FullTask(Step):
 def cheap_full_try(ctx: Context, stage: str, share: float | None = None):
     """A short try of the full task; a plan or None.  Without ``share`` (the first try) when it
     is predicted to take under ``Budget.full_first_seconds`` and FIRST_SHARE of T, the operator
-    estimate taken at its word (no call has calibrated it yet).  With ``share``, when its
-    calibrated prediction is at most that share of the time left and it has not been tried.  Its
-    limit is CAP_FACTOR times the prediction (at least ``Budget.cap_min``; with ``share``, at most
-    that share of the time left): a first try, not the last (with ``Budget.full_task_resume`` a
-    later full-task attempt goes on from it)."""
+    estimate taken at its word (no call has calibrated it yet), with CAP_FACTOR times that
+    prediction.  With ``share``, when its calibrated prediction is at most that share of the time
+    left and it has not been tried, with RESERVE_FACTOR times it (at most that share).  Either
+    limit is at least ``Budget.cap_min``: a first try, not the last (with
+    ``Budget.full_task_resume`` a later full-task attempt goes on from it)."""
     if not ctx.aware or (share is not None and (ctx.everything in ctx.tried or ctx.full_is_elsewhere())):
         return None
     predicted = ctx.cost.predict(ctx.everything, pessimistic=share is None)
@@ -84,9 +84,10 @@ def cheap_full_try(ctx: Context, stage: str, share: float | None = None):
     if predicted > bound:
         log.debug("%s: the full task predicted %.1fs (above %.1fs): no short try of it", stage, predicted, bound)
         return None
-    limit = max(ctx.budget.cap_min, CAP_FACTOR * predicted)
-    if share is not None:
-        limit = min(limit, bound)
+    if share is None:
+        limit = max(ctx.budget.cap_min, CAP_FACTOR * predicted)
+    else:  # calibrated, so a smaller margin: the full task's reserve
+        limit = min(max(ctx.budget.cap_min, RESERVE_FACTOR * predicted), bound)
     _, plan = ctx.subtask_attempt(stage, ctx.everything, min(ctx.deadline, ctx.clock() + limit),
                                   "" if share is None else "the full task, cheap by the calls so far, before the room")
     return plan
@@ -222,12 +223,6 @@ class Complementary(Step):
                     return plan
             if ctx.aware and out is not None and out.status != Status.SKIPPED:
                 break  # the first failure hands over to Grow (after the room, when it is on)
-        if ctx.aware and ctx.budget.full_again_share > 0 and not ctx.proven_unsolvable:
-            # the calls so far calibrated the cost model: a full task that looks cheap now goes
-            # before the room, whose searches can take seconds
-            plan = cheap_full_try(ctx, self.name, ctx.budget.full_again_share)
-            if plan is not None:
-                return plan
         return self._room(ctx, keep, small)
 
     def _room(self, ctx: Context, tried: frozenset[str], needed: frozenset[str]):
@@ -240,20 +235,27 @@ class Complementary(Step):
         keep = walls | needed
         if keep == ctx.everything or len(keep) <= len(tried):
             return None
+        walls_out = None
         if ctx.budget.room_walls and walls != keep and not walls <= tried:
             # what the relaxation kept, alone: the objects it removed stand still (in SokomindPlus
             # every box off the goal is a wall), so only the goal's objects move and the search is small
             cap = ctx.share_cap(walls, ctx.budget.walls_share)
-            out, plan = ctx.subtask_attempt(self.name, walls, ctx.deadline,
-                                            f"the relaxation's kept objects, {len(ctx.relaxed_away)} objects left as they are",
-                                            cap_seconds=cap, aside=True)
+            walls_out, plan = ctx.subtask_attempt(self.name, walls, ctx.deadline,
+                                                  f"the relaxation's kept objects, {len(ctx.relaxed_away)} objects left as they are",
+                                                  cap_seconds=cap, aside=True)
             if plan is not None:
                 return plan
-            if out is not None and out.proven:
-                # only above a settled set: where its search was cut, more objects that move make it harder
-                plan = self._ladder(ctx, walls, keep)
-                if plan is not None:
-                    return plan
+        if ctx.budget.full_again_share > 0 and not ctx.proven_unsolvable:
+            # the calls so far calibrated the cost model: a full task that looks cheap now goes
+            # before the ladder and the room, whose searches can take seconds
+            plan = cheap_full_try(ctx, self.name, ctx.budget.full_again_share)
+            if plan is not None:
+                return plan
+        if walls_out is not None and walls_out.proven:
+            # only above a settled set: where its search was cut, more objects that move make it harder
+            plan = self._ladder(ctx, walls, keep)
+            if plan is not None:
+                return plan
         cap = ctx.share_cap(keep, ctx.budget.room_share)
         _, plan = ctx.subtask_attempt(self.name, keep, ctx.deadline,
                                       f"the relaxation's room, {len(ctx.relaxed_away - needed)} objects left as they are",
