@@ -1,5 +1,8 @@
 """Step 3's room (``Budget.room_share``): after Step 3's first set fails, the loop plans on every
-object the relaxation kept, with only the rough plan's relaxed-away objects brought back."""
+object the relaxation kept, with only the rough plan's relaxed-away objects brought back.
+
+The tests of the room and its ladder turn off the full task's short try before them
+(``full_again_share=0``): on these tiny tasks it would solve, or settle, the full task first."""
 
 from __future__ import annotations
 
@@ -50,7 +53,7 @@ def _scores(task):
     return {o: (0.9 if o in ("r", "b0", "p10") else 0.0) for o in task.objects}
 
 
-@pytest.mark.parametrize("budget", [Budget(full_first_seconds=0, room_share=0.5), Budget(full_first_seconds=0)],
+@pytest.mark.parametrize("budget", [Budget(full_first_seconds=0, room_share=0.5, full_again_share=0), Budget(full_first_seconds=0, full_again_share=0)],
                          ids=["0.5", "the-default"])
 def test_the_room_solves_where_the_rough_plans_set_cannot_move_the_box_in_the_way(soko, budget):
     task = task_from_pddl(SOKO_DOMAIN, soko)
@@ -94,7 +97,7 @@ def test_the_room_gets_its_share_of_the_time_and_grow_goes_on_from_the_set_befor
     planner = Scripted(clock)
     # a scripted planner cannot tell the rough plan: Step 2 is given it (b0 pushed right along row 1)
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
-                   timeout=40.0, clock=clock, budget=Budget(full_first_seconds=0, room_share=share, room_walls=False, cpu_caps=False),
+                   timeout=40.0, clock=clock, budget=Budget(full_first_seconds=0, full_again_share=0, room_share=share, room_walls=False, cpu_caps=False),
                    steps=_steps_with_rough())
     rooms = [(i, limit) for i, (kept, limit) in enumerate(planner.calls) if kept == ROOM]
     if share == 0:
@@ -143,7 +146,7 @@ def test_room_walls_first_plans_on_the_relaxations_kept_objects_alone(tmp_path, 
     task = task_from_pddl(SOKO_DOMAIN, path)
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES),
                    planner=LLMFlaxPlanner().subtask_planner, timeout=30.0,
-                   budget=Budget(full_first_seconds=0, room_walls=True, cap_min=5.0))
+                   budget=Budget(full_first_seconds=0, full_again_share=0, room_walls=True, cap_min=5.0))
     # (cap_min 5: every pruned call of this tiny task settles in well under a second on a quiet
     # core; a cap of a second could cut one on a loaded machine and send the loop another way)
     assert res.status == Status.SOLVED and res.stage == "step3", res.trace()
@@ -185,7 +188,7 @@ def test_walls_share_gives_the_relaxations_kept_objects_alone_a_share_of_the_tim
     planner = Undecided(clock, walls)
     run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
              timeout=40.0, clock=clock, steps=_steps_with_rough(),
-             budget=Budget(full_first_seconds=0, room_walls=True, walls_share=share, cpu_caps=False))
+             budget=Budget(full_first_seconds=0, full_again_share=0, room_walls=True, walls_share=share, cpu_caps=False))
     [(i, limit)] = [(i, limit) for i, (kept, limit) in enumerate(planner.calls) if kept == walls]
     cap = Budget().cap_min * 2  # a pruned set's cap here: CAP_FACTOR times a prediction well under a second
     if share == 0:
@@ -204,7 +207,7 @@ def test_room_ladder_adds_the_rough_plans_relaxed_away_objects_one_at_a_time(sok
     rough = ("r", "b0", "p6", "p7", "p8", "p9", "p10", "p25")
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES),
                    planner=LLMFlaxPlanner().subtask_planner, timeout=30.0, steps=_steps_with_rough(rough),
-                   budget=Budget(full_first_seconds=0, room_walls=True, room_ladder=share))
+                   budget=Budget(full_first_seconds=0, full_again_share=0, room_walls=True, room_ladder=share))
     assert res.status == Status.SOLVED and res.stage == "step3", res.trace()
     walls = frozenset(task.objects) - {"b1", "b2", "b3"}
     [alone] = [a for a in res.attempts if "relaxation's kept objects" in a.detail]
@@ -245,7 +248,7 @@ def test_no_ladder_above_kept_objects_whose_search_was_cut(soko):
     rough = ("r", "b0", "p6", "p7", "p8", "p9", "p10", "p25")  # b1 and b2 on its cells: one rung
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
                    timeout=40.0, clock=clock, steps=_steps_with_rough(rough),
-                   budget=Budget(full_first_seconds=0, room_walls=True, room_ladder=0.25, cpu_caps=False))
+                   budget=Budget(full_first_seconds=0, full_again_share=0, room_walls=True, room_ladder=0.25, cpu_caps=False))
     [i] = [i for i, (kept, _) in enumerate(planner.calls) if kept == walls]
     assert planner.calls[i + 1][0] == walls | {"b1", "b2"}, res.trace()  # the room, no rung between
     assert not any("rung" in a.detail for a in res.attempts)
@@ -266,7 +269,7 @@ def test_ladder_first_cut_ends_the_ladder_when_its_first_rung_is_cut(tmp_path, f
     rough = ("r", "b0", "p6", "p7", "p8", "p9", "p10", "p25", "p28")
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
                    timeout=40.0, clock=clock, steps=_steps_with_rough(rough, away),
-                   budget=Budget(full_first_seconds=0, room_walls=True, room_ladder=0.25, cpu_caps=False,
+                   budget=Budget(full_first_seconds=0, full_again_share=0, room_walls=True, room_ladder=0.25, cpu_caps=False,
                                  ladder_first_cut=first_cut))
     [i] = [i for i, (kept, _) in enumerate(planner.calls) if kept == walls]
     after = [kept for kept, _ in planner.calls[i + 1:i + 4]]

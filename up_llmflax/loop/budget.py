@@ -235,13 +235,17 @@ class Budget:
     #: the ring of Step 3's first set solves in 2.3 s, the loop cuts sets at 0.8 s) every pruned
     #: call is cut at its first second
     search_sized_caps: bool = False
-    #: ours, off (0): when Step 3's first set fails, the full task is tried before the room when
-    #: the calls so far make it look cheap: its calibrated prediction at most this share of the
-    #: time left.  Its limit: CAP_FACTOR times that prediction, at most the share of the time left
-    #: (with ``full_task_resume`` a later full-task attempt goes on from it).  On a generated
-    #: MazeNamo 10x10 problem (our seeds) the full task solves in 0.9 s where the room and its
-    #: ladder take 5.5 s first
-    full_again_share: float = 0.0
+    #: ours: when Step 3's first set fails, the full task gets a short try after the relaxation's
+    #: kept objects alone (``room_walls``) and before the ladder and the room, when the calls so
+    #: far predict it at most this share of the time left.  Its limit: RESERVE_FACTOR times that
+    #: prediction (at least ``cap_min``, at most the share of the time left); with
+    #: ``full_task_resume`` a later full-task attempt goes on from it.  On generated problems (our
+    #: seeds): MazeNamo 10x10/12x12 loop-hard 5-9-2, sums 73.0 s against 55.0 s (12.3 s to 2.8 s,
+    #: 8.6 s to 3.2 s: the full task solved in 1-2 s where the room and its ladder took 4-6 s
+    #: first); SokomindPlus 20x20 beyond plain FD 0-6-2, sums 147.0 s against 151.0 s (the try
+    #: costs about 2 s where the room solves); the training sets never act.  0: off (the
+    #: behaviour before 2026-12-25); docs/BENCHMARKS.md
+    full_again_share: float = 0.25
 
     def __post_init__(self):
         if not 0 < self.step1_fraction <= 1:
