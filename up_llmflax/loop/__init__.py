@@ -39,8 +39,10 @@ this problem's earlier calls), and
   until a set has a plan (a MazeNamo robot boxed in by boxes gets the few cells and boxes it
   needs next, not a ring of every neighbour);
 * after Step 3's first set fails, Step 3 plans on what the relaxation kept, alone
-  (``Budget.room_walls``: in SokomindPlus every box but the goal boxes a wall); when those alone
-  are proven unsolvable, it climbs a ladder that adds the relaxed-away objects of the rough plan's
+  (``Budget.room_walls``: in SokomindPlus every box but the goal boxes a wall); then, when the
+  calls so far predict the full task at most a quarter of the time left, it gives the full task a
+  short try (``Budget.full_again_share``: the first try's test, with a calibrated prediction);
+  when the kept objects alone are proven unsolvable, it climbs a ladder that adds the relaxed-away objects of the rough plan's
   cells one at a time, in the order the rough plan reaches them (``Budget.room_ladder``); then it
   plans on the relaxation's room, all of them (``Budget.room_share``);
 * after Step 3, :class:`Grow` takes the next set from the failure: the diagnosed objects, a ring of
