@@ -315,8 +315,9 @@ class FullUndecided(Scripted):
         return super().solve(task, time_limit)
 
 
-@pytest.mark.parametrize("share, walls", [(0.0, False), (0.25, False), (0.25, True), (0.001, True)])
-def test_full_again_tries_the_full_task_before_the_room_when_it_looks_cheap(soko, share, walls):
+@pytest.mark.parametrize("share, walls, elsewhere", [(0.0, False, False), (0.25, False, False), (0.25, True, False),
+                                                     (0.001, True, False), (0.25, True, True)])
+def test_full_again_tries_the_full_task_before_the_room_when_it_looks_cheap(soko, share, walls, elsewhere):
     from up_llmflax.loop.budget import RESERVE_FACTOR
 
     task = task_from_pddl(SOKO_DOMAIN, soko)
@@ -325,12 +326,13 @@ def test_full_again_tries_the_full_task_before_the_room_when_it_looks_cheap(soko
     planner.everything = frozenset(task.objects)
     res = run_loop(task, config="flax", scores=_scores(task), rules=load_rules(SOKO_RULES), planner=planner,
                    timeout=40.0, clock=clock, steps=_steps_with_rough(),
-                   budget=Budget(full_first_seconds=0, room_walls=walls, cpu_caps=False, full_again_share=share))
+                   budget=Budget(full_first_seconds=0, room_walls=walls, cpu_caps=False, full_again_share=share),
+                   full_elsewhere=(lambda: True) if elsewhere else None)
     sizes = [kept for kept, _ in planner.calls]
     room = sizes.index(ROOM)
     full = [i for i, kept in enumerate(sizes) if kept == planner.everything]
     kept_alone = frozenset(task.objects) - {"b1", "b2", "b3"}
-    if share == 0.25:  # a short try of the full task before the ladder and the room
+    if share == 0.25 and not elsewhere:  # a short try of the full task before the ladder and the room
         i = full[0]
         assert i < room and sizes[i - 1] == (kept_alone if walls else sizes[i - 1]) and sizes[i - 1] < ROOM, sizes
         if not walls:  # right after Step 3's first set
@@ -341,9 +343,11 @@ def test_full_again_tries_the_full_task_before_the_room_when_it_looks_cheap(soko
         # RESERVE_FACTOR times the prediction (the detail rounds it to a tenth), at least cap_min
         predicted = float(attempt.detail.rsplit("predicted ", 1)[1].rstrip("s"))
         assert limit == pytest.approx(max(Budget().cap_min, RESERVE_FACTOR * predicted), abs=RESERVE_FACTOR * 0.05 + 1e-9)
-    else:  # off, or the full task predicted above the share of the time left: the room first
+    else:  # off, the full task predicted above the share of the time left, or planned beside the loop: the room first
         assert not full or full[0] > room, sizes
         assert not any("before the room" in a.detail for a in res.attempts)
+        # beside the loop: not even a skipped attempt of the full task in Step 3
+        assert not any(a.stage == "step3" and "beside the loop" in a.detail for a in res.attempts)
 
 
 @pytest.mark.parametrize("value", [-0.1, 1.0, True, "quarter"])
