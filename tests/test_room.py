@@ -334,8 +334,10 @@ def test_full_again_tries_the_full_task_before_the_room_when_it_looks_cheap(soko
     kept_alone = frozenset(task.objects) - {"b1", "b2", "b3"}
     if share == 0.25 and not elsewhere:  # a short try of the full task before the ladder and the room
         i = full[0]
-        assert i < room and sizes[i - 1] == (kept_alone if walls else sizes[i - 1]) and sizes[i - 1] < ROOM, sizes
-        if not walls:  # right after Step 3's first set
+        assert i < room and sizes[i - 1] < ROOM, sizes
+        if walls:  # right after the relaxation's kept objects alone
+            assert sizes[i - 1] == kept_alone, sizes
+        else:  # right after Step 3's first set, just before the room
             assert i == room - 1
         [attempt] = [a for a in res.attempts if "before the room" in a.detail]
         limit = planner.calls[i][1]

@@ -237,16 +237,16 @@ class Budget:
     #: loop-hard 1-1-6 (sums 36.0 s against 52.1 s: small unsolvable sets got seconds each),
     #: 10x10 1-6-1; docs/BENCHMARKS.md
     search_sized_caps: bool = False
-    #: ours: when Step 3's first set fails, the full task gets a short try after the relaxation's
-    #: kept objects alone (``room_walls``) and before the ladder and the room, when the calls so
-    #: far predict it at most this share of the time left.  Its limit: RESERVE_FACTOR times that
-    #: prediction (at least ``cap_min``, at most the share of the time left); with
-    #: ``full_task_resume`` a later full-task attempt goes on from it.  On generated problems (our
-    #: seeds): MazeNamo 10x10/12x12 loop-hard 5-9-2, sums 73.0 s against 55.0 s (12.3 s to 2.8 s,
-    #: 8.6 s to 3.2 s: the full task solved in 1-2 s where the room and its ladder took 4-6 s
-    #: first); SokomindPlus 15x15 loop-hard and 20x20 beyond plain FD 1-10-2 (20x20: sums 147.0 s
-    #: against 151.0 s, the try costs about 2 s where the room solves); the training sets never act.  0: off (the
-    #: behaviour before 2026-12-25); docs/BENCHMARKS.md
+    #: ours: when Step 3's first set fails and the room is to run (``room_share``), the full task gets
+    #: a short try after the relaxation's kept objects alone (``room_walls``) and before the ladder
+    #: and the room, when the calls so far predict it at most this share of the time left.  Its limit:
+    #: RESERVE_FACTOR times that prediction (at least ``cap_min``, at most the share of the time
+    #: left); with ``full_task_resume`` a later full-task attempt goes on from it.  On generated
+    #: problems (our seeds): MazeNamo 10x10/12x12 loop-hard 5-9-2, sums 73.0 s against 55.0 s (12.3 s
+    #: to 2.8 s, 8.6 s to 3.2 s: the full task solved in 1-2 s where the room and its ladder took
+    #: 4-6 s first); SokomindPlus 15x15 loop-hard and 20x20 beyond plain FD 1-10-2 (20x20: sums 147.0 s
+    #: against 151.0 s, the try costs about 2 s where the room solves); the training sets never act.
+    #: 0: off (the behaviour before 2026-12-25); docs/BENCHMARKS.md
     full_again_share: float = 0.25
 
     def __post_init__(self):

@@ -119,10 +119,16 @@ class CostModel:
         takes the estimate at its word (no overcount), for decisions a wrong guess makes costly."""
         key = frozenset(keep) | self.task.protected_objects
         shares = self._plan_shares if self.proofs_apart and len(key) == len(self.task.objects) else self._shares
-        share = statistics.median(shares) if shares else self.search_share
         ops = self.estimate(key) if pessimistic else self.operators(key)
-        seconds = self.start_up + self.speed() * ops * (1.0 + share)
-        return max(seconds, self._floors.get(key, 0.0))
+        return max(self._seconds(ops, self._share(shares)), self._floors.get(key, 0.0))
+
+    def _share(self, shares: list[float]) -> float:
+        """The search share learned from ``shares``, the prior before there is one."""
+        return statistics.median(shares) if shares else self.search_share
+
+    def _seconds(self, ops: float, share: float) -> float:
+        """A call's seconds: the start-up, then translation and a search ``share`` of it."""
+        return self.start_up + self.speed() * ops * (1.0 + share)
 
     def cut_search_share(self) -> float | None:
         """The median search share (search seconds per translate second) that this problem's
@@ -138,8 +144,7 @@ class CostModel:
         if cut is None:
             return None
         key = frozenset(keep) | self.task.protected_objects
-        share = max(cut, statistics.median(self._shares) if self._shares else self.search_share)
-        return self.start_up + self.speed() * self.operators(key) * (1.0 + share)
+        return self._seconds(self.operators(key), max(cut, self._share(self._shares)))
 
     def observe(self, keep: Iterable[str], outcome: PlanOutcome, time_limit: float) -> None:
         """Learn from a call on ``keep`` that gave ``outcome`` within ``time_limit`` seconds."""
