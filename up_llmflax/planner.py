@@ -26,7 +26,7 @@ from .llm import BACKENDS, DEFAULT_BACKEND, make_backend
 from .loop import CONFIGS, Budget, configuration, run_loop
 from .parallel import STAGE, FullTaskRun, StoppableSubtasks, check_parallel
 from .planners import PLANNERS, make_planner
-from .planners.fast_downward import COMPANION_MEMORY_MIB, FastDownward
+from .planners.fast_downward import COMPANION_MEMORY_MIB, LEAD_SHARE, FastDownward
 from .recovery import RECOVERY, RecoveryPolicy, make_recovery
 from .results import Attempt, PlanningResult, Status
 from .rules import EMPTY_RULES, RuleSet, load_rules
@@ -67,6 +67,10 @@ DEFAULTS: dict[str, Any] = {
     # docs/BENCHMARKS.md, "companion search")
     "fd_companion": None,
     "fd_companion_memory": COMPANION_MEMORY_MIB,  # MiB the companion may take (it ends there, out of memory)
+    # a search run first on the full task, for fd_lead_share of its call's time in CPU seconds, the
+    # main search (fd_alias/fd_search) then on the same grounding (e.g. "cea-typed"); off
+    "fd_lead": None,
+    "fd_lead_share": LEAD_SHARE,
     "seed": 0,              # the LLM's sampling seed unless llm gives one
     "margin": 0.3,          # seconds kept back from the timeout to build the result
     # 2: plain Fast Downward on the full task beside the loop (a second core), the first answer wins
@@ -268,7 +272,8 @@ class LLMFlaxPlanner:
             return PLANNERS.create(name, alias=None if p["fd_search"] else p["fd_alias"], search=p["fd_search"],
                                    translate_options=tuple(p["fd_translate_options"] or ()),
                                    fork_translator=p["fd_fork_translator"], grounder=p["fd_grounder"],
-                                   companion=p["fd_companion"], companion_memory=p["fd_companion_memory"])
+                                   companion=p["fd_companion"], companion_memory=p["fd_companion_memory"],
+                                   lead=p["fd_lead"], lead_share=p["fd_lead_share"])
         return make_planner(name)
 
     @staticmethod

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from ..errors import UnsupportedProblemError
 from ..planners import MIN_CALL_SECONDS, PlanOutcome, SubtaskPlanner, cpu_cap
 from ..planners.cost import CostModel
-from ..planners.fast_downward import COMPANION, MAIN, RACE
+from ..planners.fast_downward import COMPANION, LEAD, MAIN, RACE
 from ..planners.gate import PausableCall
 from ..results import Attempt, Status
 from ..rules import RuleSet
@@ -225,7 +225,10 @@ class Context:
         """Which searches a call of a planner with a companion search runs (None: the planner has
         none): on a pruned set both, raced (a small set the main search cannot settle in its cap
         is often one whose state space the companion exhausts at once); on the full task the main
-        search alone (where the companion would slow the search that has to solve the problem)."""
+        search alone (where the companion would slow the search that has to solve the problem), or
+        with a lead search (``fd_lead``) that search first for its share, then the main one."""
+        if full and getattr(self.planner, "leads", False):
+            return LEAD
         if not getattr(self.planner, "races", False):
             return None
         return MAIN if full else RACE
@@ -261,6 +264,8 @@ class Context:
                 detail = (f"{detail}; " if detail else "") + f"its CPU cap of {cpu:.1f}s reached"
         if searches == RACE and out.settled_by == COMPANION and out.status in (Status.SOLVED, Status.UNSOLVABLE_PROVEN):
             detail = (f"{detail}; " if detail else "") + "settled by the companion search"
+        elif searches == LEAD and out.settled_by == LEAD:
+            detail = (f"{detail}; " if detail else "") + "settled by the lead search"
         self.record(stage, len(task.objects), out.status, self.clock() - t0, detail, kept=frozenset(task.objects),
                     outcome=out)
         if self.paused:

@@ -79,6 +79,11 @@ SEARCH_ALIASES: dict[str, str] = {
         "cost_type=one),let(hff,eval_modify_costs(ff(),cost_type=one),"
         "lazy(alt([single(hff),single(hff,pref_only=true),single(hlm),single(hlm,pref_only=true),"
         "type_based([hff,g()])],boost=1000),preferred=[hff,hlm],cost_type=one,reopen_closed=false)))"),
+    # the same alternation of greedy queues on the context-enhanced additive heuristic (Helmert &
+    # Geffner 2008) in place of FF and landmarks: on generated SokomindPlus 20x20 problems it solves
+    # full tasks that no FF-based search finishes in 30 s (and loses others to it): ``fd_lead``
+    "cea-typed": ("let(hcea,cea(),lazy(alt([single(hcea),single(hcea,pref_only=true),type_based([hcea,g()])],"
+                  "boost=1000),preferred=[hcea],reopen_closed=false))"),
 }
 
 
@@ -105,7 +110,9 @@ def fd_aliases() -> tuple[dict[str, list[str]], frozenset[str]]:
 COMPANION_SEARCH = "lazy_greedy([goalcount()])"
 #: which searches a call runs (``FastDownward.solve``'s ``searches``): both raced, the main one, the companion
 RACE, MAIN, COMPANION = "race", "main", "companion"
-SEARCHES = (RACE, MAIN, COMPANION)
+#: ... or the lead search (``fd_lead``) for its share of the call, then the main one on the same grounding
+LEAD = "lead"
+SEARCHES = (RACE, MAIN, COMPANION, LEAD)
 #: in a race the companion runs this much nicer than the main search: on one core it gets about a
 #: quarter of it (the kernel's weights: 335 against 1024), so the main search keeps most of its
 #: speed, and a companion that settles a race first is at least about three times faster there
@@ -115,6 +122,10 @@ COMPANION_NICE = 5
 COMPANION_MEMORY_MIB = 2048
 #: the companion's plan and log files in a call's folder, and the line its result gets in the call's log
 COMPANION_PLAN, COMPANION_LOG, COMPANION_LINE = "companion_plan", "companion.log", "Companion search"
+#: the lead search's log file in a call's folder, and the line its result gets in the call's log
+LEAD_LOG, LEAD_LINE = "lead.log", "Lead search"
+#: the lead search's share of a call's time when none is given (``fd_lead_share``)
+LEAD_SHARE = 0.2
 
 #: a one-variable task for checking a search configuration when the planner is built
 _TINY_SAS = """begin_version
@@ -189,11 +200,17 @@ def _end(proc: subprocess.Popen) -> int | None:
 
 
 def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
-         tick: Callable[[], bool] | None = None) -> tuple[int | None, bool]:
+         tick: Callable[[], bool] | None = None, cpu_seconds: int | None = None) -> tuple[int | None, bool]:
     """Run ``cmd`` in its own process group until ``deadline``; (exit code, timed out).  ``tick``,
     if given, is called about ten times a second while it runs; when it returns True the run is
-    stopped (and counts as timed out)."""
+    stopped (and counts as timed out).  ``cpu_seconds``: the process ends (SIGXCPU) when it has
+    used that many CPU seconds; stopped in a pause it uses none."""
     proc = _start(cmd, cwd, log_file, deadline, stdin)
+    if cpu_seconds is not None:
+        try:
+            resource.prlimit(proc.pid, resource.RLIMIT_CPU, (cpu_seconds, cpu_seconds + 1))
+        except (OSError, ValueError):  # it has already ended
+            pass
     timed_out = True
     try:
         timed_out = not _wait_until(proc, deadline, cpu_cap.watch(tick))
@@ -288,7 +305,8 @@ class FastDownward(SubtaskPlanner):
     def __init__(self, alias: str | None = "lama-first", search: str | None = None,
                  translate_options: tuple[str, ...] = (), python: str | None = None, fork_translator: bool = True,
                  grounder: str = "translator", companion: str | None = None,
-                 companion_memory: int | None = COMPANION_MEMORY_MIB):
+                 companion_memory: int | None = COMPANION_MEMORY_MIB, lead: str | None = None,
+                 lead_share: float = LEAD_SHARE):
         if alias and search:
             raise ConfigError("fd_alias / fd_search: give either a Fast Downward alias or a search "
                               "configuration, not both")
@@ -317,10 +335,21 @@ class FastDownward(SubtaskPlanner):
         #: a second search raced against the main one on the same grounding (see :func:`_race`)
         self.companion = companion.strip() if companion else None
         self.companion_memory = companion_memory
+        if lead is not None and (not isinstance(lead, str) or not lead.strip()):
+            raise ConfigError(f"fd_lead: expected a Fast Downward search configuration, one of ours "
+                              f"({', '.join(SEARCH_ALIASES)}) or none, got {lead!r}")
+        if isinstance(lead_share, bool) or not isinstance(lead_share, (int, float)) or not 0 < lead_share < 1:
+            raise ConfigError(f"fd_lead_share: expected a share of a call's time above 0 and below 1, got {lead_share!r}")
+        #: a search run first, for ``lead_share`` of a call's time, where the caller asks for it
+        #: (``searches=LEAD``; the loop: on the full task); the main search then has the rest
+        self.lead = None if lead is None else SEARCH_ALIASES.get(lead.strip(), lead.strip())
+        self.lead_share = float(lead_share)
         if self.search:
             self._check_search(self.search, "fd_search")
         if self.companion:
             self._check_search(self.companion, "fd_companion")
+        if self.lead:
+            self._check_search(self.lead, "fd_lead")
 
     def _check_search(self, search: str, option: str) -> None:
         """Run a search configuration on a one-variable task: a typo fails here, not in every stage."""
@@ -384,11 +413,17 @@ class FastDownward(SubtaskPlanner):
         """True when a companion search is configured: a call then takes ``searches``."""
         return self.companion is not None
 
+    @property
+    def leads(self) -> bool:
+        """True when a lead search is configured: a call with ``searches=LEAD`` runs it first."""
+        return self.lead is not None
+
     def solve(self, task: Task, time_limit: float, stop: threading.Event | None = None,
               searches: str = RACE) -> PlanOutcome:
         """Plan for ``task``; a set ``stop`` ends the call at once (it then counts as timed out).
         ``searches`` (one of :data:`SEARCHES`) says which searches run when there is a companion:
-        both, raced (the default), or only the main one or only the companion."""
+        both, raced (the default), or only the main one or only the companion; :data:`LEAD`: the
+        lead search (:attr:`lead`) for its share of the time, then the main one alone."""
         if searches not in SEARCHES:
             raise ValueError(f"searches: expected one of {', '.join(SEARCHES)}, got {searches!r}")
         if self.direct_grounding(task):
@@ -519,6 +554,12 @@ class FastDownward(SubtaskPlanner):
         phase = _PhaseClock()
         sas_path = os.path.join(tmp, "output.sas")
         main = [str(self.search_binary), *search, "--internal-plan-file", plan]
+        if searches == LEAD:
+            if self.lead and not (tick is not None and tick()):
+                code = self._lead(tmp, plan, log_file, deadline, sas_path, tick)
+                if code in _CONCLUSIVE:
+                    return code, False, phase.seconds(), LEAD
+            searches = MAIN
         if not self.companion or searches == MAIN:
             with open(sas_path, "rb") as sas:
                 code, timed_out = _run(main, tmp, log_file, deadline, stdin=sas, tick=tick)
@@ -538,6 +579,21 @@ class FastDownward(SubtaskPlanner):
                 "settled the task first" if by == COMPANION else "did not settle the task first")
         log_file.write(f"\n{COMPANION_LINE} ({self.companion}): {what} [{searched:.3f}s]\n".encode())
         return code, timed_out, searched, by
+
+    def _lead(self, tmp: str, plan: str, log_file, deadline: float, sas_path: str,
+              tick: Callable[[], bool] | None) -> int | None:
+        """The lead search on ``sas_path`` for :attr:`lead_share` of the time to ``deadline``, in
+        CPU seconds (a paused call's pauses do not use them up); its exit code (None: cut)."""
+        seconds = max(1, round(self.lead_share * (deadline - time.monotonic())))
+        cmd = [str(self.search_binary), "--search", self.lead, "--internal-plan-file", plan]
+        clock = _PhaseClock()
+        with open(os.path.join(tmp, LEAD_LOG), "wb") as lead_log, open(sas_path, "rb") as sas:
+            code, _ = _run(cmd, tmp, lead_log, deadline, stdin=sas, tick=tick, cpu_seconds=seconds)
+        settled = code in _CONCLUSIVE
+        what = "settled the task" if settled else f"did not settle the task in {seconds} CPU seconds"
+        log_file.write(f"\n{LEAD_LINE} ({self.lead}): {what} [{clock.seconds():.3f}s]\n".encode())
+        log_file.flush()
+        return code
 
     def _direct(self, d: str, p: str, plan: str, tmp: str, log_file, deadline: float, search: list[str],
                 tick: Callable[[], bool] | None = None, searches: str = RACE):
