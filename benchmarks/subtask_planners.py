@@ -126,12 +126,15 @@ def _cell(runs: list[dict]) -> str:
 
 
 def table(rows: list[dict], planners: list[str]) -> str:
+    """The per-sub-task table; the ratios are to plain ``fast-downward`` when it ran, else to the
+    first planner named."""
+    base = BASELINE if BASELINE in planners else planners[0]
     subtasks = list(dict.fromkeys(r["subtask"] for r in rows))
     head = ["sub-task", "objects", *(f"{p} s" for p in planners), "status (each planner)",
-            *(f"{p} / fd" for p in planners if p != BASELINE)]
+            *(f"{p} / {'fd' if base == BASELINE else 'first'}" for p in planners if p != base)]
     lines = [head]
     per_planner: dict[str, list[float]] = {p: [] for p in planners}
-    ratios: dict[str, list[float]] = {p: [] for p in planners if p != BASELINE}
+    ratios: dict[str, list[float]] = {p: [] for p in planners if p != base}
     for sub in subtasks:
         mine = [r for r in rows if r["subtask"] == sub]
         by = {p: [r for r in mine if r["planner"] == p] for p in planners}
@@ -140,10 +143,10 @@ def table(rows: list[dict], planners: list[str]) -> str:
         all_ok = all(by[p] and all(r["status"] == "ok" for r in by[p]) for p in planners)
         row = [sub, str(mine[0]["objects"]), *(_cell(by[p]) if by[p] else "-" for p in planners), statuses]
         for p in planners:
-            if p == BASELINE:
+            if p == base:
                 continue
-            if all_ok and medians[BASELINE]:
-                ratio = medians[p] / medians[BASELINE]
+            if all_ok and medians[base]:
+                ratio = medians[p] / medians[base]
                 ratios[p].append(ratio)
                 row.append(f"{ratio:.2f}")
             else:

@@ -223,6 +223,6 @@ def test_a_call_may_run_either_search_alone_and_names_a_bad_choice():
     assert f"{fd.COMPANION_LINE} (astar(blind())): alone" in alone.log
     main = planner.solve(task, 20, searches=fd.MAIN)
     assert main.status == Status.SOLVED and main.settled_by is None and fd.COMPANION_LINE not in main.log
-    with pytest.raises(ValueError, match="searches: expected one of race, main, companion, got 'both'"):
+    with pytest.raises(ValueError, match="searches: expected one of race, main, companion, lead, got 'both'"):
         planner.solve(task, 20, searches="both")
     assert fd_processes() == [] and fd_temp_dirs() == []
