@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
 import pytest
@@ -13,6 +14,7 @@ from up_llmflax.loop import Budget, Context
 from up_llmflax.planner import DEFAULTS, LLMFlaxPlanner
 from up_llmflax.planners import PlanOutcome, SubtaskPlanner
 from up_llmflax.planners import fast_downward as fd
+from up_llmflax.planners import gate
 from up_llmflax.results import Status
 from up_llmflax.rules import EMPTY_RULES
 from up_llmflax.task.from_pddl import task_from_pddl
@@ -45,6 +47,31 @@ def test_a_run_with_cpu_seconds_ends_there_not_at_its_deadline(tmp_path):
         code, timed_out = fd._run([sys.executable, "-c", "import time; time.sleep(30)"], str(tmp_path), log_file,
                                   time.monotonic() + 1.5, cpu_seconds=1)
     assert timed_out and code is None
+
+
+def test_a_paused_run_keeps_its_cpu_seconds(tmp_path):
+    # a paused full-task call (full_task_resume) stops its processes: the lead's limit is in CPU
+    # seconds, so a pause of 3 s uses none of its 2 s
+    pausing = gate.Gate()
+    result = {}
+
+    def work():
+        with gate.gated(pausing), open(tmp_path / "log", "wb") as log_file:
+            t0 = time.monotonic()
+            result["out"] = fd._run([sys.executable, "-c", "while True: pass"], str(tmp_path), log_file,
+                                    time.monotonic() + 60, cpu_seconds=2)
+            result["seconds"] = time.monotonic() - t0
+
+    thread = threading.Thread(target=work)
+    thread.start()
+    time.sleep(0.5)
+    pausing.close()
+    time.sleep(3)
+    pausing.open()
+    thread.join(60)
+    code, timed_out = result["out"]
+    assert not timed_out and code is not None and code != 0  # ended at its CPU limit
+    assert result["seconds"] > 3.0  # 2 CPU seconds and a 3 s pause: it waited stopped
 
 
 @pytest.mark.parametrize("grounder", fd.GROUNDERS)

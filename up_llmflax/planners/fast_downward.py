@@ -81,9 +81,10 @@ SEARCH_ALIASES: dict[str, str] = {
         "type_based([hff,g()])],boost=1000),preferred=[hff,hlm],cost_type=one,reopen_closed=false)))"),
     # the same alternation of greedy queues on the context-enhanced additive heuristic (Helmert &
     # Geffner 2008) in place of FF and landmarks: on generated SokomindPlus 20x20 problems it solves
-    # full tasks that no FF-based search finishes in 30 s (and loses others to it): ``fd_lead``
-    "cea-typed": ("let(hcea,cea(),lazy(alt([single(hcea),single(hcea,pref_only=true),type_based([hcea,g()])],"
-                  "boost=1000),preferred=[hcea],reopen_closed=false))"),
+    # full tasks that no FF-based search finishes in 30 s (and loses others to it; docs/BENCHMARKS.md,
+    # "2026-12-25 (afternoon)"); unit costs as lama-first's, plus one on tasks with costs
+    "cea-typed": ("let(hcea,eval_modify_costs(cea(),cost_type=one),lazy(alt([single(hcea),single(hcea,pref_only=true),"
+                  "type_based([hcea,g()])],boost=1000),preferred=[hcea],cost_type=one,reopen_closed=false))"),
 }
 
 
@@ -341,7 +342,8 @@ class FastDownward(SubtaskPlanner):
         if isinstance(lead_share, bool) or not isinstance(lead_share, (int, float)) or not 0 < lead_share < 1:
             raise ConfigError(f"fd_lead_share: expected a share of a call's time above 0 and below 1, got {lead_share!r}")
         #: a search run first, for ``lead_share`` of a call's time, where the caller asks for it
-        #: (``searches=LEAD``; the loop: on the full task); the main search then has the rest
+        #: (``searches=LEAD``; the loop: on the full task); the main search then has the rest.  It
+        #: runs as written: unlike the main search's alias, a task's action costs do not change it
         self.lead = None if lead is None else SEARCH_ALIASES.get(lead.strip(), lead.strip())
         self.lead_share = float(lead_share)
         if self.search:
