@@ -170,9 +170,11 @@ def _kill_leftovers() -> None:  # pragma: no cover - only at interpreter exit
             kill_group(pgid)
 
 
-def _start(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> subprocess.Popen:
+def _start(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
+           cpu_seconds: int | None = None) -> subprocess.Popen:
     """Start ``cmd`` in a process group of its own, registered everywhere a group must be (the
-    kill list, the watchdog, the call's scopes); end it with :func:`_end`."""
+    kill list, the watchdog, the call's scopes); end it with :func:`_end`.  Its CPU-time limit:
+    ``cpu_seconds`` when given, else a last line of defence past ``deadline`` (:func:`_cpu_limit`)."""
     try:
         proc = subprocess.Popen(cmd, cwd=cwd, stdout=log_file, stderr=subprocess.STDOUT,
                                 stdin=stdin if stdin is not None else subprocess.DEVNULL,
@@ -183,7 +185,7 @@ def _start(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None) -> s
     with _LIVE_LOCK:
         _LIVE_GROUPS.add(proc.pid)
     REAPER.add_group(proc.pid)  # killed even if this process is
-    _cpu_limit(proc.pid, deadline)
+    _cpu_limit(proc.pid, deadline, cpu_seconds)
     scope.started(proc.pid)  # paused call: it waits stopped (.gate); capped: it ends at its CPU seconds
     return proc
 
@@ -206,12 +208,7 @@ def _run(cmd: list[str], cwd: str, log_file, deadline: float, stdin=None,
     if given, is called about ten times a second while it runs; when it returns True the run is
     stopped (and counts as timed out).  ``cpu_seconds``: the process ends (SIGXCPU) when it has
     used that many CPU seconds; stopped in a pause it uses none."""
-    proc = _start(cmd, cwd, log_file, deadline, stdin)
-    if cpu_seconds is not None:
-        try:
-            resource.prlimit(proc.pid, resource.RLIMIT_CPU, (cpu_seconds, cpu_seconds + 1))
-        except (OSError, ValueError):  # it has already ended
-            pass
+    proc = _start(cmd, cwd, log_file, deadline, stdin, cpu_seconds)
     timed_out = True
     try:
         timed_out = not _wait_until(proc, deadline, cpu_cap.watch(tick))
@@ -286,12 +283,17 @@ def _wait_until(proc: subprocess.Popen, deadline: float, tick: Callable[[], bool
     return wait_pid(proc.pid, deadline, tick, TICK_SECONDS) or has_ended(proc.pid)
 
 
-def _cpu_limit(pid: int, deadline: float) -> None:
-    """A CPU-time limit of the process's own, a little past the call's deadline: a last line of
-    defence should everything else fail (its children inherit it)."""
-    seconds = int(max(1.0, deadline - time.monotonic())) + 5
+def _cpu_limit(pid: int, deadline: float, seconds: int | None = None) -> None:
+    """A CPU-time limit of the process's own (its children inherit it): ``seconds`` when given (it
+    ends there, SIGXCPU), else a little past the call's deadline, a last line of defence should
+    everything else fail."""
+    if seconds is None:
+        soft = int(max(1.0, deadline - time.monotonic())) + 5
+        hard = soft + 5
+    else:
+        soft, hard = seconds, seconds + 1
     try:
-        resource.prlimit(pid, resource.RLIMIT_CPU, (seconds, seconds + 5))
+        resource.prlimit(pid, resource.RLIMIT_CPU, (soft, hard))
     except (OSError, ValueError, AttributeError):  # the process has already ended, or no prlimit here
         pass
 
@@ -551,8 +553,9 @@ class FastDownward(SubtaskPlanner):
     def _search(self, tmp: str, plan: str, log_file, deadline: float, search: list[str],
                 tick: Callable[[], bool] | None, searches: str = RACE) -> tuple[int | None, bool, float, str | None]:
         """FD's search on ``tmp/output.sas``: the main one, the companion (:attr:`companion`) or
-        both raced, as ``searches`` says; (exit code, timed out, seconds, whose result it is:
-        MAIN or COMPANION after a race or a companion's call, None for the main search alone)."""
+        both raced, or the lead (:attr:`lead`) and then the main one, as ``searches`` says; (exit
+        code, timed out, seconds, whose result it is: MAIN or COMPANION after a race or a
+        companion's call, LEAD when the lead settled it, None for the main search alone)."""
         phase = _PhaseClock()
         sas_path = os.path.join(tmp, "output.sas")
         main = [str(self.search_binary), *search, "--internal-plan-file", plan]
